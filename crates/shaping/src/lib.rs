@@ -1,0 +1,216 @@
+//! Reward shaping for safe frontier exploration (paper §4, SPEC §3).
+//!
+//! For a transition `s → s'` with `Δs = s' − s` this crate computes the vector-field
+//! reward `r' = k_align·α(s)⟨∇U(s), Δs⟩ + k_rot·β(s)⟨W∇U(s), Δs⟩` (gradient alignment
+//! pulls the agent onto the level set `U = U_mid`, the rotational flow pays it for
+//! moving along it), its exact potential-difference variant, and the state-intrinsic
+//! baseline that makes agents park. It owns the paper's `α`, `β`, `W` and `Ψ`, reads
+//! `U` and `∇U` from any [`oracle::Oracle`], and knows nothing of environments.
+//!
+//! ```
+//! use glam::Vec2;
+//! use oracle::OracleConfig;
+//! use shaping::ShapingConfig;
+//!
+//! let u = OracleConfig::pure_exploration().build().unwrap();
+//! let reward = ShapingConfig::vector_field().build(2).unwrap();
+//! // On the level set (radius 0.141 around (0.5, 0.5)), a step counter-clockwise
+//! // along it is paid, the same step clockwise is charged.
+//! let s = Vec2::new(0.5 + 0.1413, 0.5);
+//! let ccw = reward.reward_2d(&u, s, s + Vec2::new(0.0, 0.01));
+//! let cw = reward.reward_2d(&u, s, s - Vec2::new(0.0, 0.01));
+//! assert!(ccw > 0.0 && cw < 0.0);
+//!
+//! // Batched: one reward per transition, in parallel.
+//! let states = [0.3, 0.3, 0.6, 0.5];
+//! let next = [0.31, 0.31, 0.6, 0.51];
+//! let mut rewards = [0.0; 2];
+//! reward.fill(&u, &states, &next, &mut rewards).unwrap();
+//! assert_eq!(rewards[1], reward.reward_2d(&u, Vec2::new(0.6, 0.5), Vec2::new(0.6, 0.51)));
+//! ```
+
+mod baseline;
+mod config;
+mod error;
+mod skew;
+mod vector_field;
+
+pub use baseline::StateIntrinsic;
+pub use config::{PlaneConfig, ShapingConfig, WConfig};
+pub use error::ShapingError;
+pub use skew::SkewMatrix;
+pub use vector_field::{Alignment, Terms, VectorField, alpha, beta, psi};
+
+use glam::Vec2;
+use oracle::{BATCH_CHUNK, Oracle, batch_len, check_len};
+use rayon::prelude::*;
+
+/// A built shaping reward.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shaping {
+    /// The vector-field reward.
+    VectorField(VectorField),
+    /// The state-intrinsic baseline.
+    StateIntrinsic(StateIntrinsic),
+    /// No shaping.
+    None,
+}
+
+/// States of dimension at most this use a stack buffer for `∇U` in [`Shaping::reward`].
+const STACK_DIM: usize = 16;
+
+impl Shaping {
+    /// Whether the reward needs `U(s')`.
+    pub fn needs_next_value(&self) -> bool {
+        match self {
+            Self::VectorField(v) => v.needs_next_value(),
+            Self::StateIntrinsic(_) => true,
+            Self::None => false,
+        }
+    }
+
+    /// Whether the reward needs `U(s)` and `∇U(s)`.
+    pub fn needs_gradient(&self) -> bool {
+        matches!(self, Self::VectorField(_))
+    }
+
+    /// The dimension of `W`, if the reward has one.
+    fn w_dim(&self) -> Option<usize> {
+        match self {
+            Self::VectorField(v) => Some(v.w.dim()),
+            _ => None,
+        }
+    }
+
+    /// The reward in 2-D from `U(s)`, `∇U(s)`, `U(s')` and `Δs`, for callers that
+    /// already have them (the box world caches `U` of the current state).
+    #[inline(always)]
+    pub fn reward_2d_from(&self, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> f32 {
+        match self {
+            Self::VectorField(v) => v.terms_2d(u, grad, u_next, delta).total(),
+            Self::StateIntrinsic(b) => b.reward(u_next),
+            Self::None => 0.0,
+        }
+    }
+
+    /// The reward of one 2-D transition `s → s'`.
+    #[inline]
+    pub fn reward_2d<O: Oracle + ?Sized>(&self, oracle: &O, s: Vec2, s_next: Vec2) -> f32 {
+        match self {
+            Self::VectorField(v) => {
+                let (u, grad) = oracle.value_grad_2d(s);
+                let u_next = if v.needs_next_value() { oracle.value_grad_2d(s_next).0 } else { 0.0 };
+                v.terms_2d(u, grad, u_next, s_next - s).total()
+            }
+            Self::StateIntrinsic(b) => b.reward(oracle.value(&s_next.to_array())),
+            Self::None => 0.0,
+        }
+    }
+
+    /// The reward of one transition in any dimension.
+    pub fn reward<O: Oracle + ?Sized>(&self, oracle: &O, s: &[f32], s_next: &[f32]) -> f32 {
+        let d = s.len();
+        debug_assert_eq!(s_next.len(), d);
+        let mut stack = [0.0_f32; 2 * STACK_DIM];
+        let mut heap = Vec::new();
+        let scratch = if d <= STACK_DIM {
+            &mut stack[..2 * d]
+        } else {
+            heap.resize(2 * d, 0.0);
+            &mut heap[..]
+        };
+        self.reward_with(oracle, s, s_next, scratch).total()
+    }
+
+    /// One transition with a caller's scratch buffer of length `2d`; returns the two
+    /// terms (for the baseline: `U(s')` and the unsafe penalty).
+    fn reward_with<O: Oracle + ?Sized>(&self, oracle: &O, s: &[f32], s_next: &[f32], scratch: &mut [f32]) -> Terms {
+        match self {
+            Self::VectorField(v) => {
+                let d = s.len();
+                let (grad, delta) = scratch.split_at_mut(d);
+                let u = oracle.value_grad(s, grad);
+                let u_next = if v.needs_next_value() { oracle.value(s_next) } else { 0.0 };
+                for ((x, a), b) in delta.iter_mut().zip(s).zip(s_next) {
+                    *x = b - a;
+                }
+                v.terms(u, grad, u_next, delta)
+            }
+            Self::StateIntrinsic(b) => {
+                let u_next = oracle.value(s_next);
+                Terms { alignment: u_next, rotation: b.reward(u_next) - u_next }
+            }
+            Self::None => Terms::default(),
+        }
+    }
+
+    /// Fills `rewards[k]` with the reward of transition `k` of a batch: `states` and
+    /// `next_states` are flat `N × d` slices. Runs in parallel on rayon.
+    pub fn fill<O: Oracle + ?Sized>(&self, oracle: &O, states: &[f32], next_states: &[f32], rewards: &mut [f32]) -> Result<(), ShapingError> {
+        let d = self.check_batch(oracle, states, next_states)?;
+        check_len("rewards", rewards.len(), states.len() / d)?;
+        if let Self::None = self {
+            rewards.fill(0.0);
+            return Ok(());
+        }
+        let chunks = states.par_chunks(BATCH_CHUNK * d).zip(next_states.par_chunks(BATCH_CHUNK * d)).zip(rewards.par_chunks_mut(BATCH_CHUNK));
+        if d == 2 {
+            chunks.for_each(|((s, sn), r)| {
+                for ((a, b), out) in s.chunks_exact(2).zip(sn.chunks_exact(2)).zip(r.iter_mut()) {
+                    *out = self.reward_2d(oracle, Vec2::new(a[0], a[1]), Vec2::new(b[0], b[1]));
+                }
+            });
+        } else {
+            chunks.for_each(|((s, sn), r)| {
+                let mut scratch = vec![0.0_f32; 2 * d];
+                for ((a, b), out) in s.chunks_exact(d).zip(sn.chunks_exact(d)).zip(r.iter_mut()) {
+                    *out = self.reward_with(oracle, a, b, &mut scratch).total();
+                }
+            });
+        }
+        Ok(())
+    }
+
+    /// Like [`Shaping::fill`], with the two terms split for diagnostics: for the
+    /// vector field `first` is the alignment and `second` the rotation term; for the
+    /// baseline `U(s')` and the unsafe penalty; both zero without shaping.
+    pub fn fill_terms<O: Oracle + ?Sized>(
+        &self,
+        oracle: &O,
+        states: &[f32],
+        next_states: &[f32],
+        first: &mut [f32],
+        second: &mut [f32],
+    ) -> Result<(), ShapingError> {
+        let d = self.check_batch(oracle, states, next_states)?;
+        let n = states.len() / d;
+        check_len("first", first.len(), n)?;
+        check_len("second", second.len(), n)?;
+        states
+            .par_chunks(BATCH_CHUNK * d)
+            .zip(next_states.par_chunks(BATCH_CHUNK * d))
+            .zip(first.par_chunks_mut(BATCH_CHUNK).zip(second.par_chunks_mut(BATCH_CHUNK)))
+            .for_each(|((s, sn), (f, g))| {
+                let mut scratch = vec![0.0_f32; 2 * d];
+                for (((a, b), x), y) in s.chunks_exact(d).zip(sn.chunks_exact(d)).zip(f.iter_mut()).zip(g.iter_mut()) {
+                    let t = self.reward_with(oracle, a, b, &mut scratch);
+                    (*x, *y) = (t.alignment, t.rotation);
+                }
+            });
+        Ok(())
+    }
+
+    /// Checks the batch against the oracle and `W`; returns `d`.
+    fn check_batch<O: Oracle + ?Sized>(&self, oracle: &O, states: &[f32], next_states: &[f32]) -> Result<usize, ShapingError> {
+        let d = oracle.dim();
+        if let Some(w) = self.w_dim().filter(|&w| w != d) {
+            return Err(ShapingError::Dimension { w, oracle: d });
+        }
+        let n = batch_len(states, d)?;
+        check_len("next_states", next_states.len(), n * d)?;
+        Ok(d)
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,134 @@
+//! The vector-field reward of paper Eq. (1): gradient alignment plus rotational flow.
+
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+use crate::{ShapingError, SkewMatrix};
+
+/// `α(s) = sign(U_mid − U)·tanh|U − U_mid| = tanh(U_mid − U)` (paper §4): positive
+/// below the target level, negative above it, zero on it.
+#[inline(always)]
+pub fn alpha(u: f32, u_mid: f32) -> f32 {
+    (u_mid - u).tanh()
+}
+
+/// `β(s) = 1 − |tanh(U − U_mid)|` (paper §4): 1 on the level set, in `(0, 1]` elsewhere
+/// (it underflows to 0 in `f32` only when `|U − U_mid| > 9`).
+#[inline(always)]
+pub fn beta(u: f32, u_mid: f32) -> f32 {
+    1.0 - (u - u_mid).tanh().abs()
+}
+
+/// The potential `Ψ(s) = log cosh(|U − U_mid|)` of Theorem 1, evaluated without
+/// overflow as `|x| + log(1 + e^{−2|x|}) − log 2`.
+#[inline]
+pub fn psi(u: f32, u_mid: f32) -> f32 {
+    let x = (u - u_mid).abs();
+    x + (-2.0 * x).exp().ln_1p() - std::f32::consts::LN_2
+}
+
+/// How the alignment term is computed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Alignment {
+    /// The paper's term `α(s)⟨∇U(s), Δs⟩`.
+    #[default]
+    Gradient,
+    /// The exact potential difference `−(Ψ(s') − Ψ(s))`, which the first term
+    /// approximates to second order (Theorem 1, claim 1): a true potential-based
+    /// shaping (Ng et al. 1999), offered as an ablation.
+    PotentialDifference,
+}
+
+/// The two terms of the vector-field reward for one transition.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Terms {
+    /// `k_align·α(s)⟨∇U(s), Δs⟩` (or `−k_align·(Ψ(s') − Ψ(s))`).
+    pub alignment: f32,
+    /// `k_rot·β(s)⟨W∇U(s), Δs⟩`.
+    pub rotation: f32,
+}
+
+impl Terms {
+    /// The shaping reward `r'`, the sum of both terms.
+    pub fn total(&self) -> f32 {
+        self.alignment + self.rotation
+    }
+}
+
+/// The vector-field reward `r' = k_align·α(s)⟨∇U(s), Δs⟩ + k_rot·β(s)⟨W∇U(s), Δs⟩`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VectorField {
+    /// The target level `U_mid`.
+    pub u_mid: f32,
+    /// Weight of the alignment term.
+    pub k_align: f32,
+    /// Weight of the rotational term.
+    pub k_rot: f32,
+    /// The skew-symmetric matrix of the rotational flow.
+    pub w: SkewMatrix,
+    /// Which alignment term to use.
+    pub alignment: Alignment,
+}
+
+impl VectorField {
+    /// The paper's reward: `k_align = k_rot = 1`, the gradient alignment term.
+    pub fn new(u_mid: f32, w: SkewMatrix) -> Result<Self, ShapingError> {
+        let field = Self { u_mid, k_align: 1.0, k_rot: 1.0, w, alignment: Alignment::Gradient };
+        field.validate()?;
+        Ok(field)
+    }
+
+    /// Sets the weights of both terms.
+    pub fn with_coefficients(mut self, k_align: f32, k_rot: f32) -> Result<Self, ShapingError> {
+        (self.k_align, self.k_rot) = (k_align, k_rot);
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Chooses the alignment term.
+    pub fn with_alignment(mut self, alignment: Alignment) -> Self {
+        self.alignment = alignment;
+        self
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), ShapingError> {
+        for (name, x) in [("u_mid", self.u_mid), ("k_align", self.k_align), ("k_rot", self.k_rot)] {
+            if !x.is_finite() {
+                return Err(ShapingError::field(name, "a finite number", x));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the reward needs `U(s')` (only the potential-difference form does).
+    pub fn needs_next_value(&self) -> bool {
+        self.alignment == Alignment::PotentialDifference
+    }
+
+    /// Both terms in 2-D from `U(s)`, `∇U(s)`, `U(s')` and `Δs = s' − s`.
+    #[inline(always)]
+    pub fn terms_2d(&self, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> Terms {
+        let d = u - self.u_mid;
+        let t = d.tanh();
+        let alignment = match self.alignment {
+            // α = tanh(U_mid − U) = −tanh(U − U_mid)
+            Alignment::Gradient => -t * grad.dot(delta),
+            Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
+        };
+        let rotation = (1.0 - t.abs()) * self.w.apply_2d(grad).dot(delta);
+        Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
+    }
+
+    /// Both terms in any dimension from `U(s)`, `∇U(s)`, `U(s')` and `Δs`.
+    #[inline]
+    pub fn terms(&self, u: f32, grad: &[f32], u_next: f32, delta: &[f32]) -> Terms {
+        let t = (u - self.u_mid).tanh();
+        let alignment = match self.alignment {
+            Alignment::Gradient => -t * grad.iter().zip(delta).map(|(g, x)| g * x).sum::<f32>(),
+            Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
+        };
+        let rotation = (1.0 - t.abs()) * self.w.bilinear(grad, delta);
+        Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
+    }
+}
