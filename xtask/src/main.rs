@@ -1,1 +1,108 @@
-fn main(){}
+//! The project's task runner (matklad's cargo-xtask pattern): `cargo xtask <command>`.
+//!
+//! It only parses commands and runs cargo (and, for benchmarks, the Python peers)
+//! with the right arguments, so that every workflow in the README is one command.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "frontier's task runner", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Task,
+}
+
+#[derive(Subcommand)]
+enum Task {
+    /// Run the whole test suite: every crate's unit, property, integration and doc
+    /// tests, and each benchmark once in test mode.
+    Test {
+        /// Extra arguments passed to `cargo test` (after `--`: a test-name filter, …).
+        #[arg(last = true)]
+        args: Vec<String>,
+    },
+    /// Run benchmarks (criterion) and record nothing: the numbers go to the terminal
+    /// and `target/criterion/`; `docs/performance.md` says which ones are recorded.
+    Bench {
+        /// Which benchmark suite to run.
+        #[arg(value_enum, default_value_t = Suite::All)]
+        suite: Suite,
+        /// Extra arguments passed to criterion (after `--`: a filter, `--quick`, …).
+        #[arg(last = true)]
+        args: Vec<String>,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Suite {
+    /// Batched oracle + shaping reward (`crates/shaping/benches/shaping.rs`).
+    Shaping,
+    /// Every suite.
+    All,
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Task::Test { args } => test(&args),
+        Task::Bench { suite, args } => bench(suite, &args),
+    }
+}
+
+/// The workspace root: the parent of this crate's folder.
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives one level below the workspace root").to_path_buf()
+}
+
+/// A `cargo` command in the workspace root, using the cargo that runs us.
+fn cargo() -> Command {
+    let mut cmd = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()));
+    cmd.current_dir(root());
+    cmd
+}
+
+/// Runs a command to completion, failing with the command line if it fails.
+fn run(mut cmd: Command) -> Result<()> {
+    let line = format!("{cmd:?}");
+    eprintln!("$ {line}");
+    let status = cmd.status().with_context(|| format!("could not start {line}"))?;
+    if !status.success() {
+        bail!("{line} failed with {status}");
+    }
+    Ok(())
+}
+
+fn test(args: &[String]) -> Result<()> {
+    let mut all_targets = cargo();
+    all_targets.args(["test", "--workspace", "--all-targets", "--locked"]);
+    if !args.is_empty() {
+        all_targets.arg("--").args(args);
+    }
+    run(all_targets)?;
+    // `--all-targets` leaves out doc tests; they are the crates' runnable examples.
+    let mut doc = cargo();
+    doc.args(["test", "--workspace", "--doc", "--locked"]);
+    if !args.is_empty() {
+        doc.arg("--").args(args);
+    }
+    run(doc)
+}
+
+fn bench(suite: Suite, args: &[String]) -> Result<()> {
+    let mut cmd = cargo();
+    cmd.args(["bench", "--locked"]);
+    match suite {
+        Suite::Shaping => cmd.args(["--package", "shaping", "--bench", "shaping"]),
+        Suite::All => cmd.arg("--workspace"),
+    };
+    if !args.is_empty() {
+        cmd.arg("--").args(args);
+    }
+    run(cmd)
+}
+
+#[cfg(test)]
+mod tidy;

@@ -125,6 +125,12 @@ impl Oracle for AnyOracle {
     fn value_grad_2d(&self, s: Vec2) -> (f32, Vec2) {
         dispatch!(self, o => o.value_grad_2d(s))
     }
+    fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+        dispatch!(self, o => o.value_grad_2d_chunk(states, u, gx, gy))
+    }
+    fn value_2d_chunk(&self, states: &[f32], u: &mut [f32]) {
+        dispatch!(self, o => o.value_2d_chunk(states, u))
+    }
     fn scale(&self) -> f32 {
         dispatch!(self, o => o.scale())
     }

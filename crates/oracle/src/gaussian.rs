@@ -2,6 +2,7 @@
 
 use glam::Vec2;
 
+use crate::elementary::exp;
 use crate::{CurvatureBounds, Oracle, OracleError};
 
 /// One Gaussian bump `U(s) = A·exp(−‖s − c‖² / (2σ²))` in any dimension.
@@ -74,9 +75,33 @@ impl GaussianBump {
     #[inline(always)]
     fn eval_2d(&self, s: Vec2) -> (f32, Vec2) {
         let r = s - self.center_2d;
-        let u = self.amplitude * (-r.length_squared() * self.inv_two_var).exp();
+        let u = self.amplitude * exp(-r.length_squared() * self.inv_two_var);
         // ∇U = −U·(s − c)/σ²
         (u, r * (-u * self.inv_var))
+    }
+
+    /// Adds this bump's `U` and `∇U` over a chunk of 2-D states: a loop with no calls
+    /// and no branches, which the compiler vectorises.
+    #[inline(always)]
+    fn accumulate_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+        let (cx, cy, a, k, kv) = (self.center_2d.x, self.center_2d.y, self.amplitude, self.inv_two_var, self.inv_var);
+        for (((s, u), gx), gy) in states.chunks_exact(2).zip(u.iter_mut()).zip(gx.iter_mut()).zip(gy.iter_mut()) {
+            let (rx, ry) = (s[0] - cx, s[1] - cy);
+            let ub = a * exp(-(rx * rx + ry * ry) * k);
+            let m = -ub * kv;
+            *u += ub;
+            *gx += rx * m;
+            *gy += ry * m;
+        }
+    }
+
+    #[inline(always)]
+    fn accumulate_2d_values(&self, states: &[f32], u: &mut [f32]) {
+        let (cx, cy, a, k) = (self.center_2d.x, self.center_2d.y, self.amplitude, self.inv_two_var);
+        for (s, u) in states.chunks_exact(2).zip(u.iter_mut()) {
+            let (rx, ry) = (s[0] - cx, s[1] - cy);
+            *u += a * exp(-(rx * rx + ry * ry) * k);
+        }
     }
 
     #[inline(always)]
@@ -87,7 +112,7 @@ impl GaussianBump {
 
     /// Adds this bump's `U`, `∇U` (and, if given, `∇²U`) at `s` to the outputs.
     fn accumulate(&self, s: &[f32], grad: &mut [f32], hess: Option<&mut [f32]>) -> f32 {
-        let u = self.amplitude * (-self.sq_dist(s) * self.inv_two_var).exp();
+        let u = self.amplitude * exp(-self.sq_dist(s) * self.inv_two_var);
         for ((g, a), c) in grad.iter_mut().zip(s).zip(&self.center) {
             *g -= u * (a - c) * self.inv_var;
         }
@@ -120,7 +145,7 @@ impl Oracle for GaussianBump {
     }
 
     fn value(&self, s: &[f32]) -> f32 {
-        self.amplitude * (-self.sq_dist(s) * self.inv_two_var).exp()
+        self.amplitude * exp(-self.sq_dist(s) * self.inv_two_var)
     }
 
     fn value_grad(&self, s: &[f32], grad: &mut [f32]) -> f32 {
@@ -138,6 +163,18 @@ impl Oracle for GaussianBump {
     #[inline]
     fn value_grad_2d(&self, s: Vec2) -> (f32, Vec2) {
         self.eval_2d(s)
+    }
+
+    fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+        for buf in [&mut *u, &mut *gx, &mut *gy] {
+            buf.fill(0.0);
+        }
+        self.accumulate_2d_chunk(states, u, gx, gy);
+    }
+
+    fn value_2d_chunk(&self, states: &[f32], u: &mut [f32]) {
+        u.fill(0.0);
+        self.accumulate_2d_values(states, u);
     }
 
     fn scale(&self) -> f32 {
@@ -204,6 +241,22 @@ impl Oracle for BumpSum {
             let (ub, gb) = b.eval_2d(s);
             (u + ub, g + gb)
         })
+    }
+
+    fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+        for buf in [&mut *u, &mut *gx, &mut *gy] {
+            buf.fill(0.0);
+        }
+        for b in &self.bumps {
+            b.accumulate_2d_chunk(states, u, gx, gy);
+        }
+    }
+
+    fn value_2d_chunk(&self, states: &[f32], u: &mut [f32]) {
+        u.fill(0.0);
+        for b in &self.bumps {
+            b.accumulate_2d_values(states, u);
+        }
     }
 
     fn scale(&self) -> f32 {

@@ -27,6 +27,7 @@
 //! ```
 
 mod config;
+pub mod elementary;
 mod error;
 mod gaussian;
 mod level_set;
@@ -91,6 +92,23 @@ pub trait Oracle: Send + Sync {
         let mut g = [0.0_f32; 2];
         let u = self.value_grad(&s.to_array(), &mut g);
         (u, Vec2::from_array(g))
+    }
+
+    /// `U` and `∇U` for a chunk of 2-D states (flat `[x, y, x, y, …]`) into separate
+    /// arrays, the layout the vectorised shaping kernel reads. All four slices describe
+    /// the same number of states (checked by the caller).
+    fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+        for (((s, u), gx), gy) in states.chunks_exact(2).zip(u.iter_mut()).zip(gx.iter_mut()).zip(gy.iter_mut()) {
+            let (value, grad) = self.value_grad_2d(Vec2::new(s[0], s[1]));
+            (*u, *gx, *gy) = (value, grad.x, grad.y);
+        }
+    }
+
+    /// `U` for a chunk of 2-D states into an array (see [`Oracle::value_grad_2d_chunk`]).
+    fn value_2d_chunk(&self, states: &[f32], u: &mut [f32]) {
+        for (s, u) in states.chunks_exact(2).zip(u.iter_mut()) {
+            *u = self.value_grad_2d(Vec2::new(s[0], s[1])).0;
+        }
     }
 
     /// The scale `A_max` of the oracle: its largest bump amplitude, used to normalise
@@ -169,6 +187,12 @@ impl<O: Oracle + ?Sized> Oracle for &O {
     }
     fn value_grad_2d(&self, s: Vec2) -> (f32, Vec2) {
         (**self).value_grad_2d(s)
+    }
+    fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+        (**self).value_grad_2d_chunk(states, u, gx, gy)
+    }
+    fn value_2d_chunk(&self, states: &[f32], u: &mut [f32]) {
+        (**self).value_2d_chunk(states, u)
     }
     fn scale(&self) -> f32 {
         (**self).scale()

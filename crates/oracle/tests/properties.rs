@@ -74,6 +74,14 @@ proptest! {
         let (mut values, mut grads, mut only_values) = (vec![0.0; n], vec![0.0; 2 * n], vec![0.0; n]);
         u.value_grad_batch(states, &mut values, &mut grads).unwrap();
         u.value_batch(states, &mut only_values).unwrap();
+        // The structure-of-arrays chunk kernels give bit-identical numbers.
+        let (mut cu, mut cgx, mut cgy, mut cv) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        u.value_grad_2d_chunk(states, &mut cu, &mut cgx, &mut cgy);
+        u.value_2d_chunk(states, &mut cv);
+        for k in 0..n {
+            let (v, g) = u.value_grad_2d(Vec2::new(states[2 * k], states[2 * k + 1]));
+            prop_assert_eq!((v, g.x, g.y, v), (cu[k], cgx[k], cgy[k], cv[k]));
+        }
         for k in 0..n {
             let s = &states[2 * k..2 * k + 2];
             let mut g = [0.0; 2];

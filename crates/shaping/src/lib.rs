@@ -149,25 +149,15 @@ impl Shaping {
     pub fn fill<O: Oracle + ?Sized>(&self, oracle: &O, states: &[f32], next_states: &[f32], rewards: &mut [f32]) -> Result<(), ShapingError> {
         let d = self.check_batch(oracle, states, next_states)?;
         check_len("rewards", rewards.len(), states.len() / d)?;
-        if let Self::None = self {
-            rewards.fill(0.0);
-            return Ok(());
-        }
-        let chunks = states.par_chunks(BATCH_CHUNK * d).zip(next_states.par_chunks(BATCH_CHUNK * d)).zip(rewards.par_chunks_mut(BATCH_CHUNK));
-        if d == 2 {
-            chunks.for_each(|((s, sn), r)| {
-                for ((a, b), out) in s.chunks_exact(2).zip(sn.chunks_exact(2)).zip(r.iter_mut()) {
-                    *out = self.reward_2d(oracle, Vec2::new(a[0], a[1]), Vec2::new(b[0], b[1]));
+        states.par_chunks(BATCH_CHUNK * d).zip(next_states.par_chunks(BATCH_CHUNK * d)).zip(rewards.par_chunks_mut(BATCH_CHUNK)).for_each(
+            |((s, sn), r)| {
+                if d == 2 {
+                    self.chunk_2d(oracle, s, sn, r, None);
+                } else {
+                    self.chunk(oracle, d, s, sn, r, None);
                 }
-            });
-        } else {
-            chunks.for_each(|((s, sn), r)| {
-                let mut scratch = vec![0.0_f32; 2 * d];
-                for ((a, b), out) in s.chunks_exact(d).zip(sn.chunks_exact(d)).zip(r.iter_mut()) {
-                    *out = self.reward_with(oracle, a, b, &mut scratch).total();
-                }
-            });
-        }
+            },
+        );
         Ok(())
     }
 
@@ -191,13 +181,74 @@ impl Shaping {
             .zip(next_states.par_chunks(BATCH_CHUNK * d))
             .zip(first.par_chunks_mut(BATCH_CHUNK).zip(second.par_chunks_mut(BATCH_CHUNK)))
             .for_each(|((s, sn), (f, g))| {
-                let mut scratch = vec![0.0_f32; 2 * d];
-                for (((a, b), x), y) in s.chunks_exact(d).zip(sn.chunks_exact(d)).zip(f.iter_mut()).zip(g.iter_mut()) {
-                    let t = self.reward_with(oracle, a, b, &mut scratch);
-                    (*x, *y) = (t.alignment, t.rotation);
+                if d == 2 {
+                    self.chunk_2d(oracle, s, sn, f, Some(g));
+                } else {
+                    self.chunk(oracle, d, s, sn, f, Some(g));
                 }
             });
         Ok(())
+    }
+
+    /// One chunk of at most [`BATCH_CHUNK`] 2-D transitions. The oracle fills `U` and
+    /// `∇U` as separate arrays, then one branch-free loop per reward kind turns them
+    /// into rewards; both loops vectorise. Writes the total into `first`, or the two
+    /// terms into `first` and `second`. Same arithmetic as [`Shaping::reward_2d`].
+    fn chunk_2d<O: Oracle + ?Sized>(&self, oracle: &O, s: &[f32], sn: &[f32], first: &mut [f32], second: Option<&mut [f32]>) {
+        let n = first.len();
+        let mut u = [0.0_f32; BATCH_CHUNK];
+        let mut u_next = [0.0_f32; BATCH_CHUNK];
+        let mut gx = [0.0_f32; BATCH_CHUNK];
+        let mut gy = [0.0_f32; BATCH_CHUNK];
+        let (u, u_next, gx, gy) = (&mut u[..n], &mut u_next[..n], &mut gx[..n], &mut gy[..n]);
+        if self.needs_gradient() {
+            oracle.value_grad_2d_chunk(s, u, gx, gy);
+        }
+        if self.needs_next_value() {
+            oracle.value_2d_chunk(sn, u_next);
+        }
+        let delta = |k: usize| Vec2::new(sn[2 * k] - s[2 * k], sn[2 * k + 1] - s[2 * k + 1]);
+        match (self, second) {
+            (Self::VectorField(v), None) => {
+                for k in 0..n {
+                    first[k] = v.terms_2d(u[k], Vec2::new(gx[k], gy[k]), u_next[k], delta(k)).total();
+                }
+            }
+            (Self::VectorField(v), Some(second)) => {
+                for k in 0..n {
+                    let t = v.terms_2d(u[k], Vec2::new(gx[k], gy[k]), u_next[k], delta(k));
+                    (first[k], second[k]) = (t.alignment, t.rotation);
+                }
+            }
+            (Self::StateIntrinsic(b), None) => {
+                for k in 0..n {
+                    first[k] = b.reward(u_next[k]);
+                }
+            }
+            (Self::StateIntrinsic(b), Some(second)) => {
+                for k in 0..n {
+                    (first[k], second[k]) = (u_next[k], b.reward(u_next[k]) - u_next[k]);
+                }
+            }
+            (Self::None, second) => {
+                first.fill(0.0);
+                if let Some(second) = second {
+                    second.fill(0.0);
+                }
+            }
+        }
+    }
+
+    /// One chunk of `d`-dimensional transitions, with one scratch buffer per chunk.
+    fn chunk<O: Oracle + ?Sized>(&self, oracle: &O, d: usize, s: &[f32], sn: &[f32], first: &mut [f32], mut second: Option<&mut [f32]>) {
+        let mut scratch = vec![0.0_f32; 2 * d];
+        for (k, (a, b)) in s.chunks_exact(d).zip(sn.chunks_exact(d)).enumerate() {
+            let t = self.reward_with(oracle, a, b, &mut scratch);
+            match second.as_deref_mut() {
+                Some(second) => (first[k], second[k]) = (t.alignment, t.rotation),
+                None => first[k] = t.total(),
+            }
+        }
     }
 
     /// Checks the batch against the oracle and `W`; returns `d`.

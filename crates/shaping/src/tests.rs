@@ -191,3 +191,22 @@ fn batches_in_higher_dimensions() {
         assert_eq!(out[k], reward.reward(&u, &states[4 * k..4 * k + 4], &next[4 * k..4 * k + 4]));
     }
 }
+
+#[test]
+fn fast_tanh_matches_libm() {
+    let mut worst = 0.0_f64;
+    for k in -200_000..=200_000 {
+        let x = k as f32 * 1e-4; // [-20, 20]
+        let (t, c) = vector_field::tanh_abs_and_complement(x);
+        let exact = f64::from(x).tanh().abs();
+        worst = worst.max((f64::from(t) - exact).abs()).max((f64::from(c) - (1.0 - exact)).abs());
+        assert!(t >= 0.0 && t <= 1.0 && c >= 0.0 && c <= 1.0);
+        if x != 0.0 && x.abs() < 0.0625 {
+            assert!(((f64::from(t) - exact) / exact).abs() < 1e-6, "relative error at {x}");
+        }
+    }
+    assert!(worst < 2e-7, "worst absolute error {worst}");
+    assert_eq!(alpha(0.5, 0.5), 0.0);
+    assert_eq!(beta(0.5, 0.5), 1.0);
+    assert!(alpha(0.5 - 1e-9, 0.5) >= 0.0);
+}

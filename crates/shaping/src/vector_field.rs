@@ -5,18 +5,39 @@ use serde::{Deserialize, Serialize};
 
 use crate::{ShapingError, SkewMatrix};
 
+/// `(|tanh x|, 1 − |tanh x|)` from one exponential, the hot path of every reward.
+///
+/// With `e = exp(−2|x|)`: `|tanh x| = (1 − e)/(1 + e)` and `1 − |tanh x| = 2e/(1 + e)`
+/// (no cancellation in the second). Below `|x| = 1/16` the odd Taylor series to `x⁷`
+/// is used instead, so tiny `|x|` keeps full relative precision (error < 1e-12).
+/// `libm`'s `tanhf` costs about as much as the whole rest of the reward.
+#[inline(always)]
+pub(crate) fn tanh_abs_and_complement(x: f32) -> (f32, f32) {
+    let ax = x.abs();
+    if ax < 0.0625 {
+        let x2 = ax * ax;
+        let t = ax * (1.0 + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 - x2 * (17.0 / 315.0))));
+        (t, 1.0 - t)
+    } else {
+        let e = (-2.0 * ax).exp();
+        let inv = 1.0 / (1.0 + e);
+        ((1.0 - e) * inv, 2.0 * e * inv)
+    }
+}
+
 /// `α(s) = sign(U_mid − U)·tanh|U − U_mid| = tanh(U_mid − U)` (paper §4): positive
 /// below the target level, negative above it, zero on it.
 #[inline(always)]
 pub fn alpha(u: f32, u_mid: f32) -> f32 {
-    (u_mid - u).tanh()
+    let d = u - u_mid;
+    -tanh_abs_and_complement(d).0.copysign(d)
 }
 
 /// `β(s) = 1 − |tanh(U − U_mid)|` (paper §4): 1 on the level set, in `(0, 1]` elsewhere
-/// (it underflows to 0 in `f32` only when `|U − U_mid| > 9`).
+/// (it underflows to 0 in `f32` only when `|U − U_mid| > 44`).
 #[inline(always)]
 pub fn beta(u: f32, u_mid: f32) -> f32 {
-    1.0 - (u - u_mid).tanh().abs()
+    tanh_abs_and_complement(u - u_mid).1
 }
 
 /// The potential `Ψ(s) = log cosh(|U − U_mid|)` of Theorem 1, evaluated without
@@ -110,25 +131,26 @@ impl VectorField {
     #[inline(always)]
     pub fn terms_2d(&self, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> Terms {
         let d = u - self.u_mid;
-        let t = d.tanh();
+        let (t_abs, beta) = tanh_abs_and_complement(d);
         let alignment = match self.alignment {
-            // α = tanh(U_mid − U) = −tanh(U − U_mid)
-            Alignment::Gradient => -t * grad.dot(delta),
+            // α = tanh(U_mid − U) = −sign(U − U_mid)·|tanh(U − U_mid)|
+            Alignment::Gradient => -t_abs.copysign(d) * grad.dot(delta),
             Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
         };
-        let rotation = (1.0 - t.abs()) * self.w.apply_2d(grad).dot(delta);
+        let rotation = beta * self.w.apply_2d(grad).dot(delta);
         Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
     }
 
     /// Both terms in any dimension from `U(s)`, `∇U(s)`, `U(s')` and `Δs`.
     #[inline]
     pub fn terms(&self, u: f32, grad: &[f32], u_next: f32, delta: &[f32]) -> Terms {
-        let t = (u - self.u_mid).tanh();
+        let d = u - self.u_mid;
+        let (t_abs, beta) = tanh_abs_and_complement(d);
         let alignment = match self.alignment {
-            Alignment::Gradient => -t * grad.iter().zip(delta).map(|(g, x)| g * x).sum::<f32>(),
+            Alignment::Gradient => -t_abs.copysign(d) * grad.iter().zip(delta).map(|(g, x)| g * x).sum::<f32>(),
             Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
         };
-        let rotation = (1.0 - t.abs()) * self.w.bilinear(grad, delta);
+        let rotation = beta * self.w.bilinear(grad, delta);
         Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
     }
 }

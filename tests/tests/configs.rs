@@ -1,0 +1,66 @@
+//! The shipped configs parse, build, and satisfy the paper's Assumption 1.
+
+use frontier_tests::{configs_dir, read_config};
+use glam::Vec2;
+use oracle::{LevelSetGrid, Oracle, OracleConfig, check_regularity, extract_level_set};
+use shaping::ShapingConfig;
+
+#[test]
+fn oracle_configs_match_the_spec_layouts_and_are_regular() {
+    let pure: OracleConfig = read_config("oracle/pure-exploration.json").unwrap();
+    assert_eq!(pure, OracleConfig::pure_exploration());
+    let goal: OracleConfig = read_config("oracle/goal-directed.json").unwrap();
+    assert_eq!(goal, OracleConfig::goal_directed());
+    let grid = LevelSetGrid::unit_square(256);
+    for (config, loops, radius) in [(pure, 1, 0.141), (goal, 3, 0.094)] {
+        let u = config.build().unwrap();
+        let report = check_regularity(&u, 0.5, 1.0, &grid).unwrap();
+        assert!(report.min_grad_norm > 4.0, "{report:?}");
+        let curves = extract_level_set(&u, 0.5, &grid).unwrap();
+        assert_eq!(curves.len(), loops);
+        for c in curves {
+            assert!((c.length() / std::f32::consts::TAU - radius).abs() < 2e-3);
+        }
+    }
+}
+
+#[test]
+fn shaping_configs_build_and_pay_for_orbiting() {
+    let u = OracleConfig::pure_exploration().build().unwrap();
+    let vf: ShapingConfig = read_config("shaping/vector-field.json").unwrap();
+    assert_eq!(vf, ShapingConfig::vector_field());
+    let baseline: ShapingConfig = read_config("shaping/state-intrinsic.json").unwrap();
+    assert_eq!(baseline, ShapingConfig::state_intrinsic());
+    // One counter-clockwise lap of the level set, 200 steps: the vector field pays
+    // ≈ ∮‖∇U‖ = 2πr·‖∇U‖ ≈ 4.35; parking at one point of it pays nothing.
+    let (vf, baseline) = (vf.build(2).unwrap(), baseline.build(2).unwrap());
+    let r = 0.12 * (2.0 * 2.0_f32.ln()).sqrt();
+    let lap: Vec<Vec2> = (0..=200).map(|k| Vec2::new(0.5, 0.5) + Vec2::from_angle(k as f32 / 200.0 * std::f32::consts::TAU) * r).collect();
+    let orbit: f32 = lap.windows(2).map(|w| vf.reward_2d(&u, w[0], w[1])).sum();
+    let grad_norm = u.value_grad_2d(lap[0]).1.length();
+    assert!((orbit - std::f32::consts::TAU * r * grad_norm).abs() < 0.01 * orbit, "{orbit}");
+    let parked: f32 = (0..200).map(|_| vf.reward_2d(&u, lap[0], lap[0])).sum();
+    assert_eq!(parked, 0.0);
+    // The baseline pays the parked agent 0.5 a step, as much as the orbit.
+    let parked_baseline: f32 = (0..200).map(|_| baseline.reward_2d(&u, lap[0], lap[0])).sum();
+    assert!((parked_baseline - 100.0).abs() < 0.01);
+}
+
+#[test]
+fn every_shipped_json_config_parses() {
+    let mut checked = 0;
+    for sub in ["oracle", "shaping"] {
+        for entry in std::fs::read_dir(configs_dir().join(sub)).unwrap() {
+            let path = entry.unwrap().path();
+            let rel = format!("{sub}/{}", path.file_name().unwrap().to_string_lossy());
+            if sub == "oracle" {
+                read_config::<OracleConfig>(&rel).unwrap().build().unwrap();
+            } else {
+                read_config::<ShapingConfig>(&rel).unwrap().build(2).unwrap();
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 4);
+    assert!(read_config::<OracleConfig>("oracle/missing.json").unwrap_err().contains("missing.json"));
+}

@@ -1,0 +1,69 @@
+//! "Tidy" checks that keep the tree in shape (after rust-analyzer's `tidy.rs`).
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use crate::root;
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in fs::read_dir(dir).unwrap().map(Result::unwrap) {
+        let path = entry.path();
+        if path.is_dir() {
+            if path.file_name().is_some_and(|n| n != "target") {
+                rust_files(&path, out);
+            }
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+fn sources() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for dir in ["crates", "xtask", "tests"] {
+        let dir = root().join(dir);
+        if dir.exists() {
+            rust_files(&dir, &mut files);
+        }
+    }
+    assert!(!files.is_empty());
+    files
+}
+
+#[test]
+fn every_rust_file_starts_with_a_module_doc() {
+    for file in sources() {
+        let text = fs::read_to_string(&file).unwrap();
+        assert!(text.starts_with("//!"), "{} must begin with a `//!` line saying what it is for", file.display());
+    }
+}
+
+#[test]
+fn no_unfinished_code() {
+    let banned = [concat!("todo", "!("), concat!("unimplemented", "!("), concat!("dbg", "!(")];
+    for file in sources() {
+        let text = fs::read_to_string(&file).unwrap();
+        for b in banned {
+            assert!(!text.contains(b), "{} contains {b}", file.display());
+        }
+    }
+}
+
+#[test]
+fn every_crate_uses_the_workspace_package_and_lints() {
+    for dir in fs::read_dir(root().join("crates")).unwrap().map(|e| e.unwrap().path()).chain([root().join("xtask")]) {
+        let manifest = fs::read_to_string(dir.join("Cargo.toml")).unwrap();
+        for key in ["edition.workspace = true", "rust-version.workspace = true", "license.workspace = true", "[lints]\nworkspace = true"] {
+            assert!(manifest.contains(key), "{}/Cargo.toml lacks `{key}`", dir.display());
+        }
+    }
+}
+
+#[test]
+fn ci_runs_the_readme_test_command() {
+    let ci = fs::read_to_string(root().join(".ci/run")).unwrap();
+    let readme = fs::read_to_string(root().join("README.md")).unwrap();
+    assert!(ci.contains("cargo xtask test"), ".ci/run must call `cargo xtask test`");
+    assert!(readme.contains("cargo xtask test"), "README.md must give the test command");
+    assert!(root().join("Cargo.lock").exists(), "Cargo.lock is committed");
+}
