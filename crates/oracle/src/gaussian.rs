@@ -80,27 +80,32 @@ impl GaussianBump {
         (u, r * (-u * self.inv_var))
     }
 
-    /// Adds this bump's `U` and `∇U` over a chunk of 2-D states: a loop with no calls
-    /// and no branches, which the compiler vectorises.
+    /// This bump's `U` and `∇U` over a chunk of 2-D states, written (`ADD = false`) or
+    /// added to the outputs (`ADD = true`): a loop with no calls and no branches,
+    /// which the compiler vectorises.
     #[inline(always)]
-    fn accumulate_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+    fn chunk_2d<const ADD: bool>(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
         let (cx, cy, a, k, kv) = (self.center_2d.x, self.center_2d.y, self.amplitude, self.inv_two_var, self.inv_var);
         for (((s, u), gx), gy) in states.chunks_exact(2).zip(u.iter_mut()).zip(gx.iter_mut()).zip(gy.iter_mut()) {
             let (rx, ry) = (s[0] - cx, s[1] - cy);
             let ub = a * exp(-(rx * rx + ry * ry) * k);
             let m = -ub * kv;
-            *u += ub;
-            *gx += rx * m;
-            *gy += ry * m;
+            if ADD {
+                (*u, *gx, *gy) = (*u + ub, *gx + rx * m, *gy + ry * m);
+            } else {
+                (*u, *gx, *gy) = (ub, rx * m, ry * m);
+            }
         }
     }
 
+    /// This bump's `U` over a chunk of 2-D states, written or added.
     #[inline(always)]
-    fn accumulate_2d_values(&self, states: &[f32], u: &mut [f32]) {
+    fn values_2d<const ADD: bool>(&self, states: &[f32], u: &mut [f32]) {
         let (cx, cy, a, k) = (self.center_2d.x, self.center_2d.y, self.amplitude, self.inv_two_var);
         for (s, u) in states.chunks_exact(2).zip(u.iter_mut()) {
             let (rx, ry) = (s[0] - cx, s[1] - cy);
-            *u += a * exp(-(rx * rx + ry * ry) * k);
+            let ub = a * exp(-(rx * rx + ry * ry) * k);
+            *u = if ADD { *u + ub } else { ub };
         }
     }
 
@@ -166,15 +171,11 @@ impl Oracle for GaussianBump {
     }
 
     fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
-        for buf in [&mut *u, &mut *gx, &mut *gy] {
-            buf.fill(0.0);
-        }
-        self.accumulate_2d_chunk(states, u, gx, gy);
+        self.chunk_2d::<false>(states, u, gx, gy);
     }
 
     fn value_2d_chunk(&self, states: &[f32], u: &mut [f32]) {
-        u.fill(0.0);
-        self.accumulate_2d_values(states, u);
+        self.values_2d::<false>(states, u);
     }
 
     fn scale(&self) -> f32 {
@@ -244,18 +245,18 @@ impl Oracle for BumpSum {
     }
 
     fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
-        for buf in [&mut *u, &mut *gx, &mut *gy] {
-            buf.fill(0.0);
-        }
-        for b in &self.bumps {
-            b.accumulate_2d_chunk(states, u, gx, gy);
+        let (first, rest) = self.bumps.split_first().expect("a sum has at least one bump");
+        first.chunk_2d::<false>(states, u, gx, gy);
+        for b in rest {
+            b.chunk_2d::<true>(states, u, gx, gy);
         }
     }
 
     fn value_2d_chunk(&self, states: &[f32], u: &mut [f32]) {
-        u.fill(0.0);
-        for b in &self.bumps {
-            b.accumulate_2d_values(states, u);
+        let (first, rest) = self.bumps.split_first().expect("a sum has at least one bump");
+        first.values_2d::<false>(states, u);
+        for b in rest {
+            b.values_2d::<true>(states, u);
         }
     }
 

@@ -191,52 +191,71 @@ impl Shaping {
     }
 
     /// One chunk of at most [`BATCH_CHUNK`] 2-D transitions. The oracle fills `U` and
-    /// `∇U` as separate arrays, then one branch-free loop per reward kind turns them
-    /// into rewards; both loops vectorise. Writes the total into `first`, or the two
-    /// terms into `first` and `second`. Same arithmetic as [`Shaping::reward_2d`].
+    /// `∇U` as separate arrays (structure of arrays), the steps `Δs` are split into
+    /// `Δx`, `Δy`, then one branch-free loop per reward kind turns them into rewards;
+    /// every loop vectorises. Writes the total into `first`, or the two terms into
+    /// `first` and `second`. Same arithmetic as [`Shaping::reward_2d`].
     fn chunk_2d<O: Oracle + ?Sized>(&self, oracle: &O, s: &[f32], sn: &[f32], first: &mut [f32], second: Option<&mut [f32]>) {
         let n = first.len();
-        let mut u = [0.0_f32; BATCH_CHUNK];
-        let mut u_next = [0.0_f32; BATCH_CHUNK];
-        let mut gx = [0.0_f32; BATCH_CHUNK];
-        let mut gy = [0.0_f32; BATCH_CHUNK];
-        let (u, u_next, gx, gy) = (&mut u[..n], &mut u_next[..n], &mut gx[..n], &mut gy[..n]);
-        if self.needs_gradient() {
-            oracle.value_grad_2d_chunk(s, u, gx, gy);
-        }
-        if self.needs_next_value() {
-            oracle.value_2d_chunk(sn, u_next);
-        }
-        let delta = |k: usize| Vec2::new(sn[2 * k] - s[2 * k], sn[2 * k + 1] - s[2 * k + 1]);
-        match (self, second) {
-            (Self::VectorField(v), None) => {
-                for k in 0..n {
-                    first[k] = v.terms_2d(u[k], Vec2::new(gx[k], gy[k]), u_next[k], delta(k)).total();
+        SCRATCH.with_borrow_mut(|scratch| {
+            let [u, u_next, gx, gy, dx, dy] = scratch.split(n);
+            if self.needs_gradient() {
+                oracle.value_grad_2d_chunk(s, u, gx, gy);
+                for ((dx, dy), (a, b)) in dx.iter_mut().zip(dy.iter_mut()).zip(s.chunks_exact(2).zip(sn.chunks_exact(2))) {
+                    (*dx, *dy) = (b[0] - a[0], b[1] - a[1]);
                 }
             }
-            (Self::VectorField(v), Some(second)) => {
-                for k in 0..n {
-                    let t = v.terms_2d(u[k], Vec2::new(gx[k], gy[k]), u_next[k], delta(k));
-                    (first[k], second[k]) = (t.alignment, t.rotation);
+            if self.needs_next_value() {
+                oracle.value_2d_chunk(sn, u_next);
+            }
+            let (u, u_next, gx, gy, dx, dy) = (&u[..n], &u_next[..n], &gx[..n], &gy[..n], &dx[..n], &dy[..n]);
+            let at = |k: usize| (u[k], Vec2::new(gx[k], gy[k]), u_next[k], Vec2::new(dx[k], dy[k]));
+            match (self, second) {
+                (Self::VectorField(v), None) => {
+                    let plane = v.plane();
+                    // One loop per alignment kind, so that the match is not in the loop.
+                    match v.alignment {
+                        Alignment::Gradient => {
+                            for k in 0..n {
+                                let (u, g, un, d) = at(k);
+                                first[k] = plane.terms(Alignment::Gradient, u, g, un, d).total();
+                            }
+                        }
+                        Alignment::PotentialDifference => {
+                            for k in 0..n {
+                                let (u, g, un, d) = at(k);
+                                first[k] = plane.terms(Alignment::PotentialDifference, u, g, un, d).total();
+                            }
+                        }
+                    }
+                }
+                (Self::VectorField(v), Some(second)) => {
+                    let plane = v.plane();
+                    let second = &mut second[..n];
+                    for k in 0..n {
+                        let (u, g, un, d) = at(k);
+                        let t = plane.terms(v.alignment, u, g, un, d);
+                        (first[k], second[k]) = (t.alignment, t.rotation);
+                    }
+                }
+                (Self::StateIntrinsic(b), None) => {
+                    for (out, &un) in first.iter_mut().zip(u_next) {
+                        *out = b.reward(un);
+                    }
+                }
+                (Self::StateIntrinsic(b), Some(second)) => {
+                    for ((x, y), &un) in first.iter_mut().zip(second.iter_mut()).zip(u_next) {
+                        (*x, *y) = (un, b.reward(un) - un);
+                    }
+                }
+                (Self::None, second) => {
+                    first.fill(0.0);
+                    if let Some(second) = second {
+                        second.fill(0.0);
+                    }
                 }
             }
-            (Self::StateIntrinsic(b), None) => {
-                for k in 0..n {
-                    first[k] = b.reward(u_next[k]);
-                }
-            }
-            (Self::StateIntrinsic(b), Some(second)) => {
-                for k in 0..n {
-                    (first[k], second[k]) = (u_next[k], b.reward(u_next[k]) - u_next[k]);
-                }
-            }
-            (Self::None, second) => {
-                first.fill(0.0);
-                if let Some(second) = second {
-                    second.fill(0.0);
-                }
-            }
-        }
+        });
     }
 
     /// One chunk of `d`-dimensional transitions, with one scratch buffer per chunk.
@@ -261,6 +280,28 @@ impl Shaping {
         check_len("next_states", next_states.len(), n * d)?;
         Ok(d)
     }
+}
+
+/// Per-thread scratch of the 2-D batched kernel: six arrays of [`BATCH_CHUNK`]
+/// floats, allocated once per thread (zeroing them per chunk cost more than a fifth
+/// of the whole reward).
+struct Scratch(Vec<f32>);
+
+impl Scratch {
+    /// Six disjoint arrays of length `n ≤ BATCH_CHUNK`.
+    fn split(&mut self, n: usize) -> [&mut [f32]; 6] {
+        debug_assert!(n <= BATCH_CHUNK);
+        let mut rest = &mut self.0[..];
+        std::array::from_fn(|_| {
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut(BATCH_CHUNK);
+            rest = tail;
+            &mut head[..n]
+        })
+    }
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch(vec![0.0; 6 * BATCH_CHUNK]));
 }
 
 #[cfg(test)]

@@ -10,19 +10,21 @@ use crate::{ShapingError, SkewMatrix};
 /// With `e = exp(−2|x|)`: `|tanh x| = (1 − e)/(1 + e)` and `1 − |tanh x| = 2e/(1 + e)`
 /// (no cancellation in the second). Below `|x| = 1/16` the odd Taylor series to `x⁷`
 /// is used instead, so tiny `|x|` keeps full relative precision (error < 1e-12).
-/// `libm`'s `tanhf` costs about as much as the whole rest of the reward.
+/// `libm`'s `tanhf` is an opaque call that costs about as much as the whole rest of
+/// the reward and blocks vectorisation; this uses the vectorisable
+/// [`oracle::elementary::exp`].
 #[inline(always)]
 pub(crate) fn tanh_abs_and_complement(x: f32) -> (f32, f32) {
     let ax = x.abs();
-    if ax < 0.0625 {
-        let x2 = ax * ax;
-        let t = ax * (1.0 + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 - x2 * (17.0 / 315.0))));
-        (t, 1.0 - t)
-    } else {
-        let e = (-2.0 * ax).exp();
-        let inv = 1.0 / (1.0 + e);
-        ((1.0 - e) * inv, 2.0 * e * inv)
-    }
+    let x2 = ax * ax;
+    let t_series = ax * (1.0 + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 - x2 * (17.0 / 315.0))));
+    let e = oracle::elementary::exp(-2.0 * ax);
+    let inv = 1.0 / (1.0 + e);
+    let (t_exp, c_exp) = ((1.0 - e) * inv, 2.0 * e * inv);
+    // Both branches are computed so that this is a select, not a jump: the batched
+    // loops stay vectorised.
+    let small = ax < 0.0625;
+    (if small { t_series } else { t_exp }, if small { 1.0 - t_series } else { c_exp })
 }
 
 /// `α(s) = sign(U_mid − U)·tanh|U − U_mid| = tanh(U_mid − U)` (paper §4): positive
@@ -130,15 +132,14 @@ impl VectorField {
     /// Both terms in 2-D from `U(s)`, `∇U(s)`, `U(s')` and `Δs = s' − s`.
     #[inline(always)]
     pub fn terms_2d(&self, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> Terms {
-        let d = u - self.u_mid;
-        let (t_abs, beta) = tanh_abs_and_complement(d);
-        let alignment = match self.alignment {
-            // α = tanh(U_mid − U) = −sign(U − U_mid)·|tanh(U − U_mid)|
-            Alignment::Gradient => -t_abs.copysign(d) * grad.dot(delta),
-            Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
-        };
-        let rotation = beta * self.w.apply_2d(grad).dot(delta);
-        Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
+        self.plane().terms(self.alignment, u, grad, u_next, delta)
+    }
+
+    /// The constants of the 2-D reward, copied out so that a batched loop keeps them
+    /// in registers (no bounds check on `W` per transition).
+    #[inline(always)]
+    pub(crate) fn plane(&self) -> Plane {
+        Plane { u_mid: self.u_mid, k_align: self.k_align, k_rot: self.k_rot, w01: self.w.get(0, 1) }
     }
 
     /// Both terms in any dimension from `U(s)`, `∇U(s)`, `U(s')` and `Δs`.
@@ -151,6 +152,31 @@ impl VectorField {
             Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
         };
         let rotation = beta * self.w.bilinear(grad, delta);
+        Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
+    }
+}
+
+/// The 2-D vector-field reward with `W = [[0, w01], [−w01, 0]]`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Plane {
+    u_mid: f32,
+    k_align: f32,
+    k_rot: f32,
+    w01: f32,
+}
+
+impl Plane {
+    #[inline(always)]
+    pub(crate) fn terms(self, alignment: Alignment, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> Terms {
+        let d = u - self.u_mid;
+        let (t_abs, beta) = tanh_abs_and_complement(d);
+        let alignment = match alignment {
+            // α = tanh(U_mid − U) = −sign(U − U_mid)·|tanh(U − U_mid)|
+            Alignment::Gradient => -t_abs.copysign(d) * grad.dot(delta),
+            Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
+        };
+        // W∇U = (w01·∂yU, −w01·∂xU)
+        let rotation = beta * (self.w01 * (grad.y * delta.x - grad.x * delta.y));
         Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
     }
 }
