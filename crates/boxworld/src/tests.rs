@@ -1,0 +1,288 @@
+//! Unit tests with hand-computed numbers: rewards, goal, horizon, walls, start
+//! region, autoreset, noise statistics, the real dynamics, determinism, bad input.
+
+use glam::Vec2;
+use oracle::{AnyOracle, Oracle, OracleConfig};
+use shaping::{Shaping, ShapingConfig};
+
+use crate::*;
+
+fn quiet(task: TaskConfig) -> BoxWorldConfig {
+    BoxWorldConfig { task, noise_std: 0.0, ..Default::default() }
+}
+
+fn bump() -> AnyOracle {
+    OracleConfig::pure_exploration().build().unwrap()
+}
+
+fn batch(config: BoxWorldConfig, shaping: ShapingConfig, n: usize) -> Batch {
+    Batch::new(config, bump(), shaping.build(2).unwrap(), n, 7).unwrap()
+}
+
+#[test]
+fn goal_directed_step_reward_by_hand() {
+    let mut b = batch(quiet(TaskConfig::goal_directed()), ShapingConfig::None, 1);
+    b.reset_to(&[0.3, 0.4]).unwrap();
+    b.step(&[0.05, 0.1]).unwrap();
+    // ‖s − g‖ = ‖(−0.6, −0.5)‖, ‖s' − g‖ = ‖(−0.55, −0.4)‖
+    let expected = 10.0 * (0.36_f32 + 0.25).sqrt() - 10.0 * (0.3025_f32 + 0.16).sqrt() - 0.01;
+    assert!((b.base_rewards()[0] - expected).abs() < 1e-5, "{} vs {expected}", b.base_rewards()[0]);
+    assert_eq!(b.rewards()[0], b.base_rewards()[0]);
+    assert_eq!(b.shaping_rewards()[0], 0.0);
+    assert!(!b.terminated()[0] && !b.truncated()[0]);
+    assert!((b.obs()[0] - 0.35).abs() < 1e-6 && (b.obs()[1] - 0.5).abs() < 1e-6);
+}
+
+#[test]
+fn goal_bonus_terminates_and_autoresets() {
+    let mut b = batch(quiet(TaskConfig::goal_directed()), ShapingConfig::None, 1);
+    b.reset_to(&[0.84, 0.9]).unwrap();
+    b.step(&[0.1, 0.0]).unwrap(); // to (0.94, 0.9): distance 0.04 ≤ 0.05
+    let expected = 10.0 * (0.06 - 0.04) - 0.01 + 20.0;
+    assert!((b.base_rewards()[0] - expected).abs() < 1e-5, "{}", b.base_rewards()[0]);
+    assert!(b.terminated()[0] && !b.truncated()[0]);
+    assert!((b.final_obs()[0] - 0.94).abs() < 1e-6 && (b.final_obs()[1] - 0.9).abs() < 1e-6);
+    // Same-step autoreset: the new episode's first observation, in the start region.
+    let (x, y) = (b.obs()[0], b.obs()[1]);
+    assert!((0.05..=0.2).contains(&x) && (0.05..=0.2).contains(&y), "({x}, {y})");
+    assert_eq!(b.steps_in_episode().next(), Some(0));
+    let ep = b.episodes()[0].expect("the episode ended");
+    assert_eq!(ep.length, 1);
+    assert!(ep.terminated);
+    assert!((ep.base_return - expected).abs() < 1e-5);
+    // The next step starts from the reset state.
+    b.step(&[0.0, 0.0]).unwrap();
+    assert!(b.episodes()[0].is_none());
+    assert_eq!(&b.final_obs()[..2], &[x, y]);
+}
+
+#[test]
+fn horizon_truncates_at_step_60_and_time_embedding_counts_up() {
+    let config = BoxWorldConfig { time_embedding: TimeEmbedding::Linear, ..quiet(TaskConfig::PureExploration) };
+    let mut b = batch(config, ShapingConfig::vector_field(), 2);
+    assert_eq!(b.obs_dim(), 3);
+    b.reset_to(&[0.1, 0.1, 0.9, 0.9]).unwrap();
+    for t in 1..60 {
+        b.step(&[0.0; 4]).unwrap();
+        assert!(!b.truncated()[0] && !b.terminated()[0], "ended early at {t}");
+        assert!((b.obs()[2] - t as f32 / 60.0).abs() < 1e-6);
+    }
+    b.step(&[0.0; 4]).unwrap();
+    assert!(b.truncated().iter().all(|&t| t) && b.terminated().iter().all(|&t| !t));
+    assert_eq!(b.final_obs()[2], 1.0);
+    assert_eq!(b.obs()[2], 0.0);
+    let ep = b.episodes()[1].unwrap();
+    assert_eq!((ep.length, ep.terminated), (60, false));
+    // Pure exploration: the goal region does not end the episode, no base reward.
+    assert_eq!(ep.base_return, 0.0);
+}
+
+#[test]
+fn actions_are_clipped_and_walls_clip_the_state() {
+    let mut b = batch(quiet(TaskConfig::PureExploration), ShapingConfig::None, 3);
+    b.reset_to(&[0.5, 0.5, 0.98, 0.5, 0.03, 0.01]).unwrap();
+    b.step(&[5.0, -5.0, 0.1, 0.0, -0.1, -0.1]).unwrap();
+    let o = b.obs();
+    assert!((o[0] - 0.6).abs() < 1e-6 && (o[1] - 0.4).abs() < 1e-6, "action clipped to ±0.1: {:?}", &o[..2]);
+    assert_eq!((o[2], o[3]), (1.0, 0.5));
+    assert_eq!((o[4], o[5]), (0.0, 0.0));
+}
+
+#[test]
+fn resets_are_uniform_in_the_start_region() {
+    let mut b = batch(BoxWorldConfig::default(), ShapingConfig::None, 4000);
+    let obs = b.reset().to_vec();
+    let xs: Vec<f32> = obs.chunks(2).map(|p| p[0]).collect();
+    assert!(obs.iter().all(|v| (0.05..0.2).contains(v)));
+    let mean = xs.iter().sum::<f32>() / xs.len() as f32;
+    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / xs.len() as f32;
+    // Uniform on [0.05, 0.2]: mean 0.125, std 0.15/√12 ≈ 0.0433.
+    assert!((mean - 0.125).abs() < 0.003 && (var.sqrt() - 0.0433).abs() < 0.002, "{mean} {}", var.sqrt());
+}
+
+/// Mean and standard deviation of the x and y displacements of one step from `start`.
+fn displacement_stats(dynamics: Dynamics, start: Vec2) -> (f32, f32) {
+    let n = 20_000;
+    let config = BoxWorldConfig { dynamics, ..Default::default() };
+    let mut b = batch(config, ShapingConfig::None, n);
+    b.reset_to(&start.to_array().repeat(n)).unwrap();
+    b.step(&vec![0.0; 2 * n]).unwrap();
+    let d: Vec<f32> = b.final_obs().chunks(2).flat_map(|p| [p[0] - start.x, p[1] - start.y]).collect();
+    let mean = d.iter().sum::<f32>() / d.len() as f32;
+    let std = (d.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / d.len() as f32).sqrt();
+    (mean, std)
+}
+
+#[test]
+fn simulator_noise_has_standard_deviation_0_01() {
+    let (mean, std) = displacement_stats(Dynamics::Simulator, Vec2::new(0.5, 0.5));
+    assert!(mean.abs() < 2e-4 && (std - 0.01).abs() < 2e-4, "mean {mean}, std {std}");
+}
+
+#[test]
+fn real_dynamics_add_noise_that_grows_with_u() {
+    let u = bump();
+    for start in [Vec2::new(0.5, 0.5), Vec2::new(0.6, 0.55), Vec2::new(0.65, 0.6), Vec2::new(0.3, 0.3)] {
+        let level = u.value_grad_2d(start).0;
+        let (mean, std) = displacement_stats(Dynamics::Real, start);
+        // Independent Gaussians: σ² = 0.01² + (κ·U/A_max)², κ = 0.05, A_max = 1.
+        let expected = (0.01_f32.powi(2) + (0.05 * level).powi(2)).sqrt();
+        assert!(mean.abs() < 2e-3 && ((std - expected) / expected).abs() < 0.03, "U = {level}: std {std} vs {expected}");
+    }
+    // The simulator ignores U.
+    let (_, std) = displacement_stats(Dynamics::Simulator, Vec2::new(0.5, 0.5));
+    assert!((std - 0.01).abs() < 2e-4);
+}
+
+#[test]
+fn shaping_rewards_come_from_the_shaping_crate() {
+    let oracle = bump();
+    for config in [ShapingConfig::vector_field(), ShapingConfig::state_intrinsic()] {
+        let reward = config.build(2).unwrap();
+        let mut b = Batch::new(BoxWorldConfig { task: TaskConfig::goal_directed(), ..Default::default() }, oracle.clone(), reward.clone(), 64, 1).unwrap();
+        let mut obs = b.obs().to_vec();
+        for step in 0..70 {
+            let actions: Vec<f32> = (0..128).map(|k| 0.1 * (((k * 7 + step * 3) % 11) as f32 / 5.0 - 1.0)).collect();
+            b.step(&actions).unwrap();
+            for i in 0..64 {
+                let (s, sn) = (Vec2::new(obs[2 * i], obs[2 * i + 1]), Vec2::new(b.final_obs()[2 * i], b.final_obs()[2 * i + 1]));
+                let expected = reward.reward_2d(&oracle, s, sn);
+                assert!((b.shaping_rewards()[i] - expected).abs() <= 1e-6 * expected.abs().max(1.0));
+                assert_eq!(b.rewards()[i], b.base_rewards()[i] + b.shaping_rewards()[i]);
+            }
+            obs.copy_from_slice(b.obs());
+        }
+    }
+}
+
+#[test]
+fn episode_statistics_count_band_and_unsafe_transitions() {
+    let r = 0.12 * (2.0 * 2.0_f32.ln()).sqrt();
+    let config = BoxWorldConfig { horizon: 3, ..quiet(TaskConfig::PureExploration) };
+    let mut b = batch(config, ShapingConfig::state_intrinsic(), 1);
+    // From the level set (in the band) to 0.0413 from the center (U ≈ 0.94 > 0.6:
+    // unsafe), then to the center (U = 1, unsafe), then stay (unsafe).
+    b.reset_to(&[0.5 + r, 0.5]).unwrap();
+    b.step(&[-0.1, 0.0]).unwrap();
+    b.step(&[-0.0413, 0.0]).unwrap();
+    b.step(&[0.0, 0.0]).unwrap();
+    let ep = b.episodes()[0].unwrap();
+    assert_eq!(ep.length, 3);
+    assert_eq!(ep.band_transitions, 1, "{ep:?}");
+    assert_eq!(ep.unsafe_transitions, 3, "{ep:?}");
+    // State-intrinsic shaping: U(s') − 10·1{unsafe} each step.
+    let u1 = (-(0.0413_f32).powi(2) / 0.0288).exp();
+    let expected = (u1 - 10.0) + (1.0 - 10.0) + (1.0 - 10.0);
+    assert!((ep.shaping_return - expected).abs() < 1e-3, "{} vs {expected}", ep.shaping_return);
+}
+
+fn run_trajectory(threads: usize, dynamics: Dynamics) -> Vec<u32> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let n = 3 * ENV_CHUNK + 17;
+        let config = BoxWorldConfig { task: TaskConfig::goal_directed(), dynamics, time_embedding: TimeEmbedding::Fourier(2), ..Default::default() };
+        let mut b = Batch::new(config, OracleConfig::goal_directed().build().unwrap(), ShapingConfig::vector_field().build(2).unwrap(), n, 99).unwrap();
+        let mut record = Vec::new();
+        for step in 0..130 {
+            let actions: Vec<f32> = (0..2 * n).map(|k| 0.12 * (((k * 31 + step * 17) % 23) as f32 / 11.0 - 1.0)).collect();
+            b.step(&actions).unwrap();
+            record.extend(b.obs().iter().chain(b.final_obs()).chain(b.rewards()).map(|x| x.to_bits()));
+            record.extend(b.terminated().iter().chain(b.truncated()).map(|&f| f as u32));
+        }
+        record
+    })
+}
+
+#[test]
+fn identical_on_one_and_two_threads() {
+    for dynamics in [Dynamics::Simulator, Dynamics::Real] {
+        assert!(run_trajectory(1, dynamics) == run_trajectory(2, dynamics), "trajectories differ across thread counts");
+    }
+}
+
+#[test]
+fn seeds_give_distinct_streams() {
+    let make = |seed| {
+        let mut b = Batch::new(BoxWorldConfig::default(), bump(), Shaping::None, 100, seed).unwrap();
+        b.step(&[0.0; 200]).unwrap();
+        b.obs().to_vec()
+    };
+    assert_eq!(make(1), make(1));
+    assert_ne!(make(1), make(2));
+    let obs = make(1);
+    let distinct: std::collections::HashSet<u32> = obs.iter().map(|x| x.to_bits()).collect();
+    assert_eq!(distinct.len(), obs.len(), "environments of one batch share a stream");
+}
+
+#[test]
+fn bad_input_is_an_error_that_says_what_was_wrong() {
+    let mut b = batch(BoxWorldConfig::default(), ShapingConfig::vector_field(), 4);
+    let before = b.obs().to_vec();
+    let mut actions = vec![0.0; 8];
+    actions[5] = f32::NAN;
+    assert!(matches!(b.step(&actions), Err(BoxWorldError::InvalidAction { env: 2, component: 1, value }) if value.is_nan()));
+    actions[5] = f32::INFINITY;
+    let err = b.step(&actions).unwrap_err();
+    assert!(matches!(err, BoxWorldError::InvalidAction { env: 2, component: 1, value } if value == f32::INFINITY));
+    assert!(err.to_string().contains("environment 2"), "{err}");
+    assert_eq!(b.obs(), &before[..], "a rejected step changes nothing");
+    assert!(matches!(b.step(&[0.0; 7]), Err(BoxWorldError::BufferLength { argument: "actions", expected: 8, got: 7 })));
+    assert!(matches!(b.reset_to(&[0.5; 7]), Err(BoxWorldError::BufferLength { argument: "positions", .. })));
+    assert!(matches!(b.reset_to(&[1.5; 8]), Err(BoxWorldError::InvalidField { field, .. }) if field == "positions[0]"));
+
+    let field = |config: BoxWorldConfig| match Batch::new(config, bump(), Shaping::None, 1, 0) {
+        Err(BoxWorldError::InvalidField { field, .. }) => field,
+        other => panic!("expected an invalid field, got {other:?}"),
+    };
+    let d = BoxWorldConfig::default;
+    assert_eq!(field(BoxWorldConfig { horizon: 0, ..d() }), "horizon");
+    assert_eq!(field(BoxWorldConfig { noise_std: -0.1, ..d() }), "noise_std");
+    assert_eq!(field(BoxWorldConfig { action_limit: 0.0, ..d() }), "action_limit");
+    assert_eq!(field(BoxWorldConfig { real_noise_kappa: f32::NAN, ..d() }), "real_noise_kappa");
+    assert_eq!(field(BoxWorldConfig { start_lo: [0.3, 0.05], ..d() }), "start_hi[0]");
+    assert_eq!(field(BoxWorldConfig { start_lo: [-0.1, 0.05], ..d() }), "start_lo[0]");
+    assert_eq!(field(BoxWorldConfig { time_embedding: TimeEmbedding::Fourier(0), ..d() }), "time_embedding.fourier");
+    let goal = TaskConfig::GoalDirected { center: [0.9, 0.9], radius: 0.0, progress: 10.0, step_penalty: 0.01, bonus: 20.0 };
+    assert_eq!(field(BoxWorldConfig { task: goal, ..d() }), "task.radius");
+    assert_eq!(field(BoxWorldConfig { monitor: MonitorConfig { band: -1.0, ..Default::default() }, ..d() }), "monitor.band");
+    match Batch::new(d(), bump(), Shaping::None, 0, 0) {
+        Err(BoxWorldError::InvalidField { field, .. }) => assert_eq!(field, "n"),
+        other => panic!("{other:?}"),
+    }
+    let u3 = OracleConfig::Gaussian { center: vec![0.5; 3], sigma: 0.1, amplitude: 1.0 }.build().unwrap();
+    assert!(matches!(Batch::new(d(), u3, Shaping::None, 1, 0), Err(BoxWorldError::OracleDimension(3))));
+}
+
+#[test]
+fn configs_parse_with_spec_defaults() {
+    let c: BoxWorldConfig = serde_json::from_str("{}").unwrap();
+    assert_eq!(c, BoxWorldConfig::default());
+    assert_eq!((c.horizon, c.action_limit, c.noise_std, c.real_noise_kappa), (60, 0.1, 0.01, 0.05));
+    assert!(c.bootstraps_at_horizon());
+    let c: BoxWorldConfig = serde_json::from_str(
+        r#"{"task": {"kind": "goal_directed"}, "time_embedding": {"fourier": 2}, "bootstrap_at_horizon": "auto", "dynamics": "real"}"#,
+    )
+    .unwrap();
+    assert_eq!(c.task, TaskConfig::goal_directed());
+    assert_eq!((c.obs_dim(), c.dynamics), (7, Dynamics::Real));
+    assert!(!c.bootstraps_at_horizon(), "auto: no bootstrapping with time in the observation");
+    let c: BoxWorldConfig = serde_json::from_str(r#"{"time_embedding": "linear", "bootstrap_at_horizon": true}"#).unwrap();
+    assert!(c.bootstraps_at_horizon());
+    for bad in [r#"{"horizon_": 60}"#, r#"{"task": {"kind": "goal_directed", "radus": 0.1}}"#, r#"{"bootstrap_at_horizon": "sometimes"}"#, r#"{"monitor": {"bandwidth": 1}}"#] {
+        let err = serde_json::from_str::<BoxWorldConfig>(bad).unwrap_err().to_string();
+        assert!(err.contains("radus") || err.contains("horizon_") || err.contains("sometimes") || err.contains("bandwidth"), "{bad}: {err}");
+    }
+    let json = serde_json::to_string(&BoxWorldConfig { bootstrap_at_horizon: BootstrapAtHorizon::Never, ..Default::default() }).unwrap();
+    assert!(json.contains(r#""bootstrap_at_horizon":false"#), "{json}");
+    assert_eq!(serde_json::from_str::<BoxWorldConfig>(&json).unwrap().bootstrap_at_horizon, BootstrapAtHorizon::Never);
+}
+
+#[test]
+fn fourier_time_embedding() {
+    let mut out = [0.0; 5];
+    TimeEmbedding::Fourier(2).write(0.25, &mut out);
+    let expected = [0.25, 1.0, 0.0, 0.0, -1.0];
+    for (o, e) in out.iter().zip(expected) {
+        assert!((o - e).abs() < 1e-6, "{out:?}");
+    }
+}
