@@ -1,15 +1,23 @@
 //! A batch of `N` box-world environments stepped in parallel over flat buffers.
+//!
+//! The state is stored as a structure of arrays (positions, `U`, `∇U`, step index,
+//! episode accumulators), so that each phase of a step is a loop over contiguous
+//! arrays: noise (one RNG stream per environment, vectorised Box–Muller), dynamics,
+//! the oracle at the new states (the oracle's vectorised chunk kernel), rewards and
+//! statistics, then observations and autoreset.
+
+use std::cell::RefCell;
 
 use glam::Vec2;
 use oracle::{AnyOracle, Oracle};
 use rand::{RngExt, SeedableRng};
-use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
-use shaping::Shaping;
+use shaping::{Alignment, Shaping};
 
 use crate::error::check_len;
-use crate::{BoxWorldConfig, BoxWorldError, Dynamics, TaskConfig, TimeEmbedding};
+use crate::noise::standard_normals;
+use crate::{BoxWorldConfig, BoxWorldError, Dynamics, TaskConfig};
 
 /// Environments per rayon task. Chunks are fixed, so the work split — and with one
 /// RNG per environment, every number — is the same on any thread count.
@@ -32,23 +40,60 @@ pub struct EpisodeStats {
     pub terminated: bool,
 }
 
-/// One environment's private state.
-#[derive(Debug, Clone)]
-struct Env {
-    s: Vec2,
-    /// `U(s)` and `∇U(s)` of the current state, computed once when it was entered.
-    u: f32,
-    grad: Vec2,
-    t: u32,
-    rng: Xoshiro256PlusPlus,
-    episode: EpisodeStats,
-}
-
 /// The RNG of environment `index` of a batch seeded with `seed`. `index ↦ index·φ`
 /// is injective modulo 2⁶⁴, so the environments of a batch get distinct streams;
 /// `seed_from_u64` expands the 64 bits with SplitMix64.
 fn env_rng(seed: u64, index: usize) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// The per-environment state and outputs of a contiguous run of environments (the
+/// whole batch, or one rayon task's chunk of it).
+struct Envs<'a> {
+    // State.
+    pos: &'a mut [f32],
+    u: &'a mut [f32],
+    gx: &'a mut [f32],
+    gy: &'a mut [f32],
+    t: &'a mut [u32],
+    rng: &'a mut [Xoshiro256PlusPlus],
+    episode: &'a mut [EpisodeStats],
+    // Outputs of the last step.
+    obs: &'a mut [f32],
+    final_obs: &'a mut [f32],
+    reward: &'a mut [f32],
+    reward_base: &'a mut [f32],
+    reward_shaping: &'a mut [f32],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    episodes: &'a mut [Option<EpisodeStats>],
+}
+
+/// Per-thread working arrays of one chunk, allocated once per thread.
+struct Scratch {
+    /// Noise `n` and, for the real dynamics, `ξ`.
+    nx: Vec<f32>,
+    ny: Vec<f32>,
+    xix: Vec<f32>,
+    xiy: Vec<f32>,
+    /// Next states `s'` (`[x, y, …]`), `U(s')`, `∇U(s')`.
+    next: Vec<f32>,
+    u_next: Vec<f32>,
+    gx_next: Vec<f32>,
+    gy_next: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch {
+        nx: vec![0.0; ENV_CHUNK],
+        ny: vec![0.0; ENV_CHUNK],
+        xix: vec![0.0; ENV_CHUNK],
+        xiy: vec![0.0; ENV_CHUNK],
+        next: vec![0.0; 2 * ENV_CHUNK],
+        u_next: vec![0.0; ENV_CHUNK],
+        gx_next: vec![0.0; ENV_CHUNK],
+        gy_next: vec![0.0; ENV_CHUNK],
+    });
 }
 
 /// What every environment of a step reads: the configuration, oracle and reward.
@@ -67,34 +112,24 @@ impl<'a> Model<'a> {
         Self { config, oracle, shaping, inv_scale: 1.0 / oracle.scale(), obs_dim: config.obs_dim() }
     }
 
-    /// Steps every environment of a chunk.
-    fn run(&self, c: Chunk<'_>) {
-        let od = self.obs_dim;
-        let rows = c
-            .envs
-            .iter_mut()
-            .zip(c.actions.chunks_exact(2))
-            .zip(c.obs.chunks_exact_mut(od).zip(c.final_obs.chunks_exact_mut(od)))
-            .zip(c.reward.iter_mut().zip(c.reward_base.iter_mut()).zip(c.reward_shaping.iter_mut()))
-            .zip(c.terminated.iter_mut().zip(c.truncated.iter_mut()).zip(c.episodes.iter_mut()));
-        for ((((env, action), (obs, final_obs)), ((reward, reward_base), reward_shaping)), ((terminated, truncated), episode)) in rows {
-            self.step(env, action, Row { obs, final_obs, reward, reward_base, reward_shaping, terminated, truncated, episode });
-        }
-    }
-
-    fn reset(&self, env: &mut Env) {
-        let (lo, hi) = (self.config.start_lo, self.config.start_hi);
-        let x = if lo[0] < hi[0] { env.rng.random_range(lo[0]..hi[0]) } else { lo[0] };
-        let y = if lo[1] < hi[1] { env.rng.random_range(lo[1]..hi[1]) } else { lo[1] };
-        self.place(env, Vec2::new(x, y));
-    }
-
-    fn place(&self, env: &mut Env, s: Vec2) {
+    /// Puts environment `k` at the start of an episode at `s` (or a uniform draw from
+    /// the start region) and writes its first observation.
+    fn start(&self, e: &mut Envs<'_>, k: usize, s: Option<Vec2>) {
+        let s = s.unwrap_or_else(|| {
+            let (lo, hi) = (self.config.start_lo, self.config.start_hi);
+            let rng = &mut e.rng[k];
+            let x = if lo[0] < hi[0] { rng.random_range(lo[0]..hi[0]) } else { lo[0] };
+            let y = if lo[1] < hi[1] { rng.random_range(lo[1]..hi[1]) } else { lo[1] };
+            Vec2::new(x, y)
+        });
         let (u, grad) = self.oracle.value_grad_2d(s);
-        (env.s, env.u, env.grad, env.t, env.episode) = (s, u, grad, 0, EpisodeStats::default());
+        (e.pos[2 * k], e.pos[2 * k + 1], e.u[k], e.gx[k], e.gy[k], e.t[k]) = (s.x, s.y, u, grad.x, grad.y, 0);
+        e.episode[k] = EpisodeStats::default();
+        let od = self.obs_dim;
+        self.write_obs(s, 0, &mut e.obs[k * od..(k + 1) * od]);
     }
 
-    #[inline]
+    #[inline(always)]
     fn write_obs(&self, s: Vec2, t: u32, out: &mut [f32]) {
         out[0] = s.x;
         out[1] = s.y;
@@ -103,76 +138,123 @@ impl<'a> Model<'a> {
         }
     }
 
-    /// One environment's step (SPEC §4), in a fixed order of RNG draws.
-    #[inline]
-    fn step(&self, env: &mut Env, action: &[f32], out: Row<'_>) {
-        let c = self.config;
-        let lim = c.action_limit;
-        let a = Vec2::new(action[0], action[1]).clamp(Vec2::splat(-lim), Vec2::splat(lim));
-        let n = Vec2::new(env.rng.sample(StandardNormal), env.rng.sample(StandardNormal));
-        let mut s_next = env.s + a + n * c.noise_std;
-        if c.dynamics == Dynamics::Real {
-            let xi = Vec2::new(env.rng.sample(StandardNormal), env.rng.sample(StandardNormal));
-            s_next += xi * (c.real_noise_kappa * env.u * self.inv_scale);
+    /// One step of a chunk of environments (SPEC §4).
+    fn step(&self, mut e: Envs<'_>, actions: &[f32]) {
+        SCRATCH.with_borrow_mut(|sc| {
+            let n = e.u.len();
+            let c = self.config;
+            // 1. Noise: per environment, one draw for n and (real dynamics) one for ξ.
+            let (nx, ny, xix, xiy) = (&mut sc.nx[..n], &mut sc.ny[..n], &mut sc.xix[..n], &mut sc.xiy[..n]);
+            standard_normals(e.rng, nx, ny);
+            let real = c.dynamics == Dynamics::Real;
+            if real {
+                standard_normals(e.rng, xix, xiy);
+            }
+            // 2. Dynamics: s' = clip(s + clip(a) + σn [+ κ·U(s)/A_max·ξ]). The slices are
+            // cut to their exact lengths first so that the loops carry no bounds checks.
+            let next = &mut sc.next[..2 * n];
+            let (pos, u, actions) = (&e.pos[..2 * n], &e.u[..n], &actions[..2 * n]);
+            let (lim, sigma, kappa) = (c.action_limit, c.noise_std, if real { c.real_noise_kappa * self.inv_scale } else { 0.0 });
+            for k in 0..n {
+                let a = Vec2::new(actions[2 * k], actions[2 * k + 1]).clamp(Vec2::splat(-lim), Vec2::splat(lim));
+                let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
+                let mut sn = s + a + Vec2::new(nx[k], ny[k]) * sigma;
+                if real {
+                    sn += Vec2::new(xix[k], xiy[k]) * (kappa * u[k]);
+                }
+                let sn = sn.clamp(Vec2::ZERO, Vec2::ONE);
+                (next[2 * k], next[2 * k + 1]) = (sn.x, sn.y);
+            }
+            // 3. U(s') and ∇U(s') with the oracle's vectorised kernel.
+            let (u_next, gx_next, gy_next) = (&mut sc.u_next[..n], &mut sc.gx_next[..n], &mut sc.gy_next[..n]);
+            self.oracle.value_grad_2d_chunk(next, u_next, gx_next, gy_next);
+            // 4. Rewards, flags and statistics, one monomorphic loop per task × reward.
+            let tr = Transitions { next, u_next };
+            match c.task {
+                TaskConfig::PureExploration => self.rewards(&mut e, &tr, |_, _| (0.0, false)),
+                task @ TaskConfig::GoalDirected { .. } => self.rewards(&mut e, &tr, move |s, sn| task.base_reward(s, sn)),
+            }
+            // 5. Every environment moves to s' and observes it (block copies), …
+            let od = self.obs_dim;
+            if od == 2 {
+                e.final_obs.copy_from_slice(next);
+            } else {
+                for (k, (out, sn)) in e.final_obs.chunks_exact_mut(od).zip(next.chunks_exact(2)).enumerate() {
+                    self.write_obs(Vec2::new(sn[0], sn[1]), e.t[k] + 1, out);
+                }
+            }
+            e.pos.copy_from_slice(next);
+            e.u.copy_from_slice(u_next);
+            e.gx.copy_from_slice(gx_next);
+            e.gy.copy_from_slice(gy_next);
+            e.t.iter_mut().for_each(|t| *t += 1);
+            e.obs.copy_from_slice(e.final_obs);
+            // … then the environments whose episode ended start the next one (same-step
+            // autoreset); `final_obs` keeps where they ended.
+            for k in 0..n {
+                let done = e.terminated[k] || e.truncated[k];
+                e.episodes[k] = done.then(|| EpisodeStats { terminated: e.terminated[k], ..e.episode[k] });
+                if done {
+                    self.start(&mut e, k, None);
+                }
+            }
+        });
+    }
+
+    /// Chooses the shaping kernel once per chunk, then runs the reward loop.
+    #[inline(always)]
+    fn rewards<B: Fn(Vec2, Vec2) -> (f32, bool)>(&self, e: &mut Envs<'_>, tr: &Transitions<'_>, base: B) {
+        match self.shaping {
+            Shaping::VectorField(v) => {
+                let field = v.planar();
+                match v.alignment {
+                    Alignment::Gradient => self.reward_loop(e, tr, &base, |u, g, _, d| field.terms(Alignment::Gradient, u, g, 0.0, d).total()),
+                    Alignment::PotentialDifference => {
+                        self.reward_loop(e, tr, &base, |u, g, un, d| field.terms(Alignment::PotentialDifference, u, g, un, d).total())
+                    }
+                }
+            }
+            Shaping::StateIntrinsic(b) => self.reward_loop(e, tr, &base, |_, _, un, _| b.reward(un)),
+            Shaping::None => self.reward_loop(e, tr, &base, |_, _, _, _| 0.0),
         }
-        let s_next = s_next.clamp(Vec2::ZERO, Vec2::ONE);
-        let (u_next, grad_next) = self.oracle.value_grad_2d(s_next);
+    }
 
-        let (base, reached) = c.task.base_reward(env.s, s_next);
-        let shaped = self.shaping.reward_2d_from(env.u, env.grad, u_next, s_next - env.s);
-        let m = c.monitor;
-        let ep = &mut env.episode;
-        ep.base_return += base;
-        ep.shaping_return += shaped;
-        ep.length += 1;
-        ep.unsafe_transitions += (u_next > m.u_mid + m.unsafe_margin) as u32;
-        ep.band_transitions += ((env.u - m.u_mid).abs() <= m.band) as u32;
-        env.t += 1;
-        let truncated = !reached && env.t >= c.horizon;
-
-        *out.reward_base = base;
-        *out.reward_shaping = shaped;
-        *out.reward = base + shaped;
-        *out.terminated = reached;
-        *out.truncated = truncated;
-        self.write_obs(s_next, env.t, out.final_obs);
-        if reached || truncated {
-            ep.terminated = reached;
-            *out.episode = Some(*ep);
-            self.reset(env);
-            self.write_obs(env.s, 0, out.obs);
-        } else {
-            *out.episode = None;
-            (env.s, env.u, env.grad) = (s_next, u_next, grad_next);
-            out.obs.copy_from_slice(out.final_obs);
+    #[inline(always)]
+    fn reward_loop<B, S>(&self, e: &mut Envs<'_>, tr: &Transitions<'_>, base: &B, shape: S)
+    where
+        B: Fn(Vec2, Vec2) -> (f32, bool),
+        S: Fn(f32, Vec2, f32, Vec2) -> f32,
+    {
+        let m = self.config.monitor;
+        let horizon = self.config.horizon;
+        let n = e.u.len();
+        let (pos, u, gx, gy, t) = (&e.pos[..2 * n], &e.u[..n], &e.gx[..n], &e.gy[..n], &e.t[..n]);
+        let (next, u_next) = (&tr.next[..2 * n], &tr.u_next[..n]);
+        let (reward, reward_base, reward_shaping) = (&mut e.reward[..n], &mut e.reward_base[..n], &mut e.reward_shaping[..n]);
+        let (terminated, truncated, episode) = (&mut e.terminated[..n], &mut e.truncated[..n], &mut e.episode[..n]);
+        for k in 0..n {
+            let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
+            let sn = Vec2::new(next[2 * k], next[2 * k + 1]);
+            let (u, un) = (u[k], u_next[k]);
+            let (b, reached) = base(s, sn);
+            let shaped = shape(u, Vec2::new(gx[k], gy[k]), un, sn - s);
+            (reward_base[k], reward_shaping[k], reward[k]) = (b, shaped, b + shaped);
+            terminated[k] = reached;
+            truncated[k] = !reached && t[k] + 1 >= horizon;
+            let ep = &mut episode[k];
+            ep.base_return += b;
+            ep.shaping_return += shaped;
+            ep.length += 1;
+            ep.unsafe_transitions += (un > m.u_mid + m.unsafe_margin) as u32;
+            ep.band_transitions += ((u - m.u_mid).abs() <= m.band) as u32;
         }
     }
 }
 
-/// A contiguous run of environments with their slices of every buffer.
-struct Chunk<'a> {
-    envs: &'a mut [Env],
-    actions: &'a [f32],
-    obs: &'a mut [f32],
-    final_obs: &'a mut [f32],
-    reward: &'a mut [f32],
-    reward_base: &'a mut [f32],
-    reward_shaping: &'a mut [f32],
-    terminated: &'a mut [bool],
-    truncated: &'a mut [bool],
-    episodes: &'a mut [Option<EpisodeStats>],
-}
-
-/// The outputs of one environment.
-struct Row<'a> {
-    obs: &'a mut [f32],
-    final_obs: &'a mut [f32],
-    reward: &'a mut f32,
-    reward_base: &'a mut f32,
-    reward_shaping: &'a mut f32,
-    terminated: &'a mut bool,
-    truncated: &'a mut bool,
-    episode: &'a mut Option<EpisodeStats>,
+/// The next states of a chunk and `U` there.
+struct Transitions<'a> {
+    next: &'a [f32],
+    u_next: &'a [f32],
 }
 
 /// A batch of `N` box-world environments.
@@ -186,7 +268,13 @@ pub struct Batch {
     config: BoxWorldConfig,
     oracle: AnyOracle,
     shaping: Shaping,
-    envs: Vec<Env>,
+    pos: Vec<f32>,
+    u: Vec<f32>,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+    t: Vec<u32>,
+    rng: Vec<Xoshiro256PlusPlus>,
+    episode: Vec<EpisodeStats>,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
     reward: Vec<f32>,
@@ -199,7 +287,7 @@ pub struct Batch {
 
 impl std::fmt::Debug for Batch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Batch").field("n", &self.envs.len()).field("config", &self.config).finish_non_exhaustive()
+        f.debug_struct("Batch").field("n", &self.len()).field("config", &self.config).finish_non_exhaustive()
     }
 }
 
@@ -213,15 +301,20 @@ impl Batch {
         if oracle.dim() != 2 {
             return Err(BoxWorldError::OracleDimension(oracle.dim()));
         }
-        if let Shaping::VectorField(v) = &shaping {
-            if v.w.dim() != 2 {
-                return Err(shaping::ShapingError::Dimension { w: v.w.dim(), oracle: 2 }.into());
-            }
+        if let Shaping::VectorField(v) = &shaping
+            && v.w.dim() != 2
+        {
+            return Err(shaping::ShapingError::Dimension { w: v.w.dim(), oracle: 2 }.into());
         }
         let od = config.obs_dim();
-        let env = |i| Env { s: Vec2::ZERO, u: 0.0, grad: Vec2::ZERO, t: 0, rng: env_rng(seed, i), episode: EpisodeStats::default() };
         let mut batch = Self {
-            envs: (0..n).map(env).collect(),
+            pos: vec![0.0; 2 * n],
+            u: vec![0.0; n],
+            gx: vec![0.0; n],
+            gy: vec![0.0; n],
+            t: vec![0; n],
+            rng: (0..n).map(|i| env_rng(seed, i)).collect(),
+            episode: vec![EpisodeStats::default(); n],
             obs: vec![0.0; n * od],
             final_obs: vec![0.0; n * od],
             reward: vec![0.0; n],
@@ -238,38 +331,57 @@ impl Batch {
         Ok(batch)
     }
 
+    /// The model and every buffer, split so they can be borrowed together.
+    fn parts(&mut self) -> (Model<'_>, Envs<'_>) {
+        (
+            Model::new(&self.config, &self.oracle, &self.shaping),
+            Envs {
+                pos: &mut self.pos,
+                u: &mut self.u,
+                gx: &mut self.gx,
+                gy: &mut self.gy,
+                t: &mut self.t,
+                rng: &mut self.rng,
+                episode: &mut self.episode,
+                obs: &mut self.obs,
+                final_obs: &mut self.final_obs,
+                reward: &mut self.reward,
+                reward_base: &mut self.reward_base,
+                reward_shaping: &mut self.reward_shaping,
+                terminated: &mut self.terminated,
+                truncated: &mut self.truncated,
+                episodes: &mut self.episodes,
+            },
+        )
+    }
+
     /// Starts a new episode in every environment (continuing each RNG stream).
     pub fn reset(&mut self) -> &[f32] {
-        let od = self.config.obs_dim();
-        let model = Model::new(&self.config, &self.oracle, &self.shaping);
-        for (env, obs) in self.envs.iter_mut().zip(self.obs.chunks_exact_mut(od)) {
-            model.reset(env);
-            model.write_obs(env.s, 0, obs);
+        let (model, mut e) = self.parts();
+        for k in 0..e.u.len() {
+            model.start(&mut e, k, None);
         }
-        self.final_obs.copy_from_slice(&self.obs);
-        self.clear_step_outputs();
+        self.after_reset();
         &self.obs
     }
 
     /// Starts a new episode in every environment at the given positions (`N × 2`,
     /// inside the box): for evaluation from fixed starts and for tests.
     pub fn reset_to(&mut self, positions: &[f32]) -> Result<&[f32], BoxWorldError> {
-        check_len("positions", positions.len(), 2 * self.envs.len())?;
+        check_len("positions", positions.len(), 2 * self.len())?;
         if let Some(k) = positions.iter().position(|p| !(p.is_finite() && (0.0..=1.0).contains(p))) {
             return Err(BoxWorldError::field(format!("positions[{k}]"), "a coordinate in [0, 1]", positions[k]));
         }
-        let od = self.config.obs_dim();
-        let model = Model::new(&self.config, &self.oracle, &self.shaping);
-        for ((env, obs), p) in self.envs.iter_mut().zip(self.obs.chunks_exact_mut(od)).zip(positions.chunks_exact(2)) {
-            model.place(env, Vec2::new(p[0], p[1]));
-            model.write_obs(env.s, 0, obs);
+        let (model, mut e) = self.parts();
+        for (k, p) in positions.chunks_exact(2).enumerate() {
+            model.start(&mut e, k, Some(Vec2::new(p[0], p[1])));
         }
-        self.final_obs.copy_from_slice(&self.obs);
-        self.clear_step_outputs();
+        self.after_reset();
         Ok(&self.obs)
     }
 
-    fn clear_step_outputs(&mut self) {
+    fn after_reset(&mut self) {
+        self.final_obs.copy_from_slice(&self.obs);
         for buf in [&mut self.reward, &mut self.reward_base, &mut self.reward_shaping] {
             buf.fill(0.0);
         }
@@ -281,55 +393,52 @@ impl Batch {
     /// Steps every environment with `actions` (`N × 2`, finite; clipped to the
     /// action limit). On an error nothing is stepped.
     pub fn step(&mut self, actions: &[f32]) -> Result<(), BoxWorldError> {
-        let n = self.envs.len();
+        let n = self.len();
         check_len("actions", actions.len(), 2 * n)?;
         if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
             return Err(BoxWorldError::InvalidAction { env: k / 2, component: k % 2, value: actions[k] });
         }
-        let od = self.config.obs_dim();
-        let model = Model::new(&self.config, &self.oracle, &self.shaping);
+        let od = self.obs_dim();
+        let (model, e) = self.parts();
         if n <= ENV_CHUNK {
             // One chunk: no need to go through the thread pool.
-            model.run(Chunk {
-                envs: &mut self.envs,
-                actions,
-                obs: &mut self.obs,
-                final_obs: &mut self.final_obs,
-                reward: &mut self.reward,
-                reward_base: &mut self.reward_base,
-                reward_shaping: &mut self.reward_shaping,
-                terminated: &mut self.terminated,
-                truncated: &mut self.truncated,
-                episodes: &mut self.episodes,
-            });
-        } else {
-            let c = ENV_CHUNK;
-            self.envs
-                .par_chunks_mut(c)
-                .zip(actions.par_chunks(2 * c))
-                .zip(self.obs.par_chunks_mut(c * od))
-                .zip(self.final_obs.par_chunks_mut(c * od))
-                .zip(self.reward.par_chunks_mut(c))
-                .zip(self.reward_base.par_chunks_mut(c))
-                .zip(self.reward_shaping.par_chunks_mut(c))
-                .zip(self.terminated.par_chunks_mut(c))
-                .zip(self.truncated.par_chunks_mut(c))
-                .zip(self.episodes.par_chunks_mut(c))
-                .for_each(|(((((((((envs, actions), obs), final_obs), reward), reward_base), reward_shaping), terminated), truncated), episodes)| {
-                    model.run(Chunk { envs, actions, obs, final_obs, reward, reward_base, reward_shaping, terminated, truncated, episodes });
-                });
+            model.step(e, actions);
+            return Ok(());
         }
+        let c = ENV_CHUNK;
+        e.pos
+            .par_chunks_mut(2 * c)
+            .zip(e.u.par_chunks_mut(c))
+            .zip(e.gx.par_chunks_mut(c))
+            .zip(e.gy.par_chunks_mut(c))
+            .zip(e.t.par_chunks_mut(c))
+            .zip(e.rng.par_chunks_mut(c))
+            .zip(e.episode.par_chunks_mut(c))
+            .zip(e.obs.par_chunks_mut(c * od))
+            .zip(e.final_obs.par_chunks_mut(c * od))
+            .zip(e.reward.par_chunks_mut(c))
+            .zip(e.reward_base.par_chunks_mut(c))
+            .zip(e.reward_shaping.par_chunks_mut(c))
+            .zip(e.terminated.par_chunks_mut(c))
+            .zip(e.truncated.par_chunks_mut(c))
+            .zip(e.episodes.par_chunks_mut(c))
+            .zip(actions.par_chunks(2 * c))
+            // The zips nest left to right: ((((pos, u), gx), …), actions).
+            .for_each(|(((((((((((((((pos, u), gx), gy), t), rng), episode), obs), final_obs), reward), reward_base), reward_shaping), terminated), truncated), episodes), actions)| {
+                let chunk = Envs { pos, u, gx, gy, t, rng, episode, obs, final_obs, reward, reward_base, reward_shaping, terminated, truncated, episodes };
+                model.step(chunk, actions);
+            });
         Ok(())
     }
 
     /// Number of environments `N`.
     pub fn len(&self) -> usize {
-        self.envs.len()
+        self.u.len()
     }
 
     /// Always false: a batch has at least one environment.
     pub fn is_empty(&self) -> bool {
-        self.envs.is_empty()
+        self.u.is_empty()
     }
 
     /// Length of one observation.
@@ -399,19 +508,12 @@ impl Batch {
     }
 
     /// Current step index `t` within the episode of each environment.
-    pub fn steps_in_episode(&self) -> impl ExactSizeIterator<Item = u32> + '_ {
-        self.envs.iter().map(|e| e.t)
+    pub fn steps_in_episode(&self) -> &[u32] {
+        &self.t
     }
 
-    /// Current positions `s` (`N` points), after autoreset.
-    pub fn positions(&self) -> impl ExactSizeIterator<Item = Vec2> + '_ {
-        self.envs.iter().map(|e| e.s)
+    /// Current positions `s`, `N × 2` (after autoreset).
+    pub fn positions(&self) -> &[f32] {
+        &self.pos
     }
 }
-
-// Compile-time check that the task and embedding stay cheap to copy into workers.
-const _: () = {
-    const fn copy<T: Copy>() {}
-    copy::<TaskConfig>();
-    copy::<TimeEmbedding>();
-};

@@ -18,10 +18,11 @@ pub enum Dynamics {
 }
 
 /// The task: what the base reward is and whether the goal ends an episode.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TaskConfig {
     /// No base reward; only the horizon ends an episode.
+    #[default]
     PureExploration,
     /// Reach the goal disc: base reward `progress·(‖s − g‖ − ‖s' − g‖) − step_penalty`,
     /// plus `bonus` and termination on entering the disc.
@@ -58,12 +59,6 @@ fn step_penalty() -> f32 {
 }
 fn bonus() -> f32 {
     20.0
-}
-
-impl Default for TaskConfig {
-    fn default() -> Self {
-        Self::PureExploration
-    }
 }
 
 impl TaskConfig {

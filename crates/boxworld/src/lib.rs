@@ -30,6 +30,7 @@
 mod batch;
 mod config;
 mod error;
+mod noise;
 
 pub use batch::{Batch, ENV_CHUNK, EpisodeStats};
 pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MonitorConfig, TaskConfig, TimeEmbedding};

@@ -45,7 +45,7 @@ fn goal_bonus_terminates_and_autoresets() {
     // Same-step autoreset: the new episode's first observation, in the start region.
     let (x, y) = (b.obs()[0], b.obs()[1]);
     assert!((0.05..=0.2).contains(&x) && (0.05..=0.2).contains(&y), "({x}, {y})");
-    assert_eq!(b.steps_in_episode().next(), Some(0));
+    assert_eq!(b.steps_in_episode()[0], 0);
     let ep = b.episodes()[0].expect("the episode ended");
     assert_eq!(ep.length, 1);
     assert!(ep.terminated);

@@ -25,7 +25,7 @@ pub fn exp(x: f32) -> f32 {
     let p = p * r + 8.333_452e-3;
     let p = p * r + 4.166_579_6e-2;
     let p = p * r + 1.666_666_5e-1;
-    let p = p * r + 5.000_000_1e-1;
+    let p = p * r + 0.5;
     let e_r = p * r * r + r + 1.0;
     // 2^n from the integer in the low mantissa bits of t.
     let n_int = (t.to_bits() as i32).wrapping_sub(0x4B40_0000);

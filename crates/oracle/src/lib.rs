@@ -166,7 +166,7 @@ pub trait Oracle: Send + Sync {
 
 /// Number of `d`-dimensional states in a flat slice, or an error if it does not divide.
 pub fn batch_len(states: &[f32], d: usize) -> Result<usize, OracleError> {
-    if d == 0 || states.len() % d != 0 {
+    if d == 0 || !states.len().is_multiple_of(d) {
         return Err(OracleError::BufferLength { argument: "states", expected: states.len().div_ceil(d.max(1)) * d, got: states.len() });
     }
     Ok(states.len() / d)

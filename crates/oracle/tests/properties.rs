@@ -1,6 +1,9 @@
 //! Property tests of the oracles: analytic derivatives against finite differences,
 //! batched against scalar evaluation, and the level set against the analytic circle.
 
+// Index loops over axes mirror the formulas they check.
+#![allow(clippy::needless_range_loop)]
+
 use glam::Vec2;
 use oracle::{AnyOracle, BumpConfig, LevelSetGrid, Oracle, OracleConfig, extract_level_set};
 use proptest::prelude::*;

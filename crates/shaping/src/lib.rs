@@ -39,7 +39,7 @@ pub use baseline::StateIntrinsic;
 pub use config::{PlaneConfig, ShapingConfig, WConfig};
 pub use error::ShapingError;
 pub use skew::SkewMatrix;
-pub use vector_field::{Alignment, Terms, VectorField, alpha, beta, psi};
+pub use vector_field::{Alignment, PlanarField, Terms, VectorField, alpha, beta, psi};
 
 use glam::Vec2;
 use oracle::{BATCH_CHUNK, Oracle, batch_len, check_len};
@@ -195,6 +195,8 @@ impl Shaping {
     /// `Δx`, `Δy`, then one branch-free loop per reward kind turns them into rewards;
     /// every loop vectorises. Writes the total into `first`, or the two terms into
     /// `first` and `second`. Same arithmetic as [`Shaping::reward_2d`].
+    // Indexed loops over slices cut to the same length `n`: the form LLVM vectorises.
+    #[allow(clippy::needless_range_loop)]
     fn chunk_2d<O: Oracle + ?Sized>(&self, oracle: &O, s: &[f32], sn: &[f32], first: &mut [f32], second: Option<&mut [f32]>) {
         let n = first.len();
         SCRATCH.with_borrow_mut(|scratch| {
@@ -212,7 +214,7 @@ impl Shaping {
             let at = |k: usize| (u[k], Vec2::new(gx[k], gy[k]), u_next[k], Vec2::new(dx[k], dy[k]));
             match (self, second) {
                 (Self::VectorField(v), None) => {
-                    let plane = v.plane();
+                    let plane = v.planar();
                     // One loop per alignment kind, so that the match is not in the loop.
                     match v.alignment {
                         Alignment::Gradient => {
@@ -230,7 +232,7 @@ impl Shaping {
                     }
                 }
                 (Self::VectorField(v), Some(second)) => {
-                    let plane = v.plane();
+                    let plane = v.planar();
                     let second = &mut second[..n];
                     for k in 0..n {
                         let (u, g, un, d) = at(k);

@@ -51,7 +51,7 @@ impl SkewMatrix {
     /// The block-symplectic matrix `[[0, I], [−I, 0]]` for even `d`; in 2-D it is
     /// [`SkewMatrix::planar`].
     pub fn block_symplectic(d: usize) -> Result<Self, ShapingError> {
-        if d == 0 || d % 2 != 0 {
+        if d == 0 || !d.is_multiple_of(2) {
             return Err(ShapingError::field("d", "an even dimension for the block-symplectic matrix", d));
         }
         let k = d / 2;

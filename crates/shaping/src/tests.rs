@@ -200,7 +200,7 @@ fn fast_tanh_matches_libm() {
         let (t, c) = vector_field::tanh_abs_and_complement(x);
         let exact = f64::from(x).tanh().abs();
         worst = worst.max((f64::from(t) - exact).abs()).max((f64::from(c) - (1.0 - exact)).abs());
-        assert!(t >= 0.0 && t <= 1.0 && c >= 0.0 && c <= 1.0);
+        assert!((0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&c));
         if x != 0.0 && x.abs() < 0.0625 {
             assert!(((f64::from(t) - exact) / exact).abs() < 1e-6, "relative error at {x}");
         }

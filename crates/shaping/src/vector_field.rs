@@ -132,14 +132,15 @@ impl VectorField {
     /// Both terms in 2-D from `U(s)`, `∇U(s)`, `U(s')` and `Δs = s' − s`.
     #[inline(always)]
     pub fn terms_2d(&self, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> Terms {
-        self.plane().terms(self.alignment, u, grad, u_next, delta)
+        self.planar().terms(self.alignment, u, grad, u_next, delta)
     }
 
-    /// The constants of the 2-D reward, copied out so that a batched loop keeps them
-    /// in registers (no bounds check on `W` per transition).
+    /// The 2-D reward with its constants copied out, so that a batched loop keeps
+    /// them in registers (no bounds check on `W` per transition). Needs a 2×2 `W`.
     #[inline(always)]
-    pub(crate) fn plane(&self) -> Plane {
-        Plane { u_mid: self.u_mid, k_align: self.k_align, k_rot: self.k_rot, w01: self.w.get(0, 1) }
+    pub fn planar(&self) -> PlanarField {
+        debug_assert_eq!(self.w.dim(), 2);
+        PlanarField { u_mid: self.u_mid, k_align: self.k_align, k_rot: self.k_rot, w01: self.w.get(0, 1) }
     }
 
     /// Both terms in any dimension from `U(s)`, `∇U(s)`, `U(s')` and `Δs`.
@@ -156,18 +157,21 @@ impl VectorField {
     }
 }
 
-/// The 2-D vector-field reward with `W = [[0, w01], [−w01, 0]]`.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Plane {
+/// The 2-D vector-field reward with `W = [[0, w01], [−w01, 0]]`, a small `Copy`
+/// value for the inner loops of batched callers (see [`VectorField::planar`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanarField {
     u_mid: f32,
     k_align: f32,
     k_rot: f32,
     w01: f32,
 }
 
-impl Plane {
+impl PlanarField {
+    /// Both terms from `U(s)`, `∇U(s)`, `U(s')` (used by the potential-difference
+    /// alignment only) and `Δs`.
     #[inline(always)]
-    pub(crate) fn terms(self, alignment: Alignment, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> Terms {
+    pub fn terms(self, alignment: Alignment, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> Terms {
         let d = u - self.u_mid;
         let (t_abs, beta) = tanh_abs_and_complement(d);
         let alignment = match alignment {

@@ -11,7 +11,7 @@ const ROUNDING: f32 = 2e-5;
 
 /// A skew matrix of dimension `d` from any of the builders.
 fn skew(d: usize) -> impl Strategy<Value = SkewMatrix> {
-    let even = d % 2 == 0;
+    let even = d.is_multiple_of(2);
     prop_oneof![
         any::<u64>().prop_map(move |seed| SkewMatrix::random(d, seed).unwrap()),
         prop::collection::vec((0..d, 0..d, -3.0_f32..3.0), 1..4).prop_map(move |planes| {
