@@ -4,6 +4,7 @@ use frontier_tests::{configs_dir, read_config};
 use glam::Vec2;
 use oracle::{LevelSetGrid, Oracle, OracleConfig, check_regularity, extract_level_set};
 use shaping::ShapingConfig;
+use boxworld::{Batch, BoxWorldConfig, TaskConfig, TimeEmbedding};
 
 #[test]
 fn oracle_configs_match_the_spec_layouts_and_are_regular() {
@@ -49,18 +50,61 @@ fn shaping_configs_build_and_pay_for_orbiting() {
 #[test]
 fn every_shipped_json_config_parses() {
     let mut checked = 0;
-    for sub in ["oracle", "shaping"] {
+    for sub in ["oracle", "shaping", "boxworld"] {
         for entry in std::fs::read_dir(configs_dir().join(sub)).unwrap() {
             let path = entry.unwrap().path();
             let rel = format!("{sub}/{}", path.file_name().unwrap().to_string_lossy());
-            if sub == "oracle" {
-                read_config::<OracleConfig>(&rel).unwrap().build().unwrap();
-            } else {
-                read_config::<ShapingConfig>(&rel).unwrap().build(2).unwrap();
+            match sub {
+                "oracle" => drop(read_config::<OracleConfig>(&rel).unwrap().build().unwrap()),
+                "shaping" => drop(read_config::<ShapingConfig>(&rel).unwrap().build(2).unwrap()),
+                _ => read_config::<BoxWorldConfig>(&rel).unwrap().validate().unwrap(),
             }
             checked += 1;
         }
     }
-    assert!(checked >= 4);
+    assert!(checked >= 6);
     assert!(read_config::<OracleConfig>("oracle/missing.json").unwrap_err().contains("missing.json"));
+}
+
+#[test]
+fn boxworld_configs_are_the_spec_scenarios() {
+    let pure: BoxWorldConfig = read_config("boxworld/pure-exploration.json").unwrap();
+    assert_eq!(pure, BoxWorldConfig::default());
+    let goal: BoxWorldConfig = read_config("boxworld/goal-directed.json").unwrap();
+    assert_eq!(goal.task, TaskConfig::goal_directed());
+    assert_eq!(goal.time_embedding, TimeEmbedding::Linear);
+    assert!(!goal.bootstraps_at_horizon(), "time in the observation: the horizon is a true end");
+    assert!(pure.bootstraps_at_horizon());
+}
+
+/// An agent that steers along the level set (a hand-written orbiting policy)
+/// collects the rotational reward, one that parks at the rim collects nothing.
+#[test]
+fn an_orbiting_policy_earns_the_vector_field_reward_and_a_parked_one_does_not() {
+    let u = OracleConfig::pure_exploration().build().unwrap();
+    let reward = ShapingConfig::vector_field().build(2).unwrap();
+    let r = 0.12 * (2.0 * 2.0_f32.ln()).sqrt();
+    let run = |orbit: bool| {
+        let mut batch = Batch::new(BoxWorldConfig::default(), u.clone(), reward.clone(), 16, 3).unwrap();
+        batch.reset_to(&[0.5 + r, 0.5].repeat(16)).unwrap();
+        let mut total = 0.0;
+        for _ in 0..59 {
+            let actions: Vec<f32> = batch
+                .positions()
+                .chunks(2)
+                .flat_map(|p| {
+                    let rel = Vec2::new(p[0] - 0.5, p[1] - 0.5);
+                    // Tangential step of 0.05 counter-clockwise, plus a pull back to radius r.
+                    let tangent = if orbit { rel.perp().normalize() * 0.05 } else { Vec2::ZERO };
+                    let radial = rel.normalize() * (r - rel.length());
+                    (tangent + radial).to_array()
+                })
+                .collect();
+            batch.step(&actions).unwrap();
+            total += batch.shaping_rewards().iter().sum::<f32>() / 16.0;
+        }
+        total
+    };
+    let (orbiting, parked) = (run(true), run(false));
+    assert!(orbiting > 10.0 * parked.abs().max(0.05), "orbit {orbiting}, parked {parked}");
 }

@@ -41,6 +41,9 @@ enum Task {
 enum Suite {
     /// Batched oracle + shaping reward (`crates/shaping/benches/shaping.rs`).
     Shaping,
+    /// Box-world steps (`crates/boxworld/benches/step.rs`) and the same step in
+    /// numpy (`crates/boxworld/benches/numpy_step.py`), in the same run.
+    Boxworld,
     /// Every suite.
     All,
 }
@@ -91,18 +94,32 @@ fn test(args: &[String]) -> Result<()> {
     run(doc)
 }
 
+/// The numpy the box-world peer is measured with.
+const NUMPY: &str = "numpy==2.4.6";
+
 fn bench(suite: Suite, args: &[String]) -> Result<()> {
     let mut cmd = cargo();
     cmd.args(["bench", "--locked"]);
     match suite {
         Suite::Shaping => cmd.args(["--package", "shaping", "--bench", "shaping"]),
+        Suite::Boxworld => cmd.args(["--package", "boxworld", "--bench", "step"]),
         Suite::All => cmd.arg("--workspace"),
     };
     if !args.is_empty() {
         cmd.arg("--").args(args);
     }
-    run(cmd)
+    run(cmd)?;
+    if matches!(suite, Suite::Boxworld | Suite::All) {
+        let venv = python::ensure("bench-numpy", &[NUMPY])?;
+        eprintln!("\nThe same step in vectorized numpy ({NUMPY}), for comparison:");
+        let mut peer = Command::new(venv.python());
+        peer.arg(root().join("crates/boxworld/benches/numpy_step.py")).env("OMP_NUM_THREADS", "2");
+        run(peer)?;
+    }
+    Ok(())
 }
+
+mod python;
 
 #[cfg(test)]
 mod tidy;
