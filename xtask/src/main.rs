@@ -18,6 +18,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Task {
+    /// Install what the learner needs: torch==2.13.0 (libtorch) from PyPI into a
+    /// virtual environment in the per-user cache. Every command that needs it runs
+    /// this by itself; run it by hand only to prepare a machine.
+    Setup,
     /// Run the whole test suite: every crate's unit, property, integration and doc
     /// tests, and each benchmark once in test mode.
     Test {
@@ -44,12 +48,16 @@ enum Suite {
     /// Box-world steps (`crates/boxworld/benches/step.rs`) and the same step in
     /// numpy (`crates/boxworld/benches/numpy_step.py`), in the same run.
     Boxworld,
+    /// SAC updates at batch 256 (`crates/sac-flow/benches/update.rs`) and the same
+    /// update in PyTorch (`crates/sac-flow/benches/sac_update.py`), in the same run.
+    Sac,
     /// Every suite.
     All,
 }
 
 fn main() -> Result<()> {
     match Cli::parse().command {
+        Task::Setup => libtorch::cargo_env().map(drop),
         Task::Test { args } => test(&args),
         Task::Bench { suite, args } => bench(suite, &args),
     }
@@ -78,15 +86,23 @@ fn run(mut cmd: Command) -> Result<()> {
     Ok(())
 }
 
+/// A `cargo` command that can build the crates linking libtorch (installing it
+/// first when needed).
+fn cargo_with_libtorch() -> Result<Command> {
+    let mut cmd = cargo();
+    cmd.envs(libtorch::cargo_env()?);
+    Ok(cmd)
+}
+
 fn test(args: &[String]) -> Result<()> {
-    let mut all_targets = cargo();
+    let mut all_targets = cargo_with_libtorch()?;
     all_targets.args(["test", "--workspace", "--all-targets", "--locked"]);
     if !args.is_empty() {
         all_targets.arg("--").args(args);
     }
     run(all_targets)?;
     // `--all-targets` leaves out doc tests; they are the crates' runnable examples.
-    let mut doc = cargo();
+    let mut doc = cargo_with_libtorch()?;
     doc.args(["test", "--workspace", "--doc", "--locked"]);
     if !args.is_empty() {
         doc.arg("--").args(args);
@@ -98,11 +114,12 @@ fn test(args: &[String]) -> Result<()> {
 const NUMPY: &str = "numpy==2.4.6";
 
 fn bench(suite: Suite, args: &[String]) -> Result<()> {
-    let mut cmd = cargo();
+    let mut cmd = if matches!(suite, Suite::Sac | Suite::All) { cargo_with_libtorch()? } else { cargo() };
     cmd.args(["bench", "--locked"]);
     match suite {
         Suite::Shaping => cmd.args(["--package", "shaping", "--bench", "shaping"]),
         Suite::Boxworld => cmd.args(["--package", "boxworld", "--bench", "step"]),
+        Suite::Sac => cmd.args(["--package", "sac-flow", "--bench", "update"]),
         Suite::All => cmd.arg("--workspace"),
     };
     if !args.is_empty() {
@@ -116,9 +133,17 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
         peer.arg(root().join("crates/boxworld/benches/numpy_step.py")).env("OMP_NUM_THREADS", "2");
         run(peer)?;
     }
+    if matches!(suite, Suite::Sac | Suite::All) {
+        let venv = libtorch::venv()?;
+        eprintln!("\nThe same update in PyTorch {} (eager, 2 threads, flushed denormals), for comparison:", libtorch::TORCH_VERSION);
+        let mut peer = Command::new(venv.python());
+        peer.arg(root().join("crates/sac-flow/benches/sac_update.py"));
+        run(peer)?;
+    }
     Ok(())
 }
 
+mod libtorch;
 mod python;
 
 #[cfg(test)]

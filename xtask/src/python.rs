@@ -33,6 +33,11 @@ impl Venv {
     pub fn python(&self) -> PathBuf {
         self.root.join("bin").join("python")
     }
+
+    /// Its folder.
+    pub fn root(&self) -> &std::path::Path {
+        &self.root
+    }
 }
 
 /// The file inside a finished environment that records what was installed.

@@ -1,0 +1,35 @@
+//! Full SAC updates per second at batch 256 (issue 4): the tanh-Gaussian actor and
+//! the flow actor with 4, 32 and 64 blocks (width 256, embedding 64), 2-D
+//! observations and actions, on the CPU. `benches/sac_update.py` runs the identical
+//! update in PyTorch; `cargo xtask bench sac` runs both in one go.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use sac_flow::{ActorConfig, LinearInit, ReplayBuffer, Sac, SacConfig};
+use tch::Device;
+
+fn bench(c: &mut Criterion) {
+    let threads: i32 = std::env::var("FRONTIER_TORCH_THREADS").ok().and_then(|t| t.parse().ok()).unwrap_or(2);
+    // Before libtorch starts its worker threads, so that they inherit FTZ/DAZ.
+    sac_flow::flush_denormals();
+    tch::set_num_threads(threads);
+    let mut replay = ReplayBuffer::new(10_000, 2, 2, 0).unwrap();
+    let n = 10_000;
+    let obs: Vec<f32> = (0..2 * n).map(|k| ((k * 7919 % 10_007) as f32) / 10_007.0).collect();
+    let actions: Vec<f32> = (0..2 * n).map(|k| ((k * 104_729 % 10_007) as f32) / 50_035.0 - 0.1).collect();
+    let rewards: Vec<f32> = (0..n).map(|k| ((k % 13) as f32) / 13.0).collect();
+    let next: Vec<f32> = obs.iter().map(|x| (x + 0.01).min(1.0)).collect();
+    replay.push_batch(&obs, &actions, &rewards, &next, &vec![false; n], &vec![false; n]).unwrap();
+    let batch = replay.sample(256, Device::Cpu).unwrap();
+
+    let mut group = c.benchmark_group("sac_update_batch256");
+    group.sample_size(10);
+    let flow = |blocks| ActorConfig::Flow { blocks, hidden: 256, embed: 64, linear_init: LinearInit::Identity };
+    for (name, actor) in [("gaussian", ActorConfig::Gaussian { hidden: 256 }), ("flow_k4", flow(4)), ("flow_k32", flow(32)), ("flow_k64", flow(64))] {
+        let mut sac = Sac::new(SacConfig { actor, ..SacConfig::paper() }, 2, 2, Device::Cpu).unwrap();
+        group.bench_function(BenchmarkId::from_parameter(name), |b| b.iter(|| sac.update(&batch)));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

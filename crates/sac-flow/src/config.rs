@@ -1,0 +1,165 @@
+//! `SacConfig`: every hyperparameter of the learner, with the paper's Table 1 as
+//! the defaults (`SacConfig::paper()`), all settable from JSON.
+
+use serde::{Deserialize, Serialize};
+
+use crate::SacError;
+
+/// How the invertible linear layer of each flow block starts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinearInit {
+    /// `W = I` (an orthogonal matrix): with the zero-initialised couplings the whole
+    /// flow starts as the identity before the squash.
+    #[default]
+    Identity,
+    /// A random orthogonal matrix (QR of a Gaussian matrix, seeded), then LU.
+    RandomOrthogonal,
+}
+
+/// Which policy network the agent uses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ActorConfig {
+    /// The normalizing-flow actor of SPEC §5.
+    Flow {
+        /// Number of blocks `K` (PLU linear + affine coupling each).
+        #[serde(default = "blocks")]
+        blocks: usize,
+        /// Width of the encoder and of the coupling MLPs.
+        #[serde(default = "hidden")]
+        hidden: usize,
+        /// Size `e` of the state embedding shared by all blocks.
+        #[serde(default = "embed")]
+        embed: usize,
+        /// Initialisation of the invertible linear layers.
+        #[serde(default)]
+        linear_init: LinearInit,
+    },
+    /// The tanh-Gaussian actor of CleanRL's SAC.
+    Gaussian {
+        /// Width of its two hidden layers.
+        #[serde(default = "hidden")]
+        hidden: usize,
+    },
+}
+
+fn blocks() -> usize {
+    32
+}
+fn hidden() -> usize {
+    256
+}
+fn embed() -> usize {
+    64
+}
+
+/// Every hyperparameter of SAC; `Default` is the paper's Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// The policy network.
+    pub actor: ActorConfig,
+    /// Width of the critics' two hidden layers.
+    pub critic_hidden: usize,
+    /// Actor learning rate (Table 1: 1e-6).
+    pub actor_lr: f64,
+    /// Critic learning rate (Table 1: 5e-4).
+    pub critic_lr: f64,
+    /// Temperature learning rate (Table 1: 2e-3).
+    pub alpha_lr: f64,
+    /// Discount `γ` (0.99).
+    pub gamma: f64,
+    /// Polyak rate `τ` of the target critics (1e-4).
+    pub tau: f64,
+    /// Gradient-norm clip of every network (30).
+    pub max_grad_norm: f64,
+    /// Minibatch size (256).
+    pub batch_size: usize,
+    /// Replay capacity (10⁶).
+    pub replay_capacity: usize,
+    /// Actions lie in `[−action_limit, action_limit]^d` (0.1).
+    pub action_limit: f64,
+    /// Target entropy `H̄` of the temperature loss (−8).
+    pub target_entropy: f64,
+    /// Initial temperature `α₀` (0.1).
+    pub initial_alpha: f64,
+    /// Standard deviation of the flow's base distribution when sampling (the
+    /// paper's "initial temperature" 1.0).
+    pub base_std: f64,
+    /// Whether the critic target bootstraps through a truncation (the horizon).
+    pub bootstrap_at_horizon: bool,
+    /// Seed of libtorch's generator and of the replay sampling.
+    pub seed: u64,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl SacConfig {
+    /// The paper's Table 1 (flow actor with 32 blocks of width 256).
+    pub fn paper() -> Self {
+        Self {
+            actor: ActorConfig::Flow { blocks: 32, hidden: 256, embed: 64, linear_init: LinearInit::Identity },
+            critic_hidden: 256,
+            actor_lr: 1e-6,
+            critic_lr: 5e-4,
+            alpha_lr: 2e-3,
+            gamma: 0.99,
+            tau: 1e-4,
+            max_grad_norm: 30.0,
+            batch_size: 256,
+            replay_capacity: 1_000_000,
+            action_limit: 0.1,
+            target_entropy: -8.0,
+            initial_alpha: 0.1,
+            base_std: 1.0,
+            bootstrap_at_horizon: true,
+            seed: 0,
+        }
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), SacError> {
+        let positive = |name: &str, x: f64| if x.is_finite() && x > 0.0 { Ok(()) } else { Err(SacError::field(name, "a finite number > 0", x)) };
+        positive("actor_lr", self.actor_lr)?;
+        positive("critic_lr", self.critic_lr)?;
+        positive("alpha_lr", self.alpha_lr)?;
+        positive("max_grad_norm", self.max_grad_norm)?;
+        positive("action_limit", self.action_limit)?;
+        positive("initial_alpha", self.initial_alpha)?;
+        positive("base_std", self.base_std)?;
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return Err(SacError::field("gamma", "a number in [0, 1]", self.gamma));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(SacError::field("tau", "a number in (0, 1]", self.tau));
+        }
+        if !self.target_entropy.is_finite() {
+            return Err(SacError::field("target_entropy", "a finite number", self.target_entropy));
+        }
+        for (name, x) in [("batch_size", self.batch_size), ("replay_capacity", self.replay_capacity), ("critic_hidden", self.critic_hidden)] {
+            if x == 0 {
+                return Err(SacError::field(name, "at least 1", x));
+            }
+        }
+        match self.actor {
+            ActorConfig::Flow { blocks, hidden, embed, .. } => {
+                for (name, x) in [("actor.blocks", blocks), ("actor.hidden", hidden), ("actor.embed", embed)] {
+                    if x == 0 {
+                        return Err(SacError::field(name, "at least 1", x));
+                    }
+                }
+            }
+            ActorConfig::Gaussian { hidden } => {
+                if hidden == 0 {
+                    return Err(SacError::field("actor.hidden", "at least 1", hidden));
+                }
+            }
+        }
+        Ok(())
+    }
+}

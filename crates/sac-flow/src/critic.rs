@@ -1,0 +1,67 @@
+//! Twin Q-networks `Q_i(s, a) = MLP(concat(obs, a/a_max))` (ReLU, two hidden layers).
+
+use tch::nn::{self, Module};
+use tch::Tensor;
+
+/// One Q-network.
+#[derive(Debug)]
+pub struct QNet {
+    l1: nn::Linear,
+    l2: nn::Linear,
+    out: nn::Linear,
+}
+
+impl QNet {
+    /// Builds it under `p`.
+    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64) -> Self {
+        Self {
+            l1: nn::linear(p / "l1", obs_dim + act_dim, hidden, Default::default()),
+            l2: nn::linear(p / "l2", hidden, hidden, Default::default()),
+            out: nn::linear(p / "out", hidden, 1, Default::default()),
+        }
+    }
+
+    /// `Q(s, a)` as `[B]`, with `a` already divided by the action limit.
+    pub fn forward(&self, obs: &Tensor, scaled_action: &Tensor) -> Tensor {
+        let x = Tensor::cat(&[obs, scaled_action], 1);
+        self.out.forward(&self.l2.forward(&self.l1.forward(&x).relu()).relu()).squeeze_dim(1)
+    }
+}
+
+/// Both critics.
+#[derive(Debug)]
+pub struct TwinQ {
+    /// First critic.
+    pub q1: QNet,
+    /// Second critic.
+    pub q2: QNet,
+}
+
+impl TwinQ {
+    /// Builds both under `p`.
+    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64) -> Self {
+        Self { q1: QNet::new(&(p / "q1"), obs_dim, act_dim, hidden), q2: QNet::new(&(p / "q2"), obs_dim, act_dim, hidden) }
+    }
+
+    /// `(Q1, Q2)`.
+    pub fn both(&self, obs: &Tensor, scaled_action: &Tensor) -> (Tensor, Tensor) {
+        (self.q1.forward(obs, scaled_action), self.q2.forward(obs, scaled_action))
+    }
+
+    /// `min(Q1, Q2)`.
+    pub fn min(&self, obs: &Tensor, scaled_action: &Tensor) -> Tensor {
+        let (a, b) = self.both(obs, scaled_action);
+        a.minimum(&b)
+    }
+}
+
+/// Polyak averaging `θ̄ ← τ·θ + (1 − τ)·θ̄` over variables matched by name.
+pub fn polyak(target: &nn::VarStore, online: &nn::VarStore, tau: f64) {
+    let online = online.variables();
+    tch::no_grad(|| {
+        for (name, mut t) in target.variables() {
+            let src = &online[&name];
+            t.copy_(&(src * tau + &t * (1.0 - tau)));
+        }
+    });
+}

@@ -1,0 +1,37 @@
+//! Device choice and the CPU's denormal mode.
+
+use tch::Device;
+
+use crate::SacError;
+
+/// `cpu`, `cuda` (an error if there is no CUDA device) or `auto` (CUDA when
+/// present, else the CPU).
+pub fn parse_device(name: &str) -> Result<Device, SacError> {
+    match name {
+        "cpu" => Ok(Device::Cpu),
+        "cuda" if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
+        "cuda" => Err(SacError::field("device", "a CUDA device (none is visible to libtorch; use `cpu`)", name)),
+        "auto" => Ok(Device::cuda_if_available()),
+        other => Err(SacError::field("device", "`cpu`, `cuda` or `auto`", other)),
+    }
+}
+
+/// Sets flush-to-zero and denormals-are-zero (MXCSR bits 15 and 6) on the calling
+/// thread; threads it starts afterwards (libtorch's intra-op pool) inherit them.
+///
+/// The far-field gradients of a Gaussian `U` are tiny, and denormal floats make
+/// the CPU's arithmetic ~15× slower (SPEC §8: a PyTorch update took 120 ms instead of
+/// 8 ms without `torch.set_flush_denormal(True)`, which tch does not expose).
+pub fn flush_denormals() {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let mut csr: u32 = 0;
+        // SAFETY: stmxcsr/ldmxcsr only read and write the SSE control register; the
+        // new value differs from the old one in the FTZ and DAZ bits only.
+        unsafe {
+            std::arch::asm!("stmxcsr [{}]", in(reg) &mut csr, options(nostack, preserves_flags));
+            csr |= 0x8040;
+            std::arch::asm!("ldmxcsr [{}]", in(reg) &csr, options(nostack, preserves_flags, readonly));
+        }
+    }
+}

@@ -1,0 +1,225 @@
+//! The normalizing-flow actor (SPEC §5; Ghugare & Eysenbach 2025): a shared state
+//! encoder, `K` blocks of a PLU invertible linear layer and an affine coupling
+//! (RealNVP), and a tanh squash to the action limit, all with exact log-determinants.
+//!
+//! Sampling direction `z → a`, per block: `x ← x·W` with `W = P·L·(U + diag(s))`,
+//! then `x_t ← x_t·exp(S([x_c, e])) + T([x_c, e])`; finally `a = a_max·tanh(x)`.
+//! `log π(a|s) = log N(z; 0, σ²I) − Σ log|det|`, computed in the same pass.
+
+use tch::nn::{self, Module};
+use tch::{Device, Kind, Tensor};
+
+use crate::config::LinearInit;
+
+/// `log(2π)`.
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// The encoder `obs → h → h → e` (LayerNorm + SiLU), shared by every block.
+#[derive(Debug)]
+struct Encoder {
+    l1: nn::Linear,
+    n1: nn::LayerNorm,
+    l2: nn::Linear,
+    n2: nn::LayerNorm,
+    out: nn::Linear,
+}
+
+impl Encoder {
+    fn new(p: &nn::Path<'_>, obs_dim: i64, hidden: i64, embed: i64) -> Self {
+        Self {
+            l1: nn::linear(p / "l1", obs_dim, hidden, Default::default()),
+            n1: nn::layer_norm(p / "n1", vec![hidden], Default::default()),
+            l2: nn::linear(p / "l2", hidden, hidden, Default::default()),
+            n2: nn::layer_norm(p / "n2", vec![hidden], Default::default()),
+            out: nn::linear(p / "out", hidden, embed, Default::default()),
+        }
+    }
+
+    fn forward(&self, obs: &Tensor) -> Tensor {
+        let x = self.n1.forward(&self.l1.forward(obs)).silu();
+        let x = self.n2.forward(&self.l2.forward(&x)).silu();
+        self.out.forward(&x)
+    }
+}
+
+/// A conditioner MLP of a coupling: `Linear → h, LeakyReLU, LayerNorm, Linear h → h,
+/// LeakyReLU, LayerNorm, Linear → out`, the last layer zero-initialised.
+#[derive(Debug)]
+struct Conditioner {
+    l1: nn::Linear,
+    n1: nn::LayerNorm,
+    l2: nn::Linear,
+    n2: nn::LayerNorm,
+    out: nn::Linear,
+}
+
+impl Conditioner {
+    fn new(p: &nn::Path<'_>, input: i64, hidden: i64, out: i64) -> Self {
+        let zero = nn::LinearConfig { ws_init: nn::Init::Const(0.0), bs_init: Some(nn::Init::Const(0.0)), bias: true };
+        Self {
+            l1: nn::linear(p / "l1", input, hidden, Default::default()),
+            n1: nn::layer_norm(p / "n1", vec![hidden], Default::default()),
+            l2: nn::linear(p / "l2", hidden, hidden, Default::default()),
+            n2: nn::layer_norm(p / "n2", vec![hidden], Default::default()),
+            out: nn::linear(p / "out", hidden, out, zero),
+        }
+    }
+
+    fn forward(&self, x: &Tensor) -> Tensor {
+        let x = self.n1.forward(&self.l1.forward(x).leaky_relu());
+        let x = self.n2.forward(&self.l2.forward(&x).leaky_relu());
+        self.out.forward(&x)
+    }
+}
+
+/// One block: PLU invertible linear layer, then an affine coupling.
+#[derive(Debug)]
+struct Block {
+    /// Fixed permutation matrix `P` (stored, not trained).
+    perm: Tensor,
+    /// Free parameters of `L` (strictly lower part used) and `U` (strictly upper).
+    lower: Tensor,
+    upper: Tensor,
+    /// `s = sign·exp(log_abs_s)`; the sign is fixed, `log|s|` is learned.
+    log_abs_s: Tensor,
+    sign_s: Tensor,
+    s_net: Conditioner,
+    t_net: Conditioner,
+}
+
+impl Block {
+    fn new(p: &nn::Path<'_>, d: i64, embed: i64, hidden: i64, init: LinearInit) -> Self {
+        let dev = p.device();
+        let opts = (Kind::Float, dev);
+        let (perm, lower, upper, s) = match init {
+            LinearInit::Identity => (Tensor::eye(d, opts), Tensor::eye(d, opts), Tensor::zeros([d, d], opts), Tensor::ones([d], opts)),
+            LinearInit::RandomOrthogonal => {
+                let (q, _r) = Tensor::linalg_qr(&Tensor::randn([d, d], opts), "reduced");
+                let (p, l, u) = Tensor::linalg_lu(&q, true);
+                let s = u.diagonal(0, 0, 1);
+                (p, l, u.triu(1), s)
+            }
+        };
+        let c = (d + 1) / 2;
+        Self {
+            perm: p.add("perm", perm, false),
+            lower: p.add("lower", lower.tril(-1), true),
+            upper: p.add("upper", upper.triu(1), true),
+            log_abs_s: p.add("log_abs_s", s.abs().log(), true),
+            sign_s: p.add("sign_s", s.sign(), false),
+            s_net: Conditioner::new(&(p / "s"), c + embed, hidden, d - c),
+            t_net: Conditioner::new(&(p / "t"), c + embed, hidden, d - c),
+        }
+    }
+
+    /// `W = P·L·(U + diag(s))` with unit-diagonal `L`.
+    fn weight(&self) -> Tensor {
+        let d = self.perm.size()[0];
+        let eye = Tensor::eye(d, (Kind::Float, self.perm.device())).to_kind(self.lower.kind());
+        let l = self.lower.tril(-1) + &eye;
+        let u = self.upper.triu(1) + (self.sign_s.to_kind(self.log_abs_s.kind()) * self.log_abs_s.exp()).diag_embed(0, -2, -1);
+        self.perm.to_kind(l.kind()).matmul(&l).matmul(&u)
+    }
+
+    /// `z → a` direction; returns the output and `log|det|` per sample.
+    fn forward(&self, x: &Tensor, e: &Tensor) -> (Tensor, Tensor) {
+        let d = x.size()[1];
+        let c = (d + 1) / 2;
+        let y = x.matmul(&self.weight());
+        let logdet_linear = self.log_abs_s.sum(self.log_abs_s.kind());
+        let (y_c, y_t) = (y.narrow(1, 0, c), y.narrow(1, c, d - c));
+        let inp = Tensor::cat(&[&y_c, e], 1);
+        let s = self.s_net.forward(&inp);
+        let t = self.t_net.forward(&inp);
+        let out_t = y_t * s.exp() + t;
+        let logdet = s.sum_dim_intlist([1].as_slice(), false, s.kind()) + logdet_linear;
+        (Tensor::cat(&[y_c, out_t], 1), logdet)
+    }
+
+    /// `a → z` direction.
+    fn inverse(&self, y: &Tensor, e: &Tensor) -> Tensor {
+        let d = y.size()[1];
+        let c = (d + 1) / 2;
+        let (y_c, y_t) = (y.narrow(1, 0, c), y.narrow(1, c, d - c));
+        let inp = Tensor::cat(&[&y_c, e], 1);
+        let x_t = (y_t - self.t_net.forward(&inp)) * (-self.s_net.forward(&inp)).exp();
+        Tensor::cat(&[y_c, x_t], 1).matmul(&self.weight().inverse())
+    }
+}
+
+/// The normalizing-flow policy.
+#[derive(Debug)]
+pub struct FlowActor {
+    encoder: Encoder,
+    blocks: Vec<Block>,
+    act_dim: i64,
+    action_limit: f64,
+    base_std: f64,
+}
+
+impl FlowActor {
+    /// Builds the flow under `p` for observations of `obs_dim` and actions of `act_dim`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, blocks: usize, hidden: i64, embed: i64, init: LinearInit, action_limit: f64, base_std: f64) -> Self {
+        Self {
+            encoder: Encoder::new(&(p / "encoder"), obs_dim, hidden, embed),
+            blocks: (0..blocks).map(|k| Block::new(&(p / format!("block{k}")), act_dim, embed, hidden, init)).collect(),
+            act_dim,
+            action_limit,
+            base_std,
+        }
+    }
+
+    /// The flow before the squash, `z ↦ x`, with `Σ log|det|` of its blocks.
+    pub fn transform(&self, obs: &Tensor, z: &Tensor) -> (Tensor, Tensor) {
+        let e = self.encoder.forward(obs);
+        let mut logdet = Tensor::zeros([z.size()[0]], (z.kind(), z.device()));
+        let mut x = z.shallow_clone();
+        for b in &self.blocks {
+            let (y, ld) = b.forward(&x, &e);
+            x = y;
+            logdet += ld;
+        }
+        (x, logdet)
+    }
+
+    /// `a = a_max·tanh(f(z))` and `log π(a|s) = log N(z; 0, σ²I) − Σ log|det|`.
+    pub fn action_and_log_prob(&self, obs: &Tensor, z: &Tensor) -> (Tensor, Tensor) {
+        let (x, logdet_flow) = self.transform(obs, z);
+        let y = x.tanh();
+        // Squash: log|det| = Σ log(a_max·(1 − tanh²x) + 1e-6)
+        let logdet_squash = ((-y.square() + 1.0) * self.action_limit + 1e-6).log().sum_dim_intlist([1].as_slice(), false, y.kind());
+        let sigma = self.base_std;
+        let log_base = (z / sigma).square().sum_dim_intlist([1].as_slice(), false, z.kind()) * -0.5 - self.act_dim as f64 * (sigma.ln() + 0.5 * LN_2PI);
+        (y * self.action_limit, log_base - logdet_flow - logdet_squash)
+    }
+
+    /// A reparameterised sample `z = σ·ε`, `ε ~ N(0, I)`, with its log-probability.
+    pub fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        let z = Tensor::randn([obs.size()[0], self.act_dim], (obs.kind(), obs.device())) * self.base_std;
+        self.action_and_log_prob(obs, &z)
+    }
+
+    /// The deterministic action: the image of `z = 0`.
+    pub fn deterministic(&self, obs: &Tensor) -> Tensor {
+        let z = Tensor::zeros([obs.size()[0], self.act_dim], (obs.kind(), obs.device()));
+        self.action_and_log_prob(obs, &z).0
+    }
+
+    /// The base noise `z` that produces action `a` in state `obs` (the inverse flow).
+    pub fn inverse(&self, obs: &Tensor, a: &Tensor) -> Tensor {
+        let e = self.encoder.forward(obs);
+        let y = (a / self.action_limit).clamp(-1.0 + 1e-7, 1.0 - 1e-7).atanh();
+        self.blocks.iter().rev().fold(y, |y, b| b.inverse(&y, &e))
+    }
+
+    /// Number of blocks `K`.
+    pub fn num_blocks(&self) -> usize {
+        self.blocks.len()
+    }
+
+    /// The device the parameters live on.
+    pub fn device(&self) -> Device {
+        self.blocks.first().map_or(Device::Cpu, |b| b.perm.device())
+    }
+}

@@ -1,0 +1,62 @@
+//! The tanh-Gaussian actor of CleanRL's `sac_continuous_action.py`: an MLP gives a
+//! mean and a log-std (squashed into `[−5, 2]`), `u ~ N(μ, σ²)`, `a = a_max·tanh(u)`.
+
+use tch::nn::{self, Module};
+use tch::Tensor;
+
+const LOG_STD_MIN: f64 = -5.0;
+const LOG_STD_MAX: f64 = 2.0;
+/// `log(2π)`.
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// The tanh-Gaussian policy.
+#[derive(Debug)]
+pub struct GaussianActor {
+    l1: nn::Linear,
+    l2: nn::Linear,
+    mean: nn::Linear,
+    log_std: nn::Linear,
+    action_limit: f64,
+}
+
+impl GaussianActor {
+    /// Builds the actor under `p`.
+    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64, action_limit: f64) -> Self {
+        Self {
+            l1: nn::linear(p / "l1", obs_dim, hidden, Default::default()),
+            l2: nn::linear(p / "l2", hidden, hidden, Default::default()),
+            mean: nn::linear(p / "mean", hidden, act_dim, Default::default()),
+            log_std: nn::linear(p / "log_std", hidden, act_dim, Default::default()),
+            action_limit,
+        }
+    }
+
+    /// Mean and log-std of the pre-squash Gaussian.
+    pub fn distribution(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        let h = self.l2.forward(&self.l1.forward(obs).relu()).relu();
+        let log_std = self.log_std.forward(&h).tanh();
+        (self.mean.forward(&h), (log_std + 1.0) * (0.5 * (LOG_STD_MAX - LOG_STD_MIN)) + LOG_STD_MIN)
+    }
+
+    /// `a = a_max·tanh(u)` for a given pre-squash `u`, and `log π(a|s)`:
+    /// `log N(u; μ, σ²) − Σ log(a_max(1 − tanh²u) + 1e-6)`.
+    pub fn action_and_log_prob(&self, obs: &Tensor, u: &Tensor) -> (Tensor, Tensor) {
+        let (mean, log_std) = self.distribution(obs);
+        let normal = (((u - &mean) / log_std.exp()).square() * -0.5 - &log_std - 0.5 * LN_2PI).sum_dim_intlist([1].as_slice(), false, u.kind());
+        let y = u.tanh();
+        let squash = ((-y.square() + 1.0) * self.action_limit + 1e-6).log().sum_dim_intlist([1].as_slice(), false, y.kind());
+        (y * self.action_limit, normal - squash)
+    }
+
+    /// A reparameterised sample `u = μ + σ·ε` with its log-probability.
+    pub fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        let (mean, log_std) = self.distribution(obs);
+        let u = &mean + log_std.exp() * mean.randn_like();
+        self.action_and_log_prob(obs, &u)
+    }
+
+    /// The deterministic action `a_max·tanh(μ)`.
+    pub fn deterministic(&self, obs: &Tensor) -> Tensor {
+        self.distribution(obs).0.tanh() * self.action_limit
+    }
+}

@@ -1,0 +1,290 @@
+//! The SAC agent (Haarnoja et al. 2018, with automatic temperature): actor, twin
+//! critics with Polyak-averaged targets, `log α`, one optimiser each, and the update
+//! written top to bottom in the order of the paper (after CleanRL's
+//! `sac_continuous_action.py`).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+use crate::critic::{TwinQ, polyak};
+use crate::error::{check_finite, check_len};
+use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError};
+
+/// Either policy network.
+#[derive(Debug)]
+pub enum Policy {
+    /// The normalizing flow.
+    Flow(FlowActor),
+    /// The tanh-Gaussian.
+    Gaussian(GaussianActor),
+}
+
+impl Policy {
+    /// A reparameterised sample and its log-probability `[B]`.
+    pub fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        match self {
+            Self::Flow(f) => f.sample(obs),
+            Self::Gaussian(g) => g.sample(obs),
+        }
+    }
+
+    /// The deterministic action.
+    pub fn deterministic(&self, obs: &Tensor) -> Tensor {
+        match self {
+            Self::Flow(f) => f.deterministic(obs),
+            Self::Gaussian(g) => g.deterministic(obs),
+        }
+    }
+}
+
+/// What one update measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct UpdateStats {
+    /// `½·Σ_i mean (Q_i − y)²` summed over both critics.
+    pub critic_loss: f64,
+    /// `mean(α·log π − min Q)`.
+    pub actor_loss: f64,
+    /// `mean(−log α·(log π + H̄))`.
+    pub alpha_loss: f64,
+    /// The temperature after the update.
+    pub alpha: f64,
+    /// `−mean log π`, the policy's entropy estimate.
+    pub entropy: f64,
+    /// `mean Q1(s, a)` of the batch.
+    pub q_mean: f64,
+}
+
+/// The contents of `sac.json` in a checkpoint.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Manifest {
+    config: SacConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    updates: u64,
+}
+
+/// The files of a checkpoint directory.
+const FILES: [&str; 4] = ["actor.safetensors", "critic.safetensors", "target.safetensors", "alpha.safetensors"];
+
+/// A SAC learner. tch objects never leave the thread that owns it.
+pub struct Sac {
+    config: SacConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    device: Device,
+    actor_vs: nn::VarStore,
+    actor: Policy,
+    actor_opt: nn::Optimizer,
+    critic_vs: nn::VarStore,
+    critic: TwinQ,
+    critic_opt: nn::Optimizer,
+    target_vs: nn::VarStore,
+    target: TwinQ,
+    alpha_vs: nn::VarStore,
+    log_alpha: Tensor,
+    alpha_opt: nn::Optimizer,
+    updates: u64,
+}
+
+impl std::fmt::Debug for Sac {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sac").field("config", &self.config).field("updates", &self.updates).finish_non_exhaustive()
+    }
+}
+
+impl Sac {
+    /// A fresh learner for `obs_dim`-dimensional observations and `act_dim`-dimensional
+    /// actions; seeds libtorch's generator with `config.seed`.
+    pub fn new(config: SacConfig, obs_dim: usize, act_dim: usize, device: Device) -> Result<Self, SacError> {
+        config.validate()?;
+        for (name, x) in [("obs_dim", obs_dim), ("act_dim", act_dim)] {
+            if x == 0 {
+                return Err(SacError::field(name, "at least 1", x));
+            }
+        }
+        crate::flush_denormals();
+        tch::manual_seed(config.seed as i64);
+        let (od, ad) = (obs_dim as i64, act_dim as i64);
+        let actor_vs = nn::VarStore::new(device);
+        let actor = match config.actor {
+            ActorConfig::Flow { blocks, hidden, embed, linear_init } => {
+                Policy::Flow(FlowActor::new(&actor_vs.root(), od, ad, blocks, hidden as i64, embed as i64, linear_init, config.action_limit, config.base_std))
+            }
+            ActorConfig::Gaussian { hidden } => Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, config.action_limit)),
+        };
+        let critic_vs = nn::VarStore::new(device);
+        let critic = TwinQ::new(&critic_vs.root(), od, ad, config.critic_hidden as i64);
+        let mut target_vs = nn::VarStore::new(device);
+        let target = TwinQ::new(&target_vs.root(), od, ad, config.critic_hidden as i64);
+        target_vs.copy(&critic_vs)?;
+        target_vs.freeze();
+        let alpha_vs = nn::VarStore::new(device);
+        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(config.initial_alpha.ln()));
+        let actor_opt = nn::Adam::default().build(&actor_vs, config.actor_lr)?;
+        let critic_opt = nn::Adam::default().build(&critic_vs, config.critic_lr)?;
+        let alpha_opt = nn::Adam::default().build(&alpha_vs, config.alpha_lr)?;
+        Ok(Self {
+            config,
+            obs_dim,
+            act_dim,
+            device,
+            actor_vs,
+            actor,
+            actor_opt,
+            critic_vs,
+            critic,
+            critic_opt,
+            target_vs,
+            target,
+            alpha_vs,
+            log_alpha,
+            alpha_opt,
+            updates: 0,
+        })
+    }
+
+    /// The critic target `y = r + γ(1 − done)(min_i Q̄_i(s', a') − α log π(a'|s'))`,
+    /// `a' ~ π(·|s')`, where `done` is `terminated`, or also `truncated` when the run
+    /// does not bootstrap at the horizon.
+    pub fn critic_target(&self, b: &Minibatch) -> Tensor {
+        tch::no_grad(|| {
+            let (next_a, next_logp) = self.actor.sample(&b.next_obs);
+            let alpha = self.log_alpha.exp();
+            let next_v = self.target.min(&b.next_obs, &(next_a / self.config.action_limit)) - alpha * next_logp;
+            let done = if self.config.bootstrap_at_horizon { b.terminated.shallow_clone() } else { b.terminated.maximum(&b.truncated) };
+            &b.rewards + (1.0 - done) * self.config.gamma * next_v
+        })
+    }
+
+    /// One SAC update on a minibatch.
+    pub fn update(&mut self, b: &Minibatch) -> UpdateStats {
+        let c = &self.config;
+        let a_max = c.action_limit;
+
+        // 1. Critics: J_Q = Σ_i ½·E[(Q_i(s, a) − y)²]  (SAC eq. 5), y from the targets.
+        let y = self.critic_target(b);
+        let (q1, q2) = self.critic.both(&b.obs, &(&b.actions / a_max));
+        let critic_loss = (&q1 - &y).square().mean(Kind::Float) + (&q2 - &y).square().mean(Kind::Float);
+        self.critic_opt.zero_grad();
+        critic_loss.backward();
+        self.critic_opt.clip_grad_norm(c.max_grad_norm);
+        self.critic_opt.step();
+
+        // 2. Actor: J_π = E[α·log π(ã|s) − min_i Q_i(s, ã)], ã reparameterised (SAC eq. 7).
+        let alpha = self.log_alpha.exp().detach();
+        let (a_pi, logp) = self.actor.sample(&b.obs);
+        let q_pi = self.critic.min(&b.obs, &(a_pi / a_max));
+        let actor_loss = (&alpha * &logp - q_pi).mean(Kind::Float);
+        self.actor_opt.zero_grad();
+        actor_loss.backward();
+        self.actor_opt.clip_grad_norm(c.max_grad_norm);
+        self.actor_opt.step();
+
+        // 3. Temperature: J(α) = E[−log α·(log π + H̄)], log π held fixed (SAC eq. 18).
+        let logp = logp.detach();
+        let alpha_loss = (-&self.log_alpha * (&logp + c.target_entropy)).mean(Kind::Float);
+        self.alpha_opt.zero_grad();
+        alpha_loss.backward();
+        self.alpha_opt.clip_grad_norm(c.max_grad_norm);
+        self.alpha_opt.step();
+
+        // 4. Targets: θ̄ ← τ·θ + (1 − τ)·θ̄.
+        polyak(&self.target_vs, &self.critic_vs, c.tau);
+        self.updates += 1;
+
+        UpdateStats {
+            critic_loss: critic_loss.double_value(&[]),
+            actor_loss: actor_loss.double_value(&[]),
+            alpha_loss: alpha_loss.double_value(&[]),
+            alpha: self.alpha(),
+            entropy: -logp.mean(Kind::Float).double_value(&[]),
+            q_mean: q1.mean(Kind::Float).double_value(&[]),
+        }
+    }
+
+    /// Actions for a batch of observations (`N × obs_dim` → `N × act_dim`), sampled or
+    /// deterministic, with no gradient: the boundary from plain numbers to tensors.
+    pub fn act(&self, obs: &[f32], deterministic: bool) -> Result<Vec<f32>, SacError> {
+        let n = obs.len() / self.obs_dim;
+        check_len("obs", obs.len(), n * self.obs_dim)?;
+        check_finite("obs", obs)?;
+        let t = Tensor::from_slice(obs).view([n as i64, self.obs_dim as i64]).to_device(self.device);
+        let a = tch::no_grad(|| if deterministic { self.actor.deterministic(&t) } else { self.actor.sample(&t).0 });
+        Ok(Vec::<f32>::try_from(a.to_device(Device::Cpu).flatten(0, -1))?)
+    }
+
+    /// The current temperature `α = exp(log α)`.
+    pub fn alpha(&self) -> f64 {
+        self.log_alpha.exp().double_value(&[0])
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SacConfig {
+        &self.config
+    }
+
+    /// Updates done so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// The target critics `Q̄`.
+    pub fn target_critic(&self) -> &TwinQ {
+        &self.target
+    }
+
+    /// The policy network.
+    pub fn policy(&self) -> &Policy {
+        &self.actor
+    }
+
+    /// The variables of the actor, critics, targets and temperature, by store.
+    pub fn stores(&self) -> [&nn::VarStore; 4] {
+        [&self.actor_vs, &self.critic_vs, &self.target_vs, &self.alpha_vs]
+    }
+
+    /// Saves actor, critics, targets, `log α` (safetensors) and the configuration
+    /// (`sac.json`) into the directory `dir`, atomically: everything is written to a
+    /// sibling temporary directory that then replaces `dir`.
+    pub fn save(&self, dir: &Path) -> Result<(), SacError> {
+        let name = dir.file_name().ok_or_else(|| SacError::Checkpoint { path: dir.into(), problem: "not a directory name".into() })?;
+        let parent = dir.parent().unwrap_or(Path::new("."));
+        let tmp = parent.join(format!(".{}.partial-{}", name.to_string_lossy(), std::process::id()));
+        let io = |path: &Path, e: std::io::Error| SacError::Checkpoint { path: path.into(), problem: e.to_string() };
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
+        for (file, vs) in FILES.iter().zip(self.stores()) {
+            let path = tmp.join(file);
+            vs.save(&path).map_err(|e| SacError::Checkpoint { path, problem: e.to_string() })?;
+        }
+        let manifest = Manifest { config: self.config.clone(), obs_dim: self.obs_dim, act_dim: self.act_dim, updates: self.updates };
+        let json = serde_json::to_string_pretty(&manifest).expect("the manifest serialises");
+        std::fs::write(tmp.join("sac.json"), json).map_err(|e| io(&tmp.join("sac.json"), e))?;
+        if dir.exists() {
+            std::fs::remove_dir_all(dir).map_err(|e| io(dir, e))?;
+        }
+        std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))
+    }
+
+    /// Loads a checkpoint written by [`Sac::save`] onto `device`. A missing,
+    /// truncated or mismatched file is an error that names it.
+    pub fn load(dir: &Path, device: Device) -> Result<Self, SacError> {
+        let manifest_path = dir.join("sac.json");
+        let text = std::fs::read_to_string(&manifest_path).map_err(|e| SacError::Checkpoint { path: manifest_path.clone(), problem: e.to_string() })?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| SacError::Checkpoint { path: manifest_path.clone(), problem: format!("not a frontier SAC manifest: {e}") })?;
+        let mut sac = Self::new(m.config, m.obs_dim, m.act_dim, device)?;
+        for (file, vs) in FILES.iter().zip([&mut sac.actor_vs, &mut sac.critic_vs, &mut sac.target_vs, &mut sac.alpha_vs]) {
+            let path: PathBuf = dir.join(file);
+            if !path.exists() {
+                return Err(SacError::Checkpoint { path, problem: "missing".into() });
+            }
+            vs.load(&path).map_err(|e| SacError::Checkpoint { path: path.clone(), problem: format!("cannot load ({e}); truncated, or written for another network shape") })?;
+        }
+        sac.updates = m.updates;
+        Ok(sac)
+    }
+}

@@ -1,0 +1,213 @@
+//! Checkpoints, determinism, the replay buffer and bad input.
+
+use std::sync::Mutex;
+
+use sac_flow::*;
+use tch::Device;
+
+static TORCH_RNG: Mutex<()> = Mutex::new(());
+
+fn lock() -> std::sync::MutexGuard<'static, ()> {
+    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn config(actor: ActorConfig) -> SacConfig {
+    SacConfig { actor, critic_hidden: 32, actor_lr: 1e-3, critic_lr: 1e-3, alpha_lr: 1e-3, tau: 0.01, batch_size: 64, ..SacConfig::paper() }
+}
+
+fn flow() -> ActorConfig {
+    ActorConfig::Flow { blocks: 3, hidden: 32, embed: 8, linear_init: LinearInit::RandomOrthogonal }
+}
+
+fn filled_replay(seed: u64) -> ReplayBuffer {
+    let mut replay = ReplayBuffer::new(1000, 3, 2, seed).unwrap();
+    let n = 500;
+    let obs: Vec<f32> = (0..3 * n).map(|k| ((k * 37 % 101) as f32) / 101.0).collect();
+    let actions: Vec<f32> = (0..2 * n).map(|k| ((k * 53 % 97) as f32) / 485.0 - 0.1).collect();
+    let rewards: Vec<f32> = (0..n).map(|k| (k % 7) as f32 / 7.0).collect();
+    let next: Vec<f32> = obs.iter().map(|x| x * 0.9).collect();
+    let term: Vec<bool> = (0..n).map(|k| k % 13 == 0).collect();
+    let trunc: Vec<bool> = (0..n).map(|k| k % 17 == 0).collect();
+    replay.push_batch(&obs, &actions, &rewards, &next, &term, &trunc).unwrap();
+    replay
+}
+
+fn trained(actor: ActorConfig, updates: usize) -> Sac {
+    let mut sac = Sac::new(config(actor), 3, 2, Device::Cpu).unwrap();
+    let mut replay = filled_replay(1);
+    for _ in 0..updates {
+        let b = replay.sample(64, Device::Cpu).unwrap();
+        sac.update(&b);
+    }
+    sac
+}
+
+fn parameters(sac: &Sac) -> Vec<(String, Vec<f32>)> {
+    let mut out = Vec::new();
+    for (k, vs) in sac.stores().iter().enumerate() {
+        let mut vars: Vec<_> = vs.variables().into_iter().collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        for (name, t) in vars {
+            out.push((format!("{k}/{name}"), Vec::<f32>::try_from(t.flatten(0, -1)).unwrap()));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_same_seed_gives_the_same_parameters() {
+    let _g = lock();
+    for actor in [flow(), ActorConfig::Gaussian { hidden: 32 }] {
+        let a = parameters(&trained(actor.clone(), 25));
+        let b = parameters(&trained(actor.clone(), 25));
+        assert!(a == b, "two runs with one seed differ");
+        let mut other = config(actor);
+        other.seed = 1;
+        let c = Sac::new(other, 3, 2, Device::Cpu).unwrap();
+        assert!(parameters(&c) != a);
+    }
+}
+
+#[test]
+fn checkpoints_round_trip_bit_identically() {
+    let _g = lock();
+    let dir = tempfile::tempdir().unwrap();
+    for actor in [flow(), ActorConfig::Gaussian { hidden: 32 }] {
+        let sac = trained(actor, 10);
+        let path = dir.path().join("ckpt");
+        sac.save(&path).unwrap();
+        // Saving again replaces the checkpoint and leaves no temporary folder.
+        sac.save(&path).unwrap();
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("ckpt")]);
+        let loaded = Sac::load(&path, Device::Cpu).unwrap();
+        let obs: Vec<f32> = (0..30).map(|k| k as f32 / 30.0).collect();
+        assert_eq!(sac.act(&obs, true).unwrap(), loaded.act(&obs, true).unwrap());
+        assert_eq!(parameters(&sac), parameters(&loaded));
+        assert_eq!(loaded.updates(), 10);
+        assert_eq!(loaded.config(), sac.config());
+    }
+}
+
+#[test]
+fn corrupt_or_mismatched_checkpoints_are_errors_that_name_the_file() {
+    let _g = lock();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ckpt");
+    trained(ActorConfig::Gaussian { hidden: 32 }, 2).save(&path).unwrap();
+
+    // Truncated weights.
+    let actor = path.join("actor.safetensors");
+    let bytes = std::fs::read(&actor).unwrap();
+    std::fs::write(&actor, &bytes[..bytes.len() / 2]).unwrap();
+    let err = Sac::load(&path, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("actor.safetensors"), "{err}");
+    std::fs::write(&actor, &bytes).unwrap();
+    Sac::load(&path, Device::Cpu).unwrap();
+
+    // A manifest for another network shape.
+    let manifest = path.join("sac.json");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    std::fs::write(&manifest, text.replace("\"hidden\": 32", "\"hidden\": 48")).unwrap();
+    let err = Sac::load(&path, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("actor.safetensors") && err.contains("another network shape"), "{err}");
+
+    // A broken manifest, and a missing one.
+    std::fs::write(&manifest, "{ not json").unwrap();
+    let err = Sac::load(&path, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("sac.json"), "{err}");
+    std::fs::remove_file(&manifest).unwrap();
+    let err = Sac::load(&path, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("sac.json"), "{err}");
+    let err = Sac::load(&dir.path().join("nowhere"), Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("nowhere"), "{err}");
+}
+
+#[test]
+fn replay_keeps_terminated_and_truncated_apart_and_wraps() {
+    let mut replay = ReplayBuffer::new(4, 1, 1, 0).unwrap();
+    assert!(matches!(replay.sample(8, Device::Cpu), Err(SacError::EmptyBuffer { .. })));
+    for k in 0..6 {
+        let x = k as f32;
+        replay.push_batch(&[x], &[x / 100.0], &[x], &[x + 0.5], &[k == 4], &[k == 5]).unwrap();
+    }
+    assert_eq!(replay.len(), 4, "capacity 4: the two oldest were overwritten");
+    let b = replay.sample(256, Device::Cpu).unwrap();
+    let obs: Vec<f32> = Vec::try_from(b.obs.flatten(0, -1)).unwrap();
+    let rewards: Vec<f32> = Vec::try_from(&b.rewards).unwrap();
+    let next: Vec<f32> = Vec::try_from(b.next_obs.flatten(0, -1)).unwrap();
+    let term: Vec<f32> = Vec::try_from(&b.terminated).unwrap();
+    let trunc: Vec<f32> = Vec::try_from(&b.truncated).unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    for k in 0..256 {
+        assert!(obs[k] >= 2.0, "an overwritten transition was sampled");
+        assert_eq!(rewards[k], obs[k]);
+        assert_eq!(next[k], obs[k] + 0.5);
+        assert_eq!(term[k], f32::from(u8::from(obs[k] == 4.0)));
+        assert_eq!(trunc[k], f32::from(u8::from(obs[k] == 5.0)));
+        seen.insert(obs[k] as i32);
+    }
+    assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![2, 3, 4, 5]);
+}
+
+#[test]
+fn bad_input_is_an_error() {
+    let _g = lock();
+    let mut replay = ReplayBuffer::new(10, 2, 2, 0).unwrap();
+    let err = replay.push_batch(&[0.0; 2], &[f32::NAN, 0.0], &[0.0], &[0.0; 2], &[false], &[false]).unwrap_err();
+    assert!(matches!(err, SacError::NonFinite { argument: "actions", index: 0, .. }), "{err}");
+    let err = replay.push_batch(&[0.0; 3], &[0.0; 2], &[0.0], &[0.0; 2], &[false], &[false]).unwrap_err();
+    assert!(matches!(err, SacError::BufferLength { argument: "obs", expected: 2, got: 3 }), "{err}");
+    assert!(replay.is_empty(), "nothing is stored from a rejected batch");
+    assert!(matches!(ReplayBuffer::new(0, 2, 2, 0), Err(SacError::InvalidField { .. })));
+
+    let sac = Sac::new(config(ActorConfig::Gaussian { hidden: 16 }), 2, 2, Device::Cpu).unwrap();
+    assert!(matches!(sac.act(&[0.0, f32::INFINITY], true), Err(SacError::NonFinite { argument: "obs", index: 1, .. })));
+    assert!(matches!(sac.act(&[0.0; 3], true), Err(SacError::BufferLength { argument: "obs", .. })));
+    assert_eq!(sac.act(&[], true).unwrap(), Vec::<f32>::new());
+
+    let field = |c: SacConfig| match Sac::new(c, 2, 2, Device::Cpu) {
+        Err(SacError::InvalidField { field, .. }) => field,
+        other => panic!("expected an invalid field, got {other:?}"),
+    };
+    assert_eq!(field(SacConfig { gamma: 1.5, ..SacConfig::paper() }), "gamma");
+    assert_eq!(field(SacConfig { tau: 0.0, ..SacConfig::paper() }), "tau");
+    assert_eq!(field(SacConfig { actor_lr: -1.0, ..SacConfig::paper() }), "actor_lr");
+    assert_eq!(field(SacConfig { batch_size: 0, ..SacConfig::paper() }), "batch_size");
+    assert_eq!(field(SacConfig { actor: ActorConfig::Flow { blocks: 0, hidden: 8, embed: 8, linear_init: LinearInit::Identity }, ..SacConfig::paper() }), "actor.blocks");
+    assert!(parse_device("tpu").is_err());
+    assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
+}
+
+#[test]
+fn config_defaults_are_table_1_and_every_field_is_json() {
+    let c = SacConfig::paper();
+    assert_eq!((c.actor_lr, c.critic_lr, c.alpha_lr), (1e-6, 5e-4, 2e-3));
+    assert_eq!((c.gamma, c.tau, c.max_grad_norm), (0.99, 1e-4, 30.0));
+    assert_eq!((c.batch_size, c.replay_capacity, c.action_limit), (256, 1_000_000, 0.1));
+    assert_eq!((c.target_entropy, c.initial_alpha, c.base_std), (-8.0, 0.1, 1.0));
+    assert!(matches!(c.actor, ActorConfig::Flow { blocks: 32, hidden: 256, .. }));
+    assert_eq!(serde_json::from_str::<SacConfig>("{}").unwrap(), c);
+    let json = serde_json::to_string(&c).unwrap();
+    assert_eq!(serde_json::from_str::<SacConfig>(&json).unwrap(), c);
+    let custom: SacConfig = serde_json::from_str(r#"{"actor": {"kind": "flow", "blocks": 64}, "tau": 0.005, "bootstrap_at_horizon": false}"#).unwrap();
+    assert!(matches!(custom.actor, ActorConfig::Flow { blocks: 64, hidden: 256, embed: 64, .. }));
+    assert!(!custom.bootstrap_at_horizon);
+    for bad in [r#"{"taus": 1}"#, r#"{"actor": {"kind": "flow", "layers": 3}}"#, r#"{"actor": {"kind": "diffusion"}}"#] {
+        assert!(serde_json::from_str::<SacConfig>(bad).is_err(), "{bad}");
+    }
+}
+
+#[test]
+fn denormals_are_flushed_on_the_learner_thread() {
+    std::thread::spawn(|| {
+        let tiny = std::hint::black_box(1e-39_f32);
+        assert!(tiny * std::hint::black_box(1.0_f32) != 0.0, "denormals are on by default");
+        flush_denormals();
+        let tiny = std::hint::black_box(1e-39_f32);
+        #[cfg(target_arch = "x86_64")]
+        assert_eq!(tiny * std::hint::black_box(1.0_f32), 0.0);
+    })
+    .join()
+    .unwrap();
+}
