@@ -34,16 +34,12 @@ fn validate_g0(g0: f32) -> Result<(), OracleError> {
 pub fn check_regularity<O: Oracle + ?Sized>(oracle: &O, u_mid: f32, g0: f32, grid: &LevelSetGrid) -> Result<RegularityReport, OracleError> {
     validate_g0(g0)?;
     let curves = extract_level_set(oracle, u_mid, grid)?;
-    let mut best: Option<RegularityReport> = None;
-    for p in curves.iter().flat_map(|c| &c.points) {
-        let g = oracle.value_grad_2d(*p).1.length();
-        let checked = best.as_ref().map_or(0, |b| b.points_checked) + 1;
-        if best.as_ref().is_none_or(|b| g < b.min_grad_norm) {
-            best = Some(RegularityReport { min_grad_norm: g, at: p.to_array().to_vec(), points_checked: checked });
-        } else if let Some(b) = best.as_mut() {
-            b.points_checked = checked;
-        }
-    }
+    let points: Vec<_> = curves.iter().flat_map(|c| &c.points).collect();
+    let best = points
+        .iter()
+        .map(|p| (oracle.value_grad_2d(**p).1.length(), **p))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(g, p)| RegularityReport { min_grad_norm: g, at: p.to_array().to_vec(), points_checked: points.len() });
     check(u_mid, g0, best)
 }
 
