@@ -95,19 +95,18 @@ fn cargo_with_libtorch() -> Result<Command> {
 }
 
 fn test(args: &[String]) -> Result<()> {
-    let mut all_targets = cargo_with_libtorch()?;
-    all_targets.args(["test", "--workspace", "--all-targets", "--locked"]);
-    if !args.is_empty() {
-        all_targets.arg("--").args(args);
+    // Libraries, binaries, integration tests and doc tests, then each benchmark once
+    // in test mode. (`--all-targets` would resolve features differently from the
+    // doc-test build and rebuild tch between the two, ≈ 2 minutes each time.)
+    for targets in [&[][..], &["--bench", "*"][..]] {
+        let mut cmd = cargo_with_libtorch()?;
+        cmd.args(["test", "--workspace", "--locked"]).args(targets);
+        if !args.is_empty() {
+            cmd.arg("--").args(args);
+        }
+        run(cmd)?;
     }
-    run(all_targets)?;
-    // `--all-targets` leaves out doc tests; they are the crates' runnable examples.
-    let mut doc = cargo_with_libtorch()?;
-    doc.args(["test", "--workspace", "--doc", "--locked"]);
-    if !args.is_empty() {
-        doc.arg("--").args(args);
-    }
-    run(doc)
+    Ok(())
 }
 
 /// The numpy the box-world peer is measured with.
