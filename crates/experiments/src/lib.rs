@@ -1,0 +1,23 @@
+//! The paper's experiments: the one place that wires oracle, shaping, box world and
+//! learner together (SPEC §6–§7).
+//!
+//! So far it holds the evaluation metrics of SPEC §6 ([`metrics`]), defined once
+//! for training curves, evaluation, summaries and figures. Scenarios, the training
+//! driver, recordings and figures come with the rest of issue 5.
+//!
+//! ```
+//! use experiments::metrics::{Metrics, MetricsConfig};
+//! use glam::Vec2;
+//! use oracle::OracleConfig;
+//! use shaping::SkewMatrix;
+//!
+//! let u = OracleConfig::pure_exploration().build().unwrap();
+//! let m = Metrics::new(&u, 0.5, &SkewMatrix::planar(), MetricsConfig::default()).unwrap();
+//! // One lap around the level set, 30 steps counter-clockwise (0.03 a step).
+//! let r = 0.12 * (2.0 * 2.0_f32.ln()).sqrt();
+//! let lap: Vec<Vec2> = (0..=30).map(|k| Vec2::splat(0.5) + Vec2::from_angle(k as f32 / 30.0 * std::f32::consts::TAU) * r).collect();
+//! let e = m.episode(&lap, false);
+//! assert!(e.coverage > 0.99 && e.parking_index == Some(0.0) && e.unsafe_rate == 0.0);
+//! ```
+
+pub mod metrics;
