@@ -62,6 +62,16 @@ fn potential_difference_alignment_is_minus_the_change_of_psi() {
     // Ψ is stable far from the level: log cosh(x) ≈ |x| − ln 2.
     assert!((psi(100.5, 0.5) - (100.0 - std::f32::consts::LN_2)).abs() < 1e-4);
     assert_eq!(psi(0.5, 0.5), 0.0);
+    // Both branches agree with f64 log cosh, and tiny differences stay positive.
+    for k in 1..=4000 {
+        let x = k as f32 * 1e-3;
+        let exact = f64::from(x).cosh().ln();
+        let err = (f64::from(psi(x, 0.0)) - exact).abs();
+        // The series keeps full relative precision; the closed form loses ~1e-7 absolute.
+        let tol = if x < 0.25 { 1e-6 * exact } else { 2e-7 + 1e-6 * exact };
+        assert!(err <= tol, "x = {x}: error {err}");
+    }
+    assert!(psi(1.7631277, 1.7632056) > 0.0, "the case proptest found");
 }
 
 #[test]

@@ -42,12 +42,18 @@ pub fn beta(u: f32, u_mid: f32) -> f32 {
     tanh_abs_and_complement(u - u_mid).1
 }
 
-/// The potential `Ψ(s) = log cosh(|U − U_mid|)` of Theorem 1, evaluated without
-/// overflow as `|x| + log(1 + e^{−2|x|}) − log 2`.
+/// The potential `Ψ(s) = log cosh(|U − U_mid|)` of Theorem 1. Below `|x| = 1/4` the
+/// series `x²/2 − x⁴/12 + x⁶/45 − 17x⁸/2520` (error < 1e-9) avoids the cancellation
+/// of the closed form, which is `|x| + log(1 + e^{−2|x|}) − log 2` (no overflow).
 #[inline]
 pub fn psi(u: f32, u_mid: f32) -> f32 {
     let x = (u - u_mid).abs();
-    x + (-2.0 * x).exp().ln_1p() - std::f32::consts::LN_2
+    if x < 0.25 {
+        let x2 = x * x;
+        x2 * (0.5 + x2 * (-1.0 / 12.0 + x2 * (1.0 / 45.0 - x2 * (17.0 / 2520.0))))
+    } else {
+        x + (-2.0 * x).exp().ln_1p() - std::f32::consts::LN_2
+    }
 }
 
 /// How the alignment term is computed.
