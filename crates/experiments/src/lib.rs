@@ -21,3 +21,4 @@
 //! ```
 
 pub mod metrics;
+pub mod train;

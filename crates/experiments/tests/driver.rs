@@ -1,0 +1,45 @@
+//! The training driver end to end on a tiny schedule: it learns, evaluates on both
+//! dynamics and reports metrics in their ranges.
+
+use boxworld::Dynamics;
+use experiments::train::{RunConfig, TrainConfig, evaluate, train};
+
+fn tiny(shaping: &str) -> RunConfig {
+    let mut run: RunConfig = serde_json::from_str(&format!(
+        r#"{{"oracle": {{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.12}}, "shaping": {{"kind": "{shaping}"}},
+            "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
+    ))
+    .unwrap();
+    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 60, eval_episodes: 3, seed: 1 };
+    run
+}
+
+#[test]
+fn a_tiny_run_trains_and_evaluates() {
+    for shaping in ["vector_field", "state_intrinsic"] {
+        let run = tiny(shaping);
+        let mut seen = 0;
+        let trained = train(&run, tch::Device::Cpu, |_| seen += 1).unwrap();
+        assert_eq!(trained.sac.updates(), 60, "updates after the warm-up: (480 − 240) / 4 steps × 1");
+        assert_eq!((seen, trained.curve.len()), (1, 1));
+        for dynamics in [Dynamics::Simulator, Dynamics::Real] {
+            let (summary, episodes, states) = evaluate(&run, &trained.sac, dynamics).unwrap();
+            assert_eq!((summary.episodes, episodes.len(), states.len()), (3, 3, 3));
+            assert!(states.iter().all(|s| s.len() == 61), "pure exploration: every episode runs the 60-step horizon");
+            assert!((0.0..=1.0).contains(&summary.coverage) && (0.0..=1.0).contains(&summary.unsafe_rate));
+            assert_eq!(summary.success_rate, 0.0);
+        }
+    }
+}
+
+#[test]
+fn shipped_run_configs_parse() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default/pure-exploration");
+    for design in ["vector-field", "state-intrinsic"] {
+        let text = std::fs::read_to_string(dir.join(format!("{design}.json"))).unwrap();
+        let run: RunConfig = serde_json::from_str(&text).unwrap();
+        run.learner.validate().unwrap();
+        run.env.validate().unwrap();
+    }
+    assert!(serde_json::from_str::<RunConfig>(r#"{"oracle": {"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.1}, "shaping": {"kind": "none"}, "trian": {}}"#).is_err());
+}
