@@ -122,7 +122,7 @@ pub fn train(run: &RunConfig, device: tch::Device, mut on_eval: impl FnMut(&Eval
         }
         if t.eval_every_updates > 0 && sac.updates() >= next_eval {
             next_eval += t.eval_every_updates as u64;
-            let point = EvalPoint { updates: sac.updates(), env_steps: done_steps + t.n_envs, summary: evaluate(run, &sac, Dynamics::Simulator)?.0 };
+            let point = EvalPoint { updates: sac.updates(), env_steps: done_steps + t.n_envs, summary: evaluate(run, &sac, Dynamics::Simulator)?.summary };
             on_eval(&point);
             curve.push(point);
         }
@@ -130,9 +130,19 @@ pub fn train(run: &RunConfig, device: tch::Device, mut on_eval: impl FnMut(&Eval
     Ok(Trained { sac, curve })
 }
 
-/// Runs `eval_episodes` episodes of the frozen, deterministic policy on `dynamics`
-/// and returns their summary, per-episode metrics and visited states.
-pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics) -> Result<(Summary, Vec<EpisodeMetrics>, Vec<Vec<Vec2>>), RunError> {
+/// What an evaluation measured.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// The summary over all episodes.
+    pub summary: Summary,
+    /// Each episode's metrics.
+    pub episodes: Vec<EpisodeMetrics>,
+    /// Each episode's visited states `s_0, …, s_T`.
+    pub states: Vec<Vec<Vec2>>,
+}
+
+/// Runs `eval_episodes` episodes of the frozen, deterministic policy on `dynamics`.
+pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics) -> Result<Evaluation, RunError> {
     let oracle = run.oracle.build()?;
     let w = match run.shaping.build(2)? {
         Shaping::VectorField(v) => v.w,
@@ -159,5 +169,5 @@ pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics) -> Result<(Summa
         obs.copy_from_slice(batch.obs());
     }
     let episodes: Vec<EpisodeMetrics> = states.iter().zip(&ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
-    Ok((summarize(&episodes), episodes, states))
+    Ok(Evaluation { summary: summarize(&episodes), episodes, states })
 }

@@ -23,7 +23,7 @@ fn a_tiny_run_trains_and_evaluates() {
         assert_eq!(trained.sac.updates(), 60, "updates after the warm-up: (480 − 240) / 4 steps × 1");
         assert_eq!((seen, trained.curve.len()), (1, 1));
         for dynamics in [Dynamics::Simulator, Dynamics::Real] {
-            let (summary, episodes, states) = evaluate(&run, &trained.sac, dynamics).unwrap();
+            let experiments::train::Evaluation { summary, episodes, states } = evaluate(&run, &trained.sac, dynamics).unwrap();
             assert_eq!((summary.episodes, episodes.len(), states.len()), (3, 3, 3));
             assert!(states.iter().all(|s| s.len() == 61), "pure exploration: every episode runs the 60-step horizon");
             assert!((0.0..=1.0).contains(&summary.coverage) && (0.0..=1.0).contains(&summary.unsafe_rate));

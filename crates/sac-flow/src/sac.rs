@@ -16,8 +16,8 @@ use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacErro
 /// Either policy network.
 #[derive(Debug)]
 pub enum Policy {
-    /// The normalizing flow.
-    Flow(FlowActor),
+    /// The normalizing flow (boxed: it is much larger than the Gaussian).
+    Flow(Box<FlowActor>),
     /// The tanh-Gaussian.
     Gaussian(GaussianActor),
 }
@@ -112,7 +112,7 @@ impl Sac {
         let actor_vs = nn::VarStore::new(device);
         let actor = match config.actor {
             ActorConfig::Flow { blocks, hidden, embed, linear_init } => {
-                Policy::Flow(FlowActor::new(&actor_vs.root(), od, ad, blocks, hidden as i64, embed as i64, linear_init, config.action_limit, config.base_std))
+                Policy::Flow(Box::new(FlowActor::new(&actor_vs.root(), od, ad, blocks, hidden as i64, embed as i64, linear_init, config.action_limit, config.base_std)))
             }
             ActorConfig::Gaussian { hidden } => Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, config.action_limit)),
         };

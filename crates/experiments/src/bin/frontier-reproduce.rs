@@ -100,7 +100,7 @@ fn run_one(run: &RunConfig, dir: &Path, design: &str, device: tch::Device) -> Re
     let mut csv = String::from("dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n");
     let mut summaries = serde_json::Map::new();
     for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
-        let (summary, episodes, states) = evaluate(run, &trained.sac, dynamics).map_err(|e| anyhow::anyhow!(e))?;
+        let experiments::train::Evaluation { summary, episodes, states } = evaluate(run, &trained.sac, dynamics).map_err(|e| anyhow::anyhow!(e))?;
         for (ep, (traj, metrics)) in states.iter().zip(&episodes).enumerate() {
             for (k, w) in traj.windows(2).enumerate() {
                 let (s, sn): (Vec2, Vec2) = (w[0], w[1]);
