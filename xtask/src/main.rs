@@ -24,24 +24,12 @@ enum Task {
     Setup,
     /// Reproduce a scenario of the paper: train both reward designs, evaluate them on
     /// the simulator and the "real" dynamics, write `runs/<scenario>/<reward>/seed-<k>/`.
+    /// The arguments go to `frontier-reproduce` (`cargo xtask reproduce --help`).
+    #[command(disable_help_flag = true)]
     Reproduce {
-        /// `pure-exploration`.
-        scenario: String,
-        /// Config profile (a folder of `configs/`).
-        #[arg(long, default_value = "default")]
-        profile: String,
-        /// Number of seeds.
-        #[arg(long, default_value_t = 1)]
-        seeds: u64,
-        /// Output folder.
-        #[arg(long, default_value = "runs")]
-        out: PathBuf,
-        /// `cpu`, `cuda` or `auto`.
-        #[arg(long, default_value = "cpu")]
-        device: String,
-        /// Replace existing run directories.
-        #[arg(long)]
-        force: bool,
+        /// `<scenario> [--profile P] [--seeds N] [--out DIR] [--device D] [--force]`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
     },
     /// Run the whole test suite: every crate's unit, property, integration and doc
     /// tests, and each benchmark once in test mode.
@@ -80,23 +68,16 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Task::Setup => libtorch::cargo_env().map(drop),
         Task::Test { args } => test(&args),
-        Task::Reproduce { scenario, profile, seeds, out, device, force } => {
+        Task::Reproduce { args } => {
+            // Run from the user's folder, so that `--out` is relative to it.
             let mut cmd = cargo_with_libtorch()?;
-            cmd.args(["run", "--release", "--locked", "--package", "experiments", "--bin", "frontier-reproduce", "--"]);
-            cmd.arg(scenario).args(["--profile", &profile, "--seeds", &seeds.to_string(), "--device", &device]);
-            cmd.arg("--out").arg(absolute(&out)?).arg("--configs").arg(root().join("configs"));
-            if force {
-                cmd.arg("--force");
-            }
+            cmd.current_dir(std::env::current_dir()?);
+            cmd.args(["run", "--release", "--locked", "--package", "experiments", "--bin", "frontier-reproduce", "--manifest-path"]);
+            cmd.arg(root().join("Cargo.toml")).arg("--").args(&args).arg("--configs").arg(root().join("configs"));
             run(cmd)
         }
         Task::Bench { suite, args } => bench(suite, &args),
     }
-}
-
-/// `path` made absolute against the directory the user ran the command in.
-fn absolute(path: &std::path::Path) -> Result<PathBuf> {
-    Ok(if path.is_absolute() { path.to_path_buf() } else { std::env::current_dir()?.join(path) })
 }
 
 /// The workspace root: the parent of this crate's folder.
