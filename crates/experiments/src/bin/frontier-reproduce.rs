@@ -21,9 +21,12 @@ struct Args {
     /// Config profile: a folder of `configs/`.
     #[arg(long, default_value = "default")]
     profile: String,
-    /// Number of seeds (0, 1, …).
+    /// Number of seeds.
     #[arg(long, default_value_t = 1)]
     seeds: u64,
+    /// The first seed (runs `first_seed, …, first_seed + seeds − 1`).
+    #[arg(long, default_value_t = 0)]
+    first_seed: u64,
     /// Output folder.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
@@ -51,7 +54,7 @@ fn main() -> Result<()> {
         let path = dir.join(format!("{design}.json"));
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
         let base: RunConfig = serde_json::from_str(&text).with_context(|| format!("{} is not a valid run config", path.display()))?;
-        for seed in 0..args.seeds {
+        for seed in args.first_seed..args.first_seed + args.seeds {
             let run_dir = args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"));
             if run_dir.exists() && !args.force {
                 bail!("{} exists: pass --force to replace it", run_dir.display());
