@@ -82,17 +82,6 @@ impl Shaping {
         }
     }
 
-    /// The reward in 2-D from `U(s)`, `∇U(s)`, `U(s')` and `Δs`, for callers that
-    /// already have them (the box world caches `U` of the current state).
-    #[inline(always)]
-    pub fn reward_2d_from(&self, u: f32, grad: Vec2, u_next: f32, delta: Vec2) -> f32 {
-        match self {
-            Self::VectorField(v) => v.terms_2d(u, grad, u_next, delta).total(),
-            Self::StateIntrinsic(b) => b.reward(u_next),
-            Self::None => 0.0,
-        }
-    }
-
     /// The reward of one 2-D transition `s → s'`.
     #[inline]
     pub fn reward_2d<O: Oracle + ?Sized>(&self, oracle: &O, s: Vec2, s_next: Vec2) -> f32 {
