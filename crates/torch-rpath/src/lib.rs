@@ -8,9 +8,8 @@
 //! `build.rs`:
 //!
 //! ```no_run
-//! fn main() {
-//!     torch_rpath::emit();
-//! }
+//! // build.rs, in `fn main`:
+//! torch_rpath::emit();
 //! ```
 
 /// Prints the cargo directives that add libtorch's folder to the RUNPATH (not on
