@@ -23,11 +23,22 @@ enum Task {
     /// this by itself; run it by hand only to prepare a machine.
     Setup,
     /// Reproduce a scenario of the paper: train both reward designs, evaluate them on
-    /// the simulator and the "real" dynamics, write `runs/<scenario>/<reward>/seed-<k>/`.
+    /// the simulator and the "real" dynamics, write `runs/<scenario>/<reward>/seed-<k>/`
+    /// (metrics, trajectories, checkpoints, figures, a Rerun recording).
     /// The arguments go to `frontier-reproduce` (`cargo xtask reproduce --help`).
     #[command(disable_help_flag = true)]
     Reproduce {
-        /// `<scenario> [--profile P] [--seeds N] [--out DIR] [--device D] [--force]`.
+        /// `<scenario> [--profile P] [--seeds N] [--first-seed K] [--design D] [--out DIR]
+        /// [--device D] [--force] [--spawn | --connect [URL]]`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// Open the Rerun viewer (the `rerun` binary of PyPI's `rerun-sdk==0.36.3`,
+    /// installed into the per-user cache the first time), for example on a run's
+    /// `recording.rrd`. The arguments go to `rerun` (`rerun rrd verify F`, …).
+    #[command(disable_help_flag = true)]
+    Viewer {
+        /// Files or `rerun` arguments.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
@@ -74,6 +85,17 @@ fn main() -> Result<()> {
             cmd.current_dir(std::env::current_dir()?);
             cmd.args(["run", "--release", "--locked", "--package", "experiments", "--bin", "frontier-reproduce", "--manifest-path"]);
             cmd.arg(root().join("Cargo.toml")).arg("--").args(&args).arg("--configs").arg(root().join("configs"));
+            if args.iter().any(|a| a == "--spawn") {
+                // `--spawn` starts the viewer from PATH: put ours first.
+                let bin = viewer_venv()?.root().join("bin");
+                let path = std::env::var_os("PATH").unwrap_or_default();
+                cmd.env("PATH", std::env::join_paths(std::iter::once(bin).chain(std::env::split_paths(&path)))?);
+            }
+            run(cmd)
+        }
+        Task::Viewer { args } => {
+            let mut cmd = Command::new(viewer_venv()?.root().join("bin").join("rerun"));
+            cmd.args(&args);
             run(cmd)
         }
         Task::Bench { suite, args } => bench(suite, &args),
@@ -124,6 +146,13 @@ fn test(args: &[String]) -> Result<()> {
         run(cmd)?;
     }
     Ok(())
+}
+
+/// The Rerun viewer matching the `rerun` crate the recordings are written with.
+const RERUN_SDK: &str = "rerun-sdk==0.36.3";
+
+fn viewer_venv() -> Result<python::Venv> {
+    python::ensure("rerun-sdk-0.36.3", &[RERUN_SDK])
 }
 
 /// The numpy the box-world peer is measured with.

@@ -1,9 +1,13 @@
 //! The paper's experiments: the one place that wires oracle, shaping, box world and
 //! learner together (SPEC §6–§7).
 //!
-//! So far it holds the evaluation metrics of SPEC §6 ([`metrics`]), defined once
-//! for training curves, evaluation, summaries and figures. Scenarios, the training
-//! driver, recordings and figures come with the rest of issue 5.
+//! - [`metrics`]: the evaluation metrics of SPEC §6, defined once for training
+//!   curves, evaluation, summaries and figures;
+//! - [`train`]: the aggregate run config and the training driver;
+//! - [`scene`], [`figures`], [`record`]: the static picture of a run, drawn as PNG
+//!   figures (plotters) and as a Rerun recording;
+//! - [`run`]: one run end to end into its directory (what `cargo xtask reproduce`
+//!   does per design and seed).
 //!
 //! ```
 //! use experiments::metrics::{Metrics, MetricsConfig};
@@ -20,5 +24,9 @@
 //! assert!(e.coverage > 0.99 && e.parking_index == Some(0.0) && e.unsafe_rate == 0.0);
 //! ```
 
+pub mod figures;
 pub mod metrics;
+pub mod record;
+pub mod run;
+pub mod scene;
 pub mod train;

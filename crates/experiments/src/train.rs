@@ -7,7 +7,7 @@ use glam::Vec2;
 use oracle::OracleConfig;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use sac_flow::{ReplayBuffer, Sac, SacConfig};
+use sac_flow::{ReplayBuffer, Sac, SacConfig, UpdateStats};
 use serde::{Deserialize, Serialize};
 use shaping::{Shaping, ShapingConfig, SkewMatrix};
 
@@ -29,13 +29,16 @@ pub struct TrainConfig {
     pub eval_every_updates: usize,
     /// Evaluation episodes (run in parallel, deterministic policy).
     pub eval_episodes: usize,
+    /// Report the mean training statistics (losses, α, entropy) every this many
+    /// updates (0: never).
+    pub log_every_updates: usize,
     /// Seed of the environments and the warm-up actions.
     pub seed: u64,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { n_envs: 16, env_steps: 45_000, warmup_steps: 5_000, updates_per_step: 8, eval_every_updates: 5_000, eval_episodes: 16, seed: 0 }
+        Self { n_envs: 16, env_steps: 45_000, warmup_steps: 5_000, updates_per_step: 8, eval_every_updates: 5_000, eval_episodes: 16, log_every_updates: 250, seed: 0 }
     }
 }
 
@@ -77,18 +80,72 @@ pub type RunError = Box<dyn std::error::Error + Send + Sync>;
 
 /// The result of a training run.
 pub struct Trained {
-    /// The learner at the end.
+    /// The learner at the end (or when the run was stopped).
     pub sac: Sac,
     /// Evaluations during training.
     pub curve: Vec<EvalPoint>,
+    /// Environment transitions taken.
+    pub env_steps: usize,
+    /// Whether [`Observer::stop`] ended the run early.
+    pub stopped: bool,
+}
+
+/// What a caller sees of a training run while it happens. Every method has a
+/// default that does nothing.
+pub trait Observer {
+    /// After every batch step: transitions and updates so far.
+    fn step(&mut self, _env_steps: usize, _updates: u64) {}
+    /// Every `log_every_updates` updates: the mean statistics since the last call.
+    fn stats(&mut self, _updates: u64, _stats: &UpdateStats) -> Result<(), RunError> {
+        Ok(())
+    }
+    /// After every periodic evaluation (a good moment for a checkpoint).
+    fn eval(&mut self, _sac: &Sac, _point: &EvalPoint) -> Result<(), RunError> {
+        Ok(())
+    }
+    /// Checked after every batch step: `true` ends the run early (for `Ctrl-C`).
+    fn stop(&self) -> bool {
+        false
+    }
+}
+
+/// An [`Observer`] that only sees the evaluations.
+impl<F: FnMut(&EvalPoint)> Observer for F {
+    fn eval(&mut self, _sac: &Sac, point: &EvalPoint) -> Result<(), RunError> {
+        self(point);
+        Ok(())
+    }
 }
 
 fn target_level(run: &RunConfig) -> f32 {
     run.shaping.u_mid().unwrap_or(run.env.monitor.u_mid)
 }
 
-/// Trains one run; `on_eval` sees every evaluation as it happens (progress output).
-pub fn train(run: &RunConfig, device: tch::Device, mut on_eval: impl FnMut(&EvalPoint)) -> Result<Trained, RunError> {
+/// Running sums of [`UpdateStats`].
+#[derive(Default)]
+struct StatsMean {
+    sum: [f64; 6],
+    n: u32,
+}
+
+impl StatsMean {
+    fn add(&mut self, s: &UpdateStats) {
+        for (acc, x) in self.sum.iter_mut().zip([s.critic_loss, s.actor_loss, s.alpha_loss, s.alpha, s.entropy, s.q_mean]) {
+            *acc += x;
+        }
+        self.n += 1;
+    }
+
+    fn take(&mut self) -> UpdateStats {
+        let n = f64::from(self.n.max(1));
+        let [critic_loss, actor_loss, alpha_loss, alpha, entropy, q_mean] = self.sum.map(|x| x / n);
+        *self = Self::default();
+        UpdateStats { critic_loss, actor_loss, alpha_loss, alpha, entropy, q_mean }
+    }
+}
+
+/// Trains one run, reporting to `observer` as it goes.
+pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer) -> Result<Trained, RunError> {
     let t = &run.train;
     let oracle = run.oracle.build()?;
     let shaping = run.shaping.build(2)?;
@@ -104,9 +161,13 @@ pub fn train(run: &RunConfig, device: tch::Device, mut on_eval: impl FnMut(&Eval
     let mut obs = batch.obs().to_vec();
     let steps = t.env_steps.div_ceil(t.n_envs);
     let mut next_eval = t.eval_every_updates as u64;
+    let mut stats = StatsMean::default();
+    let mut env_steps = 0;
     for step in 0..steps {
-        let done_steps = step * t.n_envs;
-        let actions: Vec<f32> = if done_steps < t.warmup_steps {
+        if observer.stop() {
+            return Ok(Trained { sac, curve, env_steps, stopped: true });
+        }
+        let actions: Vec<f32> = if env_steps < t.warmup_steps {
             (0..2 * t.n_envs).map(|_| rng.random_range(-lim..=lim)).collect()
         } else {
             sac.act(&obs, false)?
@@ -114,20 +175,26 @@ pub fn train(run: &RunConfig, device: tch::Device, mut on_eval: impl FnMut(&Eval
         batch.step(&actions)?;
         replay.push_batch(&obs, &actions, batch.rewards(), batch.final_obs(), batch.terminated(), batch.truncated())?;
         obs.copy_from_slice(batch.obs());
-        if done_steps >= t.warmup_steps {
+        let learning = env_steps >= t.warmup_steps;
+        env_steps = (step + 1) * t.n_envs;
+        if learning {
             for _ in 0..t.updates_per_step {
                 let b = replay.sample(learner.batch_size, device)?;
-                sac.update(&b);
+                stats.add(&sac.update(&b));
+                if t.log_every_updates > 0 && sac.updates() % t.log_every_updates as u64 == 0 {
+                    observer.stats(sac.updates(), &stats.take())?;
+                }
             }
         }
+        observer.step(env_steps, sac.updates());
         if t.eval_every_updates > 0 && sac.updates() >= next_eval {
             next_eval += t.eval_every_updates as u64;
-            let point = EvalPoint { updates: sac.updates(), env_steps: done_steps + t.n_envs, summary: evaluate(run, &sac, Dynamics::Simulator)?.summary };
-            on_eval(&point);
+            let point = EvalPoint { updates: sac.updates(), env_steps, summary: evaluate(run, &sac, Dynamics::Simulator)?.summary };
+            observer.eval(&sac, &point)?;
             curve.push(point);
         }
     }
-    Ok(Trained { sac, curve })
+    Ok(Trained { sac, curve, env_steps, stopped: false })
 }
 
 /// What an evaluation measured.

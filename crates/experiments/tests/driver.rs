@@ -2,7 +2,7 @@
 //! dynamics and reports metrics in their ranges.
 
 use boxworld::Dynamics;
-use experiments::train::{RunConfig, TrainConfig, evaluate, train};
+use experiments::train::{EvalPoint, RunConfig, TrainConfig, evaluate, train};
 
 fn tiny(shaping: &str) -> RunConfig {
     let mut run: RunConfig = serde_json::from_str(&format!(
@@ -10,7 +10,7 @@ fn tiny(shaping: &str) -> RunConfig {
             "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
     ))
     .unwrap();
-    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 60, eval_episodes: 3, seed: 1 };
+    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 60, eval_episodes: 3, log_every_updates: 20, seed: 1 };
     run
 }
 
@@ -19,9 +19,9 @@ fn a_tiny_run_trains_and_evaluates() {
     for shaping in ["vector_field", "state_intrinsic"] {
         let run = tiny(shaping);
         let mut seen = 0;
-        let trained = train(&run, tch::Device::Cpu, |_| seen += 1).unwrap();
+        let trained = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| seen += 1).unwrap();
         assert_eq!(trained.sac.updates(), 60, "updates after the warm-up: (480 − 240) / 4 steps × 1");
-        assert_eq!((seen, trained.curve.len()), (1, 1));
+        assert_eq!((seen, trained.curve.len(), trained.env_steps, trained.stopped), (1, 1, 480, false));
         for dynamics in [Dynamics::Simulator, Dynamics::Real] {
             let experiments::train::Evaluation { summary, episodes, states } = evaluate(&run, &trained.sac, dynamics).unwrap();
             assert_eq!((summary.episodes, episodes.len(), states.len()), (3, 3, 3));
@@ -34,12 +34,22 @@ fn a_tiny_run_trains_and_evaluates() {
 
 #[test]
 fn shipped_run_configs_parse() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default/pure-exploration");
-    for design in ["vector-field", "state-intrinsic"] {
-        let text = std::fs::read_to_string(dir.join(format!("{design}.json"))).unwrap();
-        let run: RunConfig = serde_json::from_str(&text).unwrap();
-        run.learner.validate().unwrap();
-        run.env.validate().unwrap();
+    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let mut seen = 0;
+    for profile in ["default", "paper"] {
+        for scenario in ["pure-exploration", "goal-directed"] {
+            for design in ["vector-field", "state-intrinsic"] {
+                let path = configs.join(profile).join(scenario).join(format!("{design}.json"));
+                let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                let run: RunConfig = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                run.learner.validate().unwrap();
+                run.env.validate().unwrap();
+                run.oracle.build().unwrap();
+                run.shaping.build(2).unwrap();
+                seen += 1;
+            }
+        }
     }
+    assert_eq!(seen, 8);
     assert!(serde_json::from_str::<RunConfig>(r#"{"oracle": {"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.1}, "shaping": {"kind": "none"}, "trian": {}}"#).is_err());
 }

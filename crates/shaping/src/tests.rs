@@ -42,6 +42,10 @@ fn hand_computed_vector_field_rewards() {
     let t = v.terms_2d(uu, grad, 0.0, delta);
     assert!((t.alignment - alpha * grad.dot(delta)).abs() < 1e-6 && (t.rotation - beta * w_grad.dot(delta)).abs() < 1e-6);
 
+    // The drawn field is the one the reward pays for: ⟨F(s), Δs⟩ is the reward.
+    let f = v.field_2d(uu, grad);
+    assert!((f.dot(delta) - expected).abs() < 1e-6, "{} vs {expected}", f.dot(delta));
+
     // Coefficients scale each term; `reverse` flips the rotation.
     let weighted: ShapingConfig = serde_json::from_str(r#"{"kind": "vector_field", "k_align": 2.0, "k_rot": 3.0, "reverse": true}"#).unwrap();
     let Shaping::VectorField(wv) = weighted.build(2).unwrap() else { unreachable!() };

@@ -149,6 +149,14 @@ impl VectorField {
         PlanarField { u_mid: self.u_mid, k_align: self.k_align, k_rot: self.k_rot, w01: self.w.get(0, 1) }
     }
 
+    /// The field `F(s) = k_align·α(s)∇U(s) + k_rot·β(s)W∇U(s)` in 2-D, whose inner
+    /// product with `Δs` is the reward of the gradient alignment form: the
+    /// direction the shaping pays for (drawn as arrows in figures and recordings).
+    pub fn field_2d(&self, u: f32, grad: Vec2) -> Vec2 {
+        let along = self.k_align * alpha(u, self.u_mid) * grad;
+        along + self.k_rot * beta(u, self.u_mid) * self.w.apply_2d(grad)
+    }
+
     /// Both terms in any dimension from `U(s)`, `∇U(s)`, `U(s')` and `Δs`.
     #[inline]
     pub fn terms(&self, u: f32, grad: &[f32], u_next: f32, delta: &[f32]) -> Terms {

@@ -1,24 +1,26 @@
 //! `frontier-reproduce <scenario>`: trains both reward designs of a scenario,
 //! evaluates the frozen policies on the simulator and the "real" dynamics, and
-//! writes one run directory per design and seed. `cargo xtask reproduce` runs it
-//! with libtorch set up.
+//! writes one run directory per design and seed plus a comparison figure per seed.
+//! `cargo xtask reproduce` runs it with libtorch set up.
 
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
-use boxworld::Dynamics;
+use anyhow::{Context, Result, anyhow, bail};
+use boxworld::TaskConfig;
 use clap::Parser;
-use experiments::train::{RunConfig, evaluate, train};
-use glam::Vec2;
+use experiments::figures::{self, Panel};
+use experiments::record::{self, Viewer};
+use experiments::run::{Outcome, RunOptions, run_to_dir};
+use experiments::train::RunConfig;
 
 #[derive(Parser)]
-#[command(about = "Reproduce a scenario of the paper: train both reward designs, evaluate, write the results")]
+#[command(about = "Reproduce a scenario of the paper: train both reward designs, evaluate, write results, figures and a Rerun recording")]
 struct Args {
-    /// `pure-exploration` (more scenarios come with their configs).
+    /// `pure-exploration` or `goal-directed` (any folder of the profile).
     scenario: String,
-    /// Config profile: a folder of `configs/`.
+    /// Config profile: a folder of `configs/` (`default`, or `paper` for Table 1).
     #[arg(long, default_value = "default")]
     profile: String,
     /// Number of seeds.
@@ -27,15 +29,24 @@ struct Args {
     /// The first seed (runs `first_seed, …, first_seed + seeds − 1`).
     #[arg(long, default_value_t = 0)]
     first_seed: u64,
+    /// Only this reward design (`vector-field` or `state-intrinsic`); both by default.
+    #[arg(long)]
+    design: Option<String>,
     /// Output folder.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
-    /// `cpu`, `cuda` or `auto`.
+    /// `cpu`, `cuda`, `cuda:N` or `auto`.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Replace existing run directories.
     #[arg(long)]
     force: bool,
+    /// Start a Rerun viewer and stream the recordings to it (needs `rerun` on PATH).
+    #[arg(long, conflicts_with = "connect")]
+    spawn: bool,
+    /// Stream the recordings to a running Rerun viewer (default URL if none given).
+    #[arg(long, num_args = 0..=1, default_missing_value = record::DEFAULT_VIEWER_URL, value_name = "URL")]
+    connect: Option<String>,
     /// The repository's `configs/` folder.
     #[arg(long, default_value = "configs")]
     configs: PathBuf,
@@ -50,74 +61,82 @@ fn main() -> Result<()> {
     if !dir.is_dir() {
         bail!("no configs for scenario `{}` in profile `{}`: {} does not exist", args.scenario, args.profile, dir.display());
     }
-    for design in DESIGNS {
+    let designs: Vec<&str> = match &args.design {
+        None => DESIGNS.to_vec(),
+        Some(d) if DESIGNS.contains(&d.as_str()) => vec![d.as_str()],
+        Some(d) => bail!("--design: expected one of {DESIGNS:?}, got `{d}`"),
+    };
+    let mut configs = Vec::new();
+    for design in &designs {
         let path = dir.join(format!("{design}.json"));
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        let base: RunConfig = serde_json::from_str(&text).with_context(|| format!("{} is not a valid run config", path.display()))?;
-        for seed in args.first_seed..args.first_seed + args.seeds {
-            let run_dir = args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"));
-            if run_dir.exists() && !args.force {
-                bail!("{} exists: pass --force to replace it", run_dir.display());
+        let run: RunConfig = serde_json::from_str(&text).with_context(|| format!("{} is not a valid run config", path.display()))?;
+        configs.push((*design, run));
+    }
+    let seeds: Vec<u64> = (args.first_seed..args.first_seed + args.seeds).collect();
+    let run_dir = |design: &str, seed: u64| args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"));
+    // Refuse before any training, not after the first hour.
+    for &seed in &seeds {
+        for (design, _) in &configs {
+            let d = run_dir(design, seed);
+            if d.exists() && !args.force {
+                bail!("{} exists: pass --force to replace it", d.display());
+            }
+        }
+    }
+    let viewer = match (&args.connect, args.spawn) {
+        (Some(url), _) => Viewer::Connect(url.clone()),
+        (None, true) => Viewer::Spawn,
+        (None, false) => Viewer::None,
+    };
+    if viewer == Viewer::Spawn {
+        record::spawn_viewer().map_err(|e| anyhow!(e))?;
+    }
+    static STOP: AtomicBool = AtomicBool::new(false);
+    ctrlc::set_handler(|| {
+        if STOP.swap(true, Ordering::SeqCst) {
+            eprintln!("\nsecond Ctrl-C: exiting now");
+            std::process::exit(130);
+        }
+        eprintln!("\nCtrl-C: stopping after this step, keeping the checkpoint and the metrics so far (Ctrl-C again to exit at once)");
+    })
+    .context("cannot install the Ctrl-C handler")?;
+
+    let start = Instant::now();
+    for &seed in &seeds {
+        let mut outcomes: Vec<(&str, Outcome)> = Vec::new();
+        for (design, base) in &configs {
+            let d = run_dir(design, seed);
+            if d.exists() {
+                std::fs::remove_dir_all(&d).with_context(|| format!("cannot remove {} (--force)", d.display()))?;
             }
             let mut run = base.clone();
             run.train.seed = seed;
             run.learner.seed = seed;
-            run_one(&run, &run_dir, design, device)?;
-        }
-    }
-    Ok(())
-}
-
-fn run_one(run: &RunConfig, dir: &Path, design: &str, device: tch::Device) -> Result<()> {
-    let start = Instant::now();
-    eprintln!("== {design}, seed {} → {}", run.train.seed, dir.display());
-    let trained = train(run, device, |p| {
-        let s = &p.summary;
-        eprintln!(
-            "   updates {:>6}  env steps {:>7}  coverage {:.2}  parking {}  unsafe {:.3}  |v_t| {}  ({:.0} s)",
-            p.updates,
-            p.env_steps,
-            s.coverage,
-            s.parking_index.map_or("-".into(), |x| format!("{x:.2}")),
-            s.unsafe_rate,
-            s.tangential_speed_abs.map_or("-".into(), |x| format!("{x:.3}")),
-            start.elapsed().as_secs_f64()
-        );
-    })
-    .map_err(|e| anyhow::anyhow!(e))?;
-    if dir.exists() {
-        std::fs::remove_dir_all(dir)?;
-    }
-    std::fs::create_dir_all(dir.join("eval"))?;
-    std::fs::write(dir.join("config.json"), serde_json::to_string_pretty(run)?)?;
-    let mut curve = String::from("updates,env_steps,coverage,parking_index,unsafe_rate,tangential_speed_abs,success_rate\n");
-    for p in &trained.curve {
-        let s = &p.summary;
-        let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
-        writeln!(curve, "{},{},{},{},{},{},{}", p.updates, p.env_steps, s.coverage, opt(s.parking_index), s.unsafe_rate, opt(s.tangential_speed_abs), s.success_rate)?;
-    }
-    std::fs::write(dir.join("train_metrics.csv"), curve)?;
-    trained.sac.save(&dir.join("checkpoints").join("final"))?;
-    let oracle = run.oracle.build()?;
-    let shaping = run.shaping.build(2)?;
-    let mut csv = String::from("dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n");
-    let mut summaries = serde_json::Map::new();
-    for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
-        let experiments::train::Evaluation { summary, episodes, states } = evaluate(run, &trained.sac, dynamics).map_err(|e| anyhow::anyhow!(e))?;
-        for (ep, (traj, metrics)) in states.iter().zip(&episodes).enumerate() {
-            for (k, w) in traj.windows(2).enumerate() {
-                let (s, sn): (Vec2, Vec2) = (w[0], w[1]);
-                let (base, _) = run.env.task.base_reward(s, sn);
-                let last = k + 2 == traj.len();
-                let (term, trunc) = (last && metrics.reached_goal, last && !metrics.reached_goal && traj.len() > run.env.horizon as usize);
-                writeln!(csv, "{name},{ep},{k},{},{},{},{},{base},{},{},{}", s.x, s.y, sn.x, sn.y, shaping.reward_2d(&oracle, s, sn), term as u8, trunc as u8)?;
+            let name = format!("{}/{design}/seed-{seed}", args.scenario);
+            eprintln!("== {name} → {}", d.display());
+            let opts = RunOptions { device, viewer: viewer.clone(), name, stop: &STOP, progress: true };
+            let outcome = run_to_dir(&run, &d, &opts).map_err(|e| anyhow!(e)).with_context(|| format!("run {}", d.display()))?;
+            if outcome.stopped {
+                eprintln!("interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far", d.display());
+                std::process::exit(130);
             }
+            eprintln!("   done in {:.0} s", outcome.wall_time.as_secs_f64());
+            outcomes.push((design, outcome));
         }
-        eprintln!("   {name}: {}", serde_json::to_string(&summary)?);
-        summaries.insert(name.into(), serde_json::to_value(summary)?);
+        if outcomes.len() > 1 {
+            let goal_directed = configs.iter().any(|(_, r)| matches!(r.env.task, TaskConfig::GoalDirected { .. }));
+            let panels: Vec<Panel<'_>> = outcomes
+                .iter()
+                .map(|(design, o)| Panel { label: design, scene: &o.scene, states: &o.evaluations[0].1.states, curve: &o.curve })
+                .collect();
+            let figures_dir = args.out.join(&args.scenario).join("figures");
+            std::fs::create_dir_all(&figures_dir).with_context(|| format!("cannot create {}", figures_dir.display()))?;
+            let path = figures_dir.join(format!("comparison-seed-{seed}.png"));
+            figures::comparison(&path, &format!("{}, seed {seed}: evaluation on the simulator", args.scenario), &panels, goal_directed).map_err(|e| anyhow!(e))?;
+            eprintln!("== comparison figure: {}", path.display());
+        }
     }
-    summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
-    std::fs::write(dir.join("eval").join("trajectories.csv"), csv)?;
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summaries)?)?;
+    eprintln!("== all runs done in {:.0} s; results in {}", start.elapsed().as_secs_f64(), args.out.join(&args.scenario).display());
     Ok(())
 }

@@ -1,0 +1,213 @@
+//! What a run leaves behind: the run directory's files, the PNG figures, the Rerun
+//! recording's entities, an interrupted run, and the command line's refusals.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use experiments::record::{Recorder, Viewer};
+use experiments::run::{RunOptions, run_to_dir};
+use experiments::scene::Scene;
+use experiments::train::{RunConfig, TrainConfig, evaluate, train};
+use glam::Vec2;
+use rerun::external::re_log_types::LogMsg;
+use rerun::log::Chunk;
+
+fn tiny(shaping: &str, goal: bool) -> RunConfig {
+    let (oracle, task, time) = if goal {
+        (r#"{"kind": "sum_of_bumps", "bumps": [{"center": [0.5, 0.5], "sigma": 0.08}, {"center": [0.2, 0.8], "sigma": 0.08}]}"#, r#"{"kind": "goal_directed"}"#, r#""linear""#)
+    } else {
+        (r#"{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.12}"#, r#"{"kind": "pure_exploration"}"#, r#""none""#)
+    };
+    let mut run: RunConfig = serde_json::from_str(&format!(
+        r#"{{"oracle": {oracle}, "shaping": {{"kind": "{shaping}"}}, "env": {{"task": {task}, "time_embedding": {time}}},
+            "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
+    ))
+    .unwrap();
+    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 30, eval_episodes: 3, log_every_updates: 20, seed: 3 };
+    run
+}
+
+fn no_stop() -> AtomicBool {
+    AtomicBool::new(false)
+}
+
+/// The entity paths and timeline names of a recording's data messages.
+fn entities_and_timelines(msgs: &[LogMsg]) -> (Vec<String>, Vec<String>) {
+    let (mut entities, mut timelines) = (Vec::new(), Vec::new());
+    for msg in msgs {
+        if let LogMsg::ArrowMsg(_, arrow) = msg {
+            let chunk = Chunk::from_arrow_msg(arrow).unwrap();
+            entities.push(chunk.entity_path().to_string());
+            timelines.extend(chunk.timelines().keys().map(|t| t.to_string()));
+        }
+    }
+    entities.sort();
+    entities.dedup();
+    timelines.sort();
+    timelines.dedup();
+    (entities, timelines)
+}
+
+#[test]
+fn the_recording_holds_the_scene_training_scalars_and_visitations() {
+    let run = tiny("vector_field", true);
+    let (rec, storage) = rerun::RecordingStreamBuilder::new("frontier-test").memory().unwrap();
+    let recorder = Recorder::from_stream(rec);
+    let scene = Scene::new(&run, 64, 8).unwrap();
+    recorder.scene(&scene).unwrap();
+    struct Log<'a>(&'a Recorder);
+    impl experiments::train::Observer for Log<'_> {
+        fn stats(&mut self, updates: u64, stats: &sac_flow::UpdateStats) -> Result<(), experiments::train::RunError> {
+            self.0.training(updates, stats)
+        }
+        fn eval(&mut self, _: &sac_flow::Sac, p: &experiments::train::EvalPoint) -> Result<(), experiments::train::RunError> {
+            self.0.eval_point(p)
+        }
+    }
+    let trained = train(&run, tch::Device::Cpu, &mut Log(&recorder)).unwrap();
+    let evaluation = evaluate(&run, &trained.sac, boxworld::Dynamics::Simulator).unwrap();
+    recorder.evaluation("simulator", &evaluation.states).unwrap();
+    recorder.finish().unwrap();
+    let (entities, timelines) = entities_and_timelines(&storage.take());
+    let expected = [
+        "/world/u",
+        "/world/level_set",
+        "/world/band",
+        "/world/field",
+        "/world/goal",
+        "/world/eval/simulator/episode-0",
+        "/world/eval/simulator/episode-2/path",
+        "/train/critic_loss",
+        "/train/alpha",
+        "/train/entropy",
+        "/eval/unsafe_rate",
+        "/eval/success_rate",
+    ];
+    for e in expected {
+        assert!(entities.iter().any(|x| x == e), "{e} missing from {entities:?}");
+    }
+    assert!(!entities.iter().any(|x| x == "/world/eval/simulator/episode-3"), "3 evaluation episodes only");
+    for t in ["update", "step"] {
+        assert!(timelines.iter().any(|x| x == t), "timeline {t} missing from {timelines:?}");
+    }
+}
+
+#[test]
+fn the_baseline_has_no_field_arrows() {
+    let scene = Scene::new(&tiny("state_intrinsic", false), 32, 8).unwrap();
+    assert!(scene.arrows.is_empty() && scene.goal.is_none());
+    let scene = Scene::new(&tiny("vector_field", false), 32, 8).unwrap();
+    assert_eq!(scene.arrows.len(), 64);
+    // On the level set the field points along it: counter-clockwise for W = [[0, 1], [−1, 0]]
+    // is ⟨F, e_θ⟩ > 0, and the drawn arrows never reach the next grid point.
+    assert!(scene.arrows.iter().all(|(_, f)| f.length() <= 0.9 / 8.0 + 1e-6));
+    assert_eq!(scene.level_set.len(), 1);
+    assert_eq!(scene.band_edges.len(), 2);
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", path.display());
+    (u32::from_be_bytes(bytes[16..20].try_into().unwrap()), u32::from_be_bytes(bytes[20..24].try_into().unwrap()))
+}
+
+#[test]
+fn a_run_writes_every_file_and_nothing_half_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("seed-3");
+    let stop = no_stop();
+    let opts = RunOptions { device: tch::Device::Cpu, viewer: Viewer::None, name: "test/vector-field/seed-3".into(), stop: &stop, progress: false };
+    let outcome = run_to_dir(&tiny("vector_field", false), &dir, &opts).unwrap();
+    assert!(!outcome.stopped);
+    assert_eq!(outcome.curve.len(), 2, "(480 − 240)/4 = 60 updates, an evaluation every 30");
+    for file in ["config.json", "train_metrics.csv", "eval/trajectories.csv", "summary.json", "checkpoints/final/sac.json", "recording.rrd", "figures/visitation.png", "figures/training.png"] {
+        assert!(dir.join(file).is_file(), "{file} missing");
+    }
+    assert!(!dir.join("checkpoints/latest").exists(), "the final checkpoint replaces the latest");
+    let leftovers: Vec<_> = walk(&dir).into_iter().filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().contains(".tmp") || n.to_string_lossy().contains("partial"))).collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    assert_eq!(png_size(&dir.join("figures/visitation.png")), (1200, 600), "simulator and real side by side");
+    let curve = std::fs::read_to_string(dir.join("train_metrics.csv")).unwrap();
+    assert_eq!(curve.lines().count(), 1 + outcome.curve.len());
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["simulator"]["episodes"], 3);
+    assert_eq!(summary["updates"], 60);
+    let csv = std::fs::read_to_string(dir.join("eval/trajectories.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 3 * 60, "header + 2 dynamics × 3 episodes × 60 steps");
+    // The checkpoint loads back and acts like the learner it saved.
+    let sac = sac_flow::Sac::load(&dir.join("checkpoints/final"), tch::Device::Cpu).unwrap();
+    assert_eq!(sac.updates(), 60);
+    let rrd = std::fs::metadata(dir.join("recording.rrd")).unwrap().len();
+    assert!(rrd > 10_000, "recording of {rrd} bytes");
+}
+
+#[test]
+fn a_stopped_run_keeps_its_checkpoint_and_metrics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("seed-0");
+    let stop = AtomicBool::new(true);
+    let opts = RunOptions { device: tch::Device::Cpu, viewer: Viewer::None, name: "stopped".into(), stop: &stop, progress: false };
+    let outcome = run_to_dir(&tiny("state_intrinsic", false), &dir, &opts).unwrap();
+    assert!(outcome.stopped && outcome.evaluations.is_empty());
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["interrupted"], true);
+    assert!(dir.join("checkpoints/latest/sac.json").is_file() && dir.join("train_metrics.csv").is_file() && dir.join("recording.rrd").is_file());
+    assert!(sac_flow::Sac::load(&dir.join("checkpoints/latest"), tch::Device::Cpu).is_ok());
+}
+
+#[test]
+fn figures_have_the_panel_layout() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tiny("vector_field", true);
+    let scene = Scene::new(&run, 64, 8).unwrap();
+    let states = vec![vec![Vec2::splat(0.1), Vec2::splat(0.3), Vec2::splat(0.9)]];
+    let curve = [experiments::train::EvalPoint { updates: 10, env_steps: 40, summary: experiments::metrics::summarize(&[]) }];
+    let panels = [
+        experiments::figures::Panel { label: "vector-field", scene: &scene, states: &states, curve: &curve },
+        experiments::figures::Panel { label: "state-intrinsic", scene: &scene, states: &states, curve: &curve },
+    ];
+    let path = tmp.path().join("comparison.png");
+    experiments::figures::comparison(&path, "test", &panels, true).unwrap();
+    assert_eq!(png_size(&path), (1200, 40 + 600 + 340));
+    let path = tmp.path().join("training.png");
+    experiments::figures::training_curves(&path, &panels[..1], false).unwrap();
+    assert_eq!(png_size(&path), (1200, 340));
+    // Writing into a folder that does not exist is an error, not a panic.
+    assert!(experiments::figures::training_curves(&tmp.path().join("missing/x.png"), &panels, false).is_err());
+}
+
+#[test]
+fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
+    let tmp = tempfile::tempdir().unwrap();
+    let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let existing = tmp.path().join("pure-exploration/state-intrinsic/seed-0");
+    std::fs::create_dir_all(&existing).unwrap();
+    std::fs::write(existing.join("mine.txt"), "a user's file").unwrap();
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce")).args(args).arg("--configs").arg(&configs).arg("--out").arg(tmp.path()).output().unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (code, err) = run(&["pure-exploration"]);
+    assert_ne!(code, Some(0));
+    assert!(err.contains("exists: pass --force"), "{err}");
+    assert!(!tmp.path().join("pure-exploration/vector-field").exists(), "nothing is trained before the refusal");
+    assert_eq!(std::fs::read_to_string(existing.join("mine.txt")).unwrap(), "a user's file");
+    let (code, err) = run(&["pure-exploration", "--design", "both"]);
+    assert!(code != Some(0) && err.contains("--design"), "{err}");
+    let (code, err) = run(&["no-such-scenario"]);
+    assert!(code != Some(0) && err.contains("no configs for scenario `no-such-scenario`"), "{err}");
+    let (code, err) = run(&["pure-exploration", "--spawn", "--connect"]);
+    assert!(code != Some(0) && err.contains("cannot be used with"), "{err}");
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        }
+        out.push(p);
+    }
+    out
+}
