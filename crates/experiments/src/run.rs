@@ -159,7 +159,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     std::fs::create_dir_all(dir.join("eval")).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     std::fs::create_dir_all(dir.join("figures")).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     write_atomic(&dir.join("config.json"), serde_json::to_string_pretty(run)?)?;
-    let scene = Scene::new(run, 256, 20)?;
+    let scene = Scene::new(run, run.record.heat_resolution, run.record.arrows_per_axis)?;
     let recorder = Recorder::create(&opts.name, &dir.join("recording.rrd"), &opts.viewer)?;
     recorder.scene(&scene)?;
 

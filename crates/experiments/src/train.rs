@@ -29,16 +29,32 @@ pub struct TrainConfig {
     pub eval_every_updates: usize,
     /// Evaluation episodes (run in parallel, deterministic policy).
     pub eval_episodes: usize,
-    /// Report the mean training statistics (losses, α, entropy) every this many
-    /// updates (0: never).
-    pub log_every_updates: usize,
     /// Seed of the environments and the warm-up actions.
     pub seed: u64,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { n_envs: 16, env_steps: 45_000, warmup_steps: 5_000, updates_per_step: 8, eval_every_updates: 5_000, eval_episodes: 16, log_every_updates: 250, seed: 0 }
+        Self { n_envs: 16, env_steps: 45_000, warmup_steps: 5_000, updates_per_step: 8, eval_every_updates: 5_000, eval_episodes: 16, seed: 0 }
+    }
+}
+
+/// What the Rerun recording and the figures show.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    /// Cells per axis of the `U` heat map.
+    pub heat_resolution: usize,
+    /// Field arrows per axis (0: none).
+    pub arrows_per_axis: usize,
+    /// Record the mean training statistics (losses, α, entropy) every this many
+    /// updates (0: never).
+    pub log_every_updates: usize,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self { heat_resolution: 256, arrows_per_axis: 20, log_every_updates: 250 }
     }
 }
 
@@ -62,6 +78,9 @@ pub struct RunConfig {
     /// Metric thresholds.
     #[serde(default)]
     pub metrics: MetricsConfig,
+    /// The recording and the figures.
+    #[serde(default)]
+    pub record: RecordConfig,
 }
 
 /// A point of the training curve.
@@ -95,7 +114,7 @@ pub struct Trained {
 pub trait Observer {
     /// After every batch step: transitions and updates so far.
     fn step(&mut self, _env_steps: usize, _updates: u64) {}
-    /// Every `log_every_updates` updates: the mean statistics since the last call.
+    /// Every `record.log_every_updates` updates: the mean statistics since the last call.
     fn stats(&mut self, _updates: u64, _stats: &UpdateStats) -> Result<(), RunError> {
         Ok(())
     }
@@ -181,7 +200,8 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
             for _ in 0..t.updates_per_step {
                 let b = replay.sample(learner.batch_size, device)?;
                 stats.add(&sac.update(&b));
-                if t.log_every_updates > 0 && sac.updates() % t.log_every_updates as u64 == 0 {
+                let every = run.record.log_every_updates as u64;
+                if every > 0 && sac.updates() % every == 0 {
                     observer.stats(sac.updates(), &stats.take())?;
                 }
             }

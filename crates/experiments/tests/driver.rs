@@ -10,7 +10,7 @@ fn tiny(shaping: &str) -> RunConfig {
             "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
     ))
     .unwrap();
-    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 60, eval_episodes: 3, log_every_updates: 20, seed: 1 };
+    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 60, eval_episodes: 3, seed: 1 };
     run
 }
 

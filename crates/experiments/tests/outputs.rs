@@ -23,7 +23,8 @@ fn tiny(shaping: &str, goal: bool) -> RunConfig {
             "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
     ))
     .unwrap();
-    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 30, eval_episodes: 3, log_every_updates: 20, seed: 3 };
+    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 30, eval_episodes: 3, seed: 3 };
+    run.record.log_every_updates = 20;
     run
 }
 
@@ -210,4 +211,43 @@ fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
         out.push(p);
     }
     out
+}
+
+#[test]
+fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let configs = tmp.path().join("configs");
+    std::fs::create_dir_all(configs.join("default/long")).unwrap();
+    let mut run = tiny("vector_field", false);
+    // Far more steps than the test waits for.
+    run.train.env_steps = 10_000_000;
+    std::fs::write(configs.join("default/long/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
+    let out = tmp.path().join("runs");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+        .args(["long", "--design", "vector-field", "--configs"])
+        .arg(&configs)
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let dir = out.join("long/vector-field/seed-0");
+    let started = std::time::Instant::now();
+    while !dir.join("checkpoints/latest/sac.json").exists() {
+        assert!(started.elapsed().as_secs() < 120, "no checkpoint after 2 minutes");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let pid = child.id().to_string();
+    assert!(std::process::Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    let output = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["interrupted"], true);
+    let updates = summary["updates"].as_u64().unwrap();
+    let sac = sac_flow::Sac::load(&dir.join("checkpoints/latest"), tch::Device::Cpu).unwrap();
+    assert_eq!(sac.updates(), updates, "the checkpoint is the learner at the stop");
+    assert!(std::fs::read_to_string(dir.join("train_metrics.csv")).unwrap().lines().count() >= 2);
+    assert!(dir.join("recording.rrd").is_file() && !dir.join("recording.rrd.tmp").exists());
 }
