@@ -56,9 +56,15 @@ pub const APPLICATION_ID: &str = "frontier";
 /// Starts a Rerun viewer for [`Viewer::Spawn`] (once per process is enough: later
 /// recordings connect to the same viewer).
 pub fn spawn_viewer() -> Result<(), RunError> {
-    rerun::spawn(&rerun::SpawnOptions::default()).map_err(|e| {
-        format!("--spawn: cannot start the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` (the `rerun` binary must be on PATH), or record to the file only and open it later with `rerun <run>/recording.rrd`").into()
-    }).map(|_| ())
+    match rerun::spawn(&rerun::SpawnOptions::default()) {
+        Ok(_) => Ok(()),
+        Err(e) => Err(format!(
+            "--spawn: cannot start the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` \
+             (the `rerun` binary must be on PATH; `cargo xtask reproduce` does this), or leave --spawn out \
+             and open the recording later with `cargo xtask viewer <run>/recording.rrd`"
+        )
+        .into()),
+    }
 }
 
 /// Writes a run's recording.

@@ -17,6 +17,19 @@ pub enum LinearInit {
     RandomOrthogonal,
 }
 
+/// The form of the temperature loss.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TemperatureLoss {
+    /// `−log α·(log π + H̄)` (SPEC §5, Haarnoja et al.'s code): the gradient in
+    /// `log α` does not depend on `α`.
+    #[default]
+    LogAlpha,
+    /// `−α·(log π + H̄)` (CleanRL's form): the same sign, a step in `log α`
+    /// scaled by `α`, so a small temperature moves slowly.
+    Alpha,
+}
+
 /// Which policy network the agent uses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -72,8 +85,8 @@ pub struct SacConfig {
     pub gamma: f64,
     /// Polyak rate `τ` of the target critics (1e-4).
     pub tau: f64,
-    /// Gradient-norm clip of every network (30).
-    pub max_grad_norm: f64,
+    /// Gradient-norm clip of every network (30); `null` in JSON: no clipping.
+    pub max_grad_norm: Option<f64>,
     /// Minibatch size (256).
     pub batch_size: usize,
     /// Replay capacity (10⁶).
@@ -84,6 +97,8 @@ pub struct SacConfig {
     pub target_entropy: f64,
     /// Initial temperature `α₀` (0.1).
     pub initial_alpha: f64,
+    /// The form of the temperature loss (`log_alpha`).
+    pub temperature_loss: TemperatureLoss,
     /// Standard deviation of the flow's base distribution when sampling (the
     /// paper's "initial temperature" 1.0).
     pub base_std: f64,
@@ -110,12 +125,13 @@ impl SacConfig {
             alpha_lr: 2e-3,
             gamma: 0.99,
             tau: 1e-4,
-            max_grad_norm: 30.0,
+            max_grad_norm: Some(30.0),
             batch_size: 256,
             replay_capacity: 1_000_000,
             action_limit: 0.1,
             target_entropy: -8.0,
             initial_alpha: 0.1,
+            temperature_loss: TemperatureLoss::LogAlpha,
             base_std: 1.0,
             bootstrap_at_horizon: true,
             seed: 0,
@@ -128,7 +144,9 @@ impl SacConfig {
         positive("actor_lr", self.actor_lr)?;
         positive("critic_lr", self.critic_lr)?;
         positive("alpha_lr", self.alpha_lr)?;
-        positive("max_grad_norm", self.max_grad_norm)?;
+        if let Some(norm) = self.max_grad_norm {
+            positive("max_grad_norm", norm)?;
+        }
         positive("action_limit", self.action_limit)?;
         positive("initial_alpha", self.initial_alpha)?;
         positive("base_std", self.base_std)?;

@@ -30,7 +30,7 @@ mod gaussian;
 mod replay;
 mod sac;
 
-pub use config::{ActorConfig, LinearInit, SacConfig};
+pub use config::{ActorConfig, LinearInit, SacConfig, TemperatureLoss};
 pub use critic::{QNet, TwinQ, polyak};
 pub use device::{flush_denormals, parse_device};
 pub use error::SacError;

@@ -11,7 +11,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::critic::{TwinQ, polyak};
 use crate::error::{check_finite, check_len};
-use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError};
+use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError, TemperatureLoss};
 
 /// Either policy network.
 #[derive(Debug)]
@@ -171,7 +171,9 @@ impl Sac {
         let critic_loss = (&q1 - &y).square().mean(Kind::Float) + (&q2 - &y).square().mean(Kind::Float);
         self.critic_opt.zero_grad();
         critic_loss.backward();
-        self.critic_opt.clip_grad_norm(c.max_grad_norm);
+        if let Some(norm) = c.max_grad_norm {
+            self.critic_opt.clip_grad_norm(norm);
+        }
         self.critic_opt.step();
 
         // 2. Actor: J_π = E[α·log π(ã|s) − min_i Q_i(s, ã)], ã reparameterised (SAC eq. 7).
@@ -181,15 +183,24 @@ impl Sac {
         let actor_loss = (&alpha * &logp - q_pi).mean(Kind::Float);
         self.actor_opt.zero_grad();
         actor_loss.backward();
-        self.actor_opt.clip_grad_norm(c.max_grad_norm);
+        if let Some(norm) = c.max_grad_norm {
+            self.actor_opt.clip_grad_norm(norm);
+        }
         self.actor_opt.step();
 
-        // 3. Temperature: J(α) = E[−log α·(log π + H̄)], log π held fixed (SAC eq. 18).
+        // 3. Temperature: J(α) = E[−log α·(log π + H̄)], log π held fixed (SAC eq. 18);
+        //    or CleanRL's E[−α·(log π + H̄)].
         let logp = logp.detach();
-        let alpha_loss = (-&self.log_alpha * (&logp + c.target_entropy)).mean(Kind::Float);
+        let scale = match c.temperature_loss {
+            TemperatureLoss::LogAlpha => -&self.log_alpha,
+            TemperatureLoss::Alpha => -self.log_alpha.exp(),
+        };
+        let alpha_loss = (scale * (&logp + c.target_entropy)).mean(Kind::Float);
         self.alpha_opt.zero_grad();
         alpha_loss.backward();
-        self.alpha_opt.clip_grad_norm(c.max_grad_norm);
+        if let Some(norm) = c.max_grad_norm {
+            self.alpha_opt.clip_grad_norm(norm);
+        }
         self.alpha_opt.step();
 
         // 4. Targets: θ̄ ← τ·θ + (1 − τ)·θ̄.

@@ -217,6 +217,36 @@ fn critic_target_on_a_hand_made_batch() {
 }
 
 #[test]
+fn both_temperature_losses_see_the_same_entropy_and_differ_by_their_factor() {
+    let _g = lock();
+    let b = minibatch([0.0; 3], [0.0; 3]);
+    let mut losses = Vec::new();
+    for form in [TemperatureLoss::LogAlpha, TemperatureLoss::Alpha] {
+        tch::manual_seed(5);
+        let mut cfg = small(ActorConfig::Gaussian { hidden: 32 });
+        cfg.temperature_loss = form;
+        let mut sac = Sac::new(cfg, 2, 2, Device::Cpu).unwrap();
+        let alpha0 = sac.alpha();
+        let stats = sac.update(&b);
+        // E[log π + H̄] = −entropy + H̄; the loss is −log α₀ or −α₀ times it.
+        let gap = -stats.entropy + sac.config().target_entropy;
+        let factor = match form {
+            TemperatureLoss::LogAlpha => -alpha0.ln(),
+            TemperatureLoss::Alpha => -alpha0,
+        };
+        assert!((stats.alpha_loss - factor * gap).abs() < 1e-4 * gap.abs().max(1.0), "{form:?}: {} vs {}", stats.alpha_loss, factor * gap);
+        // Both step log α the same way: up when the entropy is below the target.
+        assert_eq!(sac.alpha() > alpha0, stats.entropy < sac.config().target_entropy, "{form:?}");
+        losses.push(stats.alpha_loss);
+    }
+    let ratio = losses[1] / losses[0];
+    assert!((ratio - 0.1 / 0.1_f64.ln()).abs() < 1e-3, "same samples, factors α₀ / log α₀: {ratio}");
+    let parsed: SacConfig = serde_json::from_str(r#"{"temperature_loss": "alpha"}"#).unwrap();
+    assert_eq!(parsed.temperature_loss, TemperatureLoss::Alpha);
+    assert!(serde_json::from_str::<SacConfig>(r#"{"temperature_loss": "alfa"}"#).is_err());
+}
+
+#[test]
 fn polyak_averaging_on_known_tensors() {
     let target = VarStore::new(Device::Cpu);
     let online = VarStore::new(Device::Cpu);

@@ -183,7 +183,7 @@ fn bad_input_is_an_error() {
 fn config_defaults_are_table_1_and_every_field_is_json() {
     let c = SacConfig::paper();
     assert_eq!((c.actor_lr, c.critic_lr, c.alpha_lr), (1e-6, 5e-4, 2e-3));
-    assert_eq!((c.gamma, c.tau, c.max_grad_norm), (0.99, 1e-4, 30.0));
+    assert_eq!((c.gamma, c.tau, c.max_grad_norm), (0.99, 1e-4, Some(30.0)));
     assert_eq!((c.batch_size, c.replay_capacity, c.action_limit), (256, 1_000_000, 0.1));
     assert_eq!((c.target_entropy, c.initial_alpha, c.base_std), (-8.0, 0.1, 1.0));
     assert!(matches!(c.actor, ActorConfig::Flow { blocks: 32, hidden: 256, .. }));
@@ -193,6 +193,10 @@ fn config_defaults_are_table_1_and_every_field_is_json() {
     let custom: SacConfig = serde_json::from_str(r#"{"actor": {"kind": "flow", "blocks": 64}, "tau": 0.005, "bootstrap_at_horizon": false}"#).unwrap();
     assert!(matches!(custom.actor, ActorConfig::Flow { blocks: 64, hidden: 256, embed: 64, .. }));
     assert!(!custom.bootstrap_at_horizon);
+    let unclipped: SacConfig = serde_json::from_str(r#"{"max_grad_norm": null, "temperature_loss": "alpha"}"#).unwrap();
+    assert_eq!((unclipped.max_grad_norm, unclipped.temperature_loss), (None, TemperatureLoss::Alpha));
+    unclipped.validate().unwrap();
+    assert!(serde_json::from_str::<SacConfig>(r#"{"max_grad_norm": -1.0}"#).unwrap().validate().is_err());
     for bad in [r#"{"taus": 1}"#, r#"{"actor": {"kind": "flow", "layers": 3}}"#, r#"{"actor": {"kind": "diffusion"}}"#] {
         assert!(serde_json::from_str::<SacConfig>(bad).is_err(), "{bad}");
     }
