@@ -168,9 +168,12 @@ impl Recorder {
         Ok(())
     }
 
-    /// Flushes the recording and, for a file, renames it into place.
+    /// Flushes the recording and, for a file, renames it into place. A viewer
+    /// that went away is a warning, not an error: the file is complete either way.
     pub fn finish(self) -> Result<(), RunError> {
-        self.rec.flush_blocking().map_err(|e| format!("cannot flush the recording: {e}"))?;
+        if let Err(e) = self.rec.flush_blocking() {
+            eprintln!("warning: the Rerun viewer may have missed part of the recording ({e}); the .rrd file has all of it");
+        }
         let Self { rec, file } = self;
         // The file's footer is written when the last handle to the stream goes.
         drop(rec);
@@ -178,6 +181,23 @@ impl Recorder {
             std::fs::rename(&tmp, &path).map_err(|e| format!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
         }
         Ok(())
+    }
+}
+
+/// Checks that a viewer listens at a `rerun+http://host:port/…` URL (for
+/// `--connect`), so that a missing viewer is an error before training, not a
+/// stalled stream after it.
+pub fn check_viewer(url: &str) -> Result<(), RunError> {
+    let rest = url.split_once("://").map(|(_, r)| r).ok_or_else(|| format!("--connect: `{url}` is not a URL such as {DEFAULT_VIEWER_URL}"))?;
+    let authority = rest.split('/').next().unwrap_or(rest);
+    let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(authority)
+        .map_err(|e| format!("--connect: cannot resolve `{authority}` of `{url}` (expected host:port, as in {DEFAULT_VIEWER_URL}): {e}"))?
+        .collect();
+    let timeout = std::time::Duration::from_secs(2);
+    if addrs.iter().any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok()) {
+        Ok(())
+    } else {
+        Err(format!("--connect: no Rerun viewer listens at {url}; start one (`cargo xtask viewer`), or use --spawn").into())
     }
 }
 

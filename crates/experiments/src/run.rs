@@ -216,11 +216,11 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     let label = opts.name.as_str();
     let panel = Panel { label, scene: &scene, states: &evaluations[0].1.states, curve: &curve };
     figures::training_curves(&dir.join("figures").join("training.png"), &[panel], goal_directed)?;
-    recorder.finish()?;
 
     summaries.insert("updates".into(), trained.sac.updates().into());
     summaries.insert("env_steps".into(), trained.env_steps.into());
     summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
     write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&summaries)?)?;
+    recorder.finish()?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
 }

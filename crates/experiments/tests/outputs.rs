@@ -199,6 +199,13 @@ fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
     assert!(code != Some(0) && err.contains("no configs for scenario `no-such-scenario`"), "{err}");
     let (code, err) = run(&["pure-exploration", "--spawn", "--connect"]);
     assert!(code != Some(0) && err.contains("cannot be used with"), "{err}");
+    // No viewer listens on port 9 (discard): an error before any training.
+    std::fs::remove_dir_all(&existing).unwrap();
+    let (code, err) = run(&["pure-exploration", "--connect", "rerun+http://127.0.0.1:9/proxy"]);
+    assert!(code != Some(0) && err.contains("no Rerun viewer listens at rerun+http://127.0.0.1:9/proxy"), "{err}");
+    let (code, err) = run(&["pure-exploration", "--connect", "localhost-9876"]);
+    assert!(code != Some(0) && err.contains("is not a URL"), "{err}");
+    assert!(!tmp.path().join("pure-exploration/state-intrinsic").exists() && !tmp.path().join("pure-exploration/vector-field").exists());
 }
 
 fn walk(dir: &Path) -> Vec<std::path::PathBuf> {

@@ -89,8 +89,10 @@ fn main() -> Result<()> {
         (None, true) => Viewer::Spawn,
         (None, false) => Viewer::None,
     };
-    if viewer == Viewer::Spawn {
-        record::spawn_viewer().map_err(|e| anyhow!(e))?;
+    match &viewer {
+        Viewer::Spawn => record::spawn_viewer().map_err(|e| anyhow!(e))?,
+        Viewer::Connect(url) => record::check_viewer(url).map_err(|e| anyhow!(e))?,
+        Viewer::None => {}
     }
     static STOP: AtomicBool = AtomicBool::new(false);
     ctrlc::set_handler(|| {
