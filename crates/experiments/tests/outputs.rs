@@ -205,7 +205,7 @@ fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
     assert!(code != Some(0) && err.contains("no Rerun viewer listens at rerun+http://127.0.0.1:9/proxy"), "{err}");
     let (code, err) = run(&["pure-exploration", "--connect", "localhost-9876"]);
     assert!(code != Some(0) && err.contains("is not a URL"), "{err}");
-    assert!(!tmp.path().join("pure-exploration/state-intrinsic").exists() && !tmp.path().join("pure-exploration/vector-field").exists());
+    assert!(!existing.exists() && !tmp.path().join("pure-exploration/vector-field").exists(), "no run directory is created");
 }
 
 fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
@@ -230,7 +230,7 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
     run.train.env_steps = 10_000_000;
     std::fs::write(configs.join("default/long/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
     let out = tmp.path().join("runs");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
         .args(["long", "--design", "vector-field", "--configs"])
         .arg(&configs)
         .arg("--out")
