@@ -84,7 +84,11 @@ fn main() -> Result<()> {
             let mut cmd = cargo_with_libtorch()?;
             cmd.current_dir(std::env::current_dir()?);
             cmd.args(["run", "--release", "--locked", "--package", "experiments", "--bin", "frontier-reproduce", "--manifest-path"]);
-            cmd.arg(root().join("Cargo.toml")).arg("--").args(&args).arg("--configs").arg(root().join("configs"));
+            cmd.arg(root().join("Cargo.toml")).arg("--").args(&args);
+            // The repository's configs, unless the user points at their own.
+            if !args.iter().any(|a| a == "--configs" || a.starts_with("--configs=")) {
+                cmd.arg("--configs").arg(root().join("configs"));
+            }
             if args.iter().any(|a| a == "--spawn") {
                 // `--spawn` starts the viewer from PATH: put ours first.
                 let bin = viewer_venv()?.root().join("bin");
