@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::SacError;
+use crate::{EntropyUnits, SacError};
 
 /// How the invertible linear layer of each flow block starts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -93,8 +93,12 @@ pub struct SacConfig {
     pub replay_capacity: usize,
     /// Actions lie in `[−action_limit, action_limit]^d` (0.1).
     pub action_limit: f64,
-    /// Target entropy `H̄` of the temperature loss (−8).
+    /// Target entropy `H̄` of the temperature loss (−8), in the units of `entropy_of`.
     pub target_entropy: f64,
+    /// Which action's density `log π` is, and so in which units the entropy and
+    /// `target_entropy` are read: `normalized` (`tanh(x) ∈ [−1, 1]^d`, the default)
+    /// or `scaled` (`a_max·tanh(x)`, lower by `d·log(1/a_max)`).
+    pub entropy_of: EntropyUnits,
     /// Initial temperature `α₀` (0.1).
     pub initial_alpha: f64,
     /// The form of the temperature loss (`log_alpha`).
@@ -130,6 +134,7 @@ impl SacConfig {
             replay_capacity: 1_000_000,
             action_limit: 0.1,
             target_entropy: -8.0,
+            entropy_of: EntropyUnits::Normalized,
             initial_alpha: 0.1,
             temperature_loss: TemperatureLoss::LogAlpha,
             base_std: 1.0,

@@ -9,6 +9,7 @@
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+use crate::Squash;
 use crate::config::LinearInit;
 
 /// `log(2π)`.
@@ -153,19 +154,20 @@ pub struct FlowActor {
     encoder: Encoder,
     blocks: Vec<Block>,
     act_dim: i64,
-    action_limit: f64,
+    squash: Squash,
     base_std: f64,
 }
 
 impl FlowActor {
-    /// Builds the flow under `p` for observations of `obs_dim` and actions of `act_dim`.
+    /// Builds the flow under `p` for observations of `obs_dim` and actions of
+    /// `act_dim`; `squash` sets the action limit and the units of `log π`.
     #[allow(clippy::too_many_arguments)]
-    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, blocks: usize, hidden: i64, embed: i64, init: LinearInit, action_limit: f64, base_std: f64) -> Self {
+    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, blocks: usize, hidden: i64, embed: i64, init: LinearInit, squash: Squash, base_std: f64) -> Self {
         Self {
             encoder: Encoder::new(&(p / "encoder"), obs_dim, hidden, embed),
             blocks: (0..blocks).map(|k| Block::new(&(p / format!("block{k}")), act_dim, embed, hidden, init)).collect(),
             act_dim,
-            action_limit,
+            squash,
             base_std,
         }
     }
@@ -183,15 +185,14 @@ impl FlowActor {
         (x, logdet)
     }
 
-    /// `a = a_max·tanh(f(z))` and `log π(a|s) = log N(z; 0, σ²I) − Σ log|det|`.
+    /// `a = a_max·tanh(f(z))` and `log π(a|s) = log N(z; 0, σ²I) − Σ log|det|`, in
+    /// the squash's units (the normalised or the scaled action).
     pub fn action_and_log_prob(&self, obs: &Tensor, z: &Tensor) -> (Tensor, Tensor) {
         let (x, logdet_flow) = self.transform(obs, z);
-        let y = x.tanh();
-        // Squash: log|det| = Σ log(a_max·(1 − tanh²x) + 1e-6)
-        let logdet_squash = ((-y.square() + 1.0) * self.action_limit + 1e-6).log().sum_dim_intlist([1].as_slice(), false, y.kind());
+        let (a, logdet_squash) = self.squash.forward(&x);
         let sigma = self.base_std;
         let log_base = (z / sigma).square().sum_dim_intlist([1].as_slice(), false, z.kind()) * -0.5 - self.act_dim as f64 * (sigma.ln() + 0.5 * LN_2PI);
-        (y * self.action_limit, log_base - logdet_flow - logdet_squash)
+        (a, log_base - logdet_flow - logdet_squash)
     }
 
     /// A reparameterised sample `z = σ·ε`, `ε ~ N(0, I)`, with its log-probability.
@@ -209,7 +210,7 @@ impl FlowActor {
     /// The base noise `z` that produces action `a` in state `obs` (the inverse flow).
     pub fn inverse(&self, obs: &Tensor, a: &Tensor) -> Tensor {
         let e = self.encoder.forward(obs);
-        let y = (a / self.action_limit).clamp(-1.0 + 1e-7, 1.0 - 1e-7).atanh();
+        let y = (a / self.squash.action_limit).clamp(-1.0 + 1e-7, 1.0 - 1e-7).atanh();
         self.blocks.iter().rev().fold(y, |y, b| b.inverse(&y, &e))
     }
 

@@ -4,6 +4,8 @@
 use tch::nn::{self, Module};
 use tch::Tensor;
 
+use crate::Squash;
+
 const LOG_STD_MIN: f64 = -5.0;
 const LOG_STD_MAX: f64 = 2.0;
 /// `log(2π)`.
@@ -16,18 +18,18 @@ pub struct GaussianActor {
     l2: nn::Linear,
     mean: nn::Linear,
     log_std: nn::Linear,
-    action_limit: f64,
+    squash: Squash,
 }
 
 impl GaussianActor {
-    /// Builds the actor under `p`.
-    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64, action_limit: f64) -> Self {
+    /// Builds the actor under `p`; `squash` sets the action limit and the units of `log π`.
+    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64, squash: Squash) -> Self {
         Self {
             l1: nn::linear(p / "l1", obs_dim, hidden, Default::default()),
             l2: nn::linear(p / "l2", hidden, hidden, Default::default()),
             mean: nn::linear(p / "mean", hidden, act_dim, Default::default()),
             log_std: nn::linear(p / "log_std", hidden, act_dim, Default::default()),
-            action_limit,
+            squash,
         }
     }
 
@@ -38,14 +40,14 @@ impl GaussianActor {
         (self.mean.forward(&h), (log_std + 1.0) * (0.5 * (LOG_STD_MAX - LOG_STD_MIN)) + LOG_STD_MIN)
     }
 
-    /// `a = a_max·tanh(u)` for a given pre-squash `u`, and `log π(a|s)`:
-    /// `log N(u; μ, σ²) − Σ log(a_max(1 − tanh²u) + 1e-6)`.
+    /// `a = a_max·tanh(u)` for a given pre-squash `u`, and `log π(a|s)` in the
+    /// squash's units: `log N(u; μ, σ²) − Σ log(1 − tanh²u + 1e-6)`, minus
+    /// `d·log a_max` for the scaled action.
     pub fn action_and_log_prob(&self, obs: &Tensor, u: &Tensor) -> (Tensor, Tensor) {
         let (mean, log_std) = self.distribution(obs);
         let normal = (((u - &mean) / log_std.exp()).square() * -0.5 - &log_std - 0.5 * LN_2PI).sum_dim_intlist([1].as_slice(), false, u.kind());
-        let y = u.tanh();
-        let squash = ((-y.square() + 1.0) * self.action_limit + 1e-6).log().sum_dim_intlist([1].as_slice(), false, y.kind());
-        (y * self.action_limit, normal - squash)
+        let (a, log_det) = self.squash.forward(u);
+        (a, normal - log_det)
     }
 
     /// A reparameterised sample `u = μ + σ·ε` with its log-probability.
@@ -57,6 +59,6 @@ impl GaussianActor {
 
     /// The deterministic action `a_max·tanh(μ)`.
     pub fn deterministic(&self, obs: &Tensor) -> Tensor {
-        self.distribution(obs).0.tanh() * self.action_limit
+        self.squash.action(&self.distribution(obs).0)
     }
 }

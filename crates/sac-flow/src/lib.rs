@@ -3,7 +3,8 @@
 //! The learner of the paper (SPEC §5, Table 1): a normalizing-flow policy (shared
 //! state encoder; per block a PLU invertible linear layer and an affine coupling
 //! whose conditioners use LeakyReLU and LayerNorm with a zero-initialised last
-//! layer; tanh squash with the exact log-determinant), or a CleanRL tanh-Gaussian
+//! layer; tanh squash with the exact log-determinant, `log π` measured over the
+//! normalised or the scaled action), or a CleanRL tanh-Gaussian
 //! policy; twin critics with Polyak-averaged targets; automatic temperature; a
 //! replay buffer that keeps `terminated` and `truncated` apart; atomic safetensors
 //! checkpoints. It knows nothing of the box world: only observation and action
@@ -29,6 +30,7 @@ mod flow;
 mod gaussian;
 mod replay;
 mod sac;
+mod squash;
 
 pub use config::{ActorConfig, LinearInit, SacConfig, TemperatureLoss};
 pub use critic::{QNet, TwinQ, polyak};
@@ -38,3 +40,4 @@ pub use flow::FlowActor;
 pub use gaussian::GaussianActor;
 pub use replay::{Minibatch, ReplayBuffer};
 pub use sac::{Policy, Sac, UpdateStats};
+pub use squash::{EntropyUnits, Squash};

@@ -11,7 +11,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::critic::{TwinQ, polyak};
 use crate::error::{check_finite, check_len};
-use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError, TemperatureLoss};
+use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError, Squash, TemperatureLoss};
 
 /// Either policy network.
 #[derive(Debug)]
@@ -110,11 +110,12 @@ impl Sac {
         tch::manual_seed(config.seed as i64);
         let (od, ad) = (obs_dim as i64, act_dim as i64);
         let actor_vs = nn::VarStore::new(device);
+        let squash = Squash::new(config.action_limit, config.entropy_of);
         let actor = match config.actor {
             ActorConfig::Flow { blocks, hidden, embed, linear_init } => {
-                Policy::Flow(Box::new(FlowActor::new(&actor_vs.root(), od, ad, blocks, hidden as i64, embed as i64, linear_init, config.action_limit, config.base_std)))
+                Policy::Flow(Box::new(FlowActor::new(&actor_vs.root(), od, ad, blocks, hidden as i64, embed as i64, linear_init, squash, config.base_std)))
             }
-            ActorConfig::Gaussian { hidden } => Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, config.action_limit)),
+            ActorConfig::Gaussian { hidden } => Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, squash)),
         };
         let critic_vs = nn::VarStore::new(device);
         let critic = TwinQ::new(&critic_vs.root(), od, ad, config.critic_hidden as i64);

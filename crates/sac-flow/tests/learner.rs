@@ -19,7 +19,11 @@ fn lock() -> std::sync::MutexGuard<'static, ()> {
 }
 
 fn flow(vs: &VarStore, blocks: usize, init: LinearInit) -> FlowActor {
-    FlowActor::new(&vs.root(), 3, 2, blocks, 32, 8, init, 0.1, 1.0)
+    flow_in(vs, blocks, init, EntropyUnits::Normalized)
+}
+
+fn flow_in(vs: &VarStore, blocks: usize, init: LinearInit, units: EntropyUnits) -> FlowActor {
+    FlowActor::new(&vs.root(), 3, 2, blocks, 32, 8, init, Squash::new(0.1, units), 1.0)
 }
 
 /// Moves every trainable parameter away from its initial value, so the couplings
@@ -85,63 +89,108 @@ fn log_abs_det(j: [[f64; 2]; 2]) -> f64 {
     (j[0][0] * j[1][1] - j[0][1] * j[1][0]).abs().ln()
 }
 
-/// `log π(a|s) = log N(z) − log|det ∂a/∂z|` with the Jacobian from central
+/// `log π(a|s) = log N(z) − log|det ∂ã/∂z|` with the Jacobian from central
 /// differences, in f64, for random states, noise and (perturbed) parameters: first
-/// for the flow before the squash, then for the whole map `z ↦ a`.
+/// for the flow before the squash, then for the whole map, in both units: `ã` is
+/// the normalised action `a/a_max` or the scaled action `a` itself.
 #[test]
 fn flow_log_likelihood_matches_a_numerical_jacobian() {
     let _g = lock();
-    tch::manual_seed(3);
-    let mut vs = VarStore::new(Device::Cpu);
-    let f = flow(&vs, 5, LinearInit::RandomOrthogonal);
-    perturb(&vs, 0.05);
-    vs.double();
-    let opts = (Kind::Double, Device::Cpu);
-    let mut checked_full = 0;
-    for trial in 0..30 {
-        let obs = Tensor::randn([1, 3], opts);
-        let z = Tensor::randn([1, 2], opts) * 0.7;
-        // The flow's own log-determinant.
-        let (x, logdet) = f.transform(&obs, &z);
-        let numeric = log_abs_det(jacobian(|z| f.transform(&obs, z).0, &z));
-        assert!((logdet.double_value(&[0]) - numeric).abs() < 1e-5, "trial {trial}: flow log-det {} vs {numeric}", logdet.double_value(&[0]));
-        // The whole policy, where tanh is not saturated (the model's squash term
-        // carries a +1e-6 regulariser that only matters near |tanh x| = 1).
-        if x.tanh().abs().max().double_value(&[]) > 0.95 {
-            continue;
+    for (units, unit_of_a) in [(EntropyUnits::Normalized, 0.1), (EntropyUnits::Scaled, 1.0)] {
+        tch::manual_seed(3);
+        let mut vs = VarStore::new(Device::Cpu);
+        let f = flow_in(&vs, 5, LinearInit::RandomOrthogonal, units);
+        perturb(&vs, 0.05);
+        vs.double();
+        let opts = (Kind::Double, Device::Cpu);
+        let mut checked_full = 0;
+        for trial in 0..30 {
+            let obs = Tensor::randn([1, 3], opts);
+            let z = Tensor::randn([1, 2], opts) * 0.7;
+            // The flow's own log-determinant.
+            let (x, logdet) = f.transform(&obs, &z);
+            let numeric = log_abs_det(jacobian(|z| f.transform(&obs, z).0, &z));
+            assert!((logdet.double_value(&[0]) - numeric).abs() < 1e-5, "trial {trial}: flow log-det {} vs {numeric}", logdet.double_value(&[0]));
+            // The whole policy, where tanh is not saturated (the squash term
+            // carries a +1e-6 regulariser that only matters near |tanh x| = 1).
+            if x.tanh().abs().max().double_value(&[]) > 0.95 {
+                continue;
+            }
+            checked_full += 1;
+            let (_, logp) = f.action_and_log_prob(&obs, &z);
+            let zz: Vec<f64> = Vec::try_from(z.flatten(0, -1)).unwrap();
+            let log_n = -0.5 * (zz[0] * zz[0] + zz[1] * zz[1]) - (2.0 * std::f64::consts::PI).ln();
+            let expected = log_n - log_abs_det(jacobian(|z| f.action_and_log_prob(&obs, z).0 / unit_of_a, &z));
+            let got = logp.double_value(&[0]);
+            assert!((got - expected).abs() < 1e-3, "{units:?}, trial {trial}: log π {got} vs numerical {expected}");
         }
-        checked_full += 1;
-        let (_, logp) = f.action_and_log_prob(&obs, &z);
-        let zz: Vec<f64> = Vec::try_from(z.flatten(0, -1)).unwrap();
-        let log_n = -0.5 * (zz[0] * zz[0] + zz[1] * zz[1]) - (2.0 * std::f64::consts::PI).ln();
-        let expected = log_n - log_abs_det(jacobian(|z| f.action_and_log_prob(&obs, z).0, &z));
-        let got = logp.double_value(&[0]);
-        assert!((got - expected).abs() < 1e-3, "trial {trial}: log π {got} vs numerical {expected}");
+        assert!(checked_full >= 10, "only {checked_full} unsaturated trials");
     }
-    assert!(checked_full >= 10, "only {checked_full} unsaturated trials");
 }
 
+/// The closed form of the tanh-Gaussian's `log π`, over the normalised action
+/// `tanh u` (`−Σ log(1 − tanh²u)`) or the scaled action `0.1·tanh u` (a further
+/// `−2·log 0.1`).
 #[test]
 fn tanh_gaussian_log_probability_matches_the_closed_form() {
     let _g = lock();
-    tch::manual_seed(4);
-    let vs = VarStore::new(Device::Cpu);
-    let g = GaussianActor::new(&vs.root(), 3, 2, 32, 0.1);
-    let obs = Tensor::randn([16, 3], (Kind::Float, Device::Cpu));
-    let u = Tensor::randn([16, 2], (Kind::Float, Device::Cpu));
-    let (a, logp) = g.action_and_log_prob(&obs, &u);
-    let (mean, log_std) = g.distribution(&obs);
-    for k in 0..16 {
-        let mut expected = 0.0;
-        for i in 0..2 {
-            let (uu, m, ls) = (u.double_value(&[k, i]), mean.double_value(&[k, i]), log_std.double_value(&[k, i]));
-            let sd = ls.exp();
-            expected += -(uu - m).powi(2) / (2.0 * sd * sd) - sd.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
-            expected -= (0.1 * (1.0 - uu.tanh().powi(2)) + 1e-6).ln();
-            assert!((a.double_value(&[k, i]) - 0.1 * uu.tanh()).abs() < 1e-7);
-            assert!((-5.0..=2.0).contains(&ls));
+    for units in [EntropyUnits::Normalized, EntropyUnits::Scaled] {
+        tch::manual_seed(4);
+        let vs = VarStore::new(Device::Cpu);
+        let g = GaussianActor::new(&vs.root(), 3, 2, 32, Squash::new(0.1, units));
+        let obs = Tensor::randn([16, 3], (Kind::Float, Device::Cpu));
+        let u = Tensor::randn([16, 2], (Kind::Float, Device::Cpu));
+        let (a, logp) = g.action_and_log_prob(&obs, &u);
+        let (mean, log_std) = g.distribution(&obs);
+        for k in 0..16 {
+            let mut expected = 0.0;
+            for i in 0..2 {
+                let (uu, m, ls) = (u.double_value(&[k, i]), mean.double_value(&[k, i]), log_std.double_value(&[k, i]));
+                let sd = ls.exp();
+                expected += -(uu - m).powi(2) / (2.0 * sd * sd) - sd.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
+                expected -= (1.0 - uu.tanh().powi(2) + 1e-6).ln();
+                if units == EntropyUnits::Scaled {
+                    expected -= 0.1_f64.ln();
+                }
+                assert!((a.double_value(&[k, i]) - 0.1 * uu.tanh()).abs() < 1e-7);
+                assert!((-5.0..=2.0).contains(&ls));
+            }
+            assert!((logp.double_value(&[k]) - expected).abs() < 1e-3, "{units:?}: {} vs {expected}", logp.double_value(&[k]));
         }
-        assert!((logp.double_value(&[k]) - expected).abs() < 1e-3, "{} vs {expected}", logp.double_value(&[k]));
+    }
+}
+
+/// `log π_scaled = log π_normalized − d·log a_max` for both actors, the same
+/// parameters and the same noise; the actions themselves do not depend on the units.
+#[test]
+fn the_two_entropy_units_differ_by_d_log_a_max() {
+    let _g = lock();
+    let a_max = 0.25;
+    let opts = (Kind::Double, Device::Cpu);
+    let obs = Tensor::randn([32, 3], opts);
+    let noise = Tensor::randn([32, 2], opts);
+    let mut per_units = Vec::new();
+    for units in [EntropyUnits::Normalized, EntropyUnits::Scaled] {
+        let squash = Squash::new(a_max, units);
+        tch::manual_seed(5);
+        let mut gvs = VarStore::new(Device::Cpu);
+        let g = GaussianActor::new(&gvs.root(), 3, 2, 32, squash);
+        gvs.double();
+        tch::manual_seed(6);
+        let mut fvs = VarStore::new(Device::Cpu);
+        let f = FlowActor::new(&fvs.root(), 3, 2, 3, 32, 8, LinearInit::RandomOrthogonal, squash, 1.0);
+        perturb(&fvs, 0.05);
+        fvs.double();
+        per_units.push([g.action_and_log_prob(&obs, &noise), f.action_and_log_prob(&obs, &noise)]);
+    }
+    let shift = -2.0 * a_max.ln();
+    assert!((shift - Squash::new(a_max, EntropyUnits::Scaled).log_prob_offset(2)).abs() < 1e-12);
+    assert_eq!(Squash::new(a_max, EntropyUnits::Normalized).log_prob_offset(2), 0.0);
+    for (actor, ((a_n, lp_n), (a_s, lp_s))) in ["gaussian", "flow"].iter().zip(per_units[0].iter().zip(&per_units[1])) {
+        assert!(a_n.abs().max().double_value(&[]) > 0.0, "{actor}: actions");
+        assert!((a_n - a_s).abs().max().double_value(&[]) == 0.0, "{actor}: the actions differ between units");
+        let err = (lp_s - (lp_n + shift)).abs().max().double_value(&[]);
+        assert!(err < 1e-9, "{actor}: log π_scaled − (log π_normalized − d·log a_max) = {err}");
     }
 }
 

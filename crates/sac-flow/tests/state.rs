@@ -193,6 +193,10 @@ fn config_defaults_are_table_1_and_every_field_is_json() {
     let custom: SacConfig = serde_json::from_str(r#"{"actor": {"kind": "flow", "blocks": 64}, "tau": 0.005, "bootstrap_at_horizon": false}"#).unwrap();
     assert!(matches!(custom.actor, ActorConfig::Flow { blocks: 64, hidden: 256, embed: 64, .. }));
     assert!(!custom.bootstrap_at_horizon);
+    assert_eq!(c.entropy_of, EntropyUnits::Normalized);
+    let scaled: SacConfig = serde_json::from_str(r#"{"entropy_of": "scaled"}"#).unwrap();
+    assert_eq!(scaled.entropy_of, EntropyUnits::Scaled);
+    assert!(serde_json::from_str::<SacConfig>(r#"{"entropy_of": "pre_squash"}"#).unwrap_err().to_string().contains("unknown variant"));
     let unclipped: SacConfig = serde_json::from_str(r#"{"max_grad_norm": null, "temperature_loss": "alpha"}"#).unwrap();
     assert_eq!((unclipped.max_grad_norm, unclipped.temperature_loss), (None, TemperatureLoss::Alpha));
     unclipped.validate().unwrap();
