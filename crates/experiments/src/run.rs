@@ -5,8 +5,9 @@
 //! ```text
 //! <dir>/config.json            the aggregate run config, seed applied
 //! <dir>/train_metrics.csv      the frozen policy's metrics at every training evaluation
-//! <dir>/eval/trajectories.csv  every evaluation transition (SPEC §6 columns, plus `dynamics`)
-//! <dir>/summary.json           the summaries on the simulator and the "real" dynamics
+//! <dir>/eval/trajectories.csv  every evaluation transition, deterministic and sampled policy, both dynamics
+//! <dir>/summary.json           the summaries on the simulator and the "real" dynamics, deterministic
+//!                              policy (and under `stochastic`, the sampled policy)
 //! <dir>/checkpoints/final/     the learner (`latest/` while training or after Ctrl-C)
 //! <dir>/recording.rrd          the Rerun recording
 //! <dir>/figures/visitation.png, figures/training.png
@@ -29,7 +30,7 @@ use crate::figures::{self, Panel};
 use crate::metrics::Summary;
 use crate::record::{Recorder, Viewer};
 use crate::scene::Scene;
-use crate::train::{EvalPoint, Evaluation, Observer, RunConfig, RunError, evaluate, train};
+use crate::train::{EvalPoint, EvalPolicy, Evaluation, Observer, RunConfig, RunError, evaluate, train};
 
 /// How to run.
 pub struct RunOptions<'a> {
@@ -190,25 +191,38 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     }
     let oracle = run.oracle.build()?;
     let shaping = run.shaping.build(2)?;
-    let mut csv = String::from("dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n");
+    let mut csv = String::from("policy,dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n");
     let mut summaries = serde_json::Map::new();
+    let mut stochastic = serde_json::Map::new();
     let mut evaluations = Vec::new();
-    for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
-        let evaluation = evaluate(run, &trained.sac, dynamics)?;
-        for (ep, (traj, metrics)) in evaluation.states.iter().zip(&evaluation.episodes).enumerate() {
-            for (k, w) in traj.windows(2).enumerate() {
-                let (s, sn): (Vec2, Vec2) = (w[0], w[1]);
-                let (base, _) = run.env.task.base_reward(s, sn);
-                let last = k + 2 == traj.len();
-                let (term, trunc) = (last && metrics.reached_goal, last && !metrics.reached_goal && traj.len() > run.env.horizon as usize);
-                writeln!(csv, "{name},{ep},{k},{},{},{},{},{base},{},{},{}", s.x, s.y, sn.x, sn.y, shaping.reward_2d(&oracle, s, sn), term as u8, trunc as u8)?;
+    // Deterministic first: the stochastic evaluations draw from libtorch's generator.
+    for policy in [EvalPolicy::Deterministic, EvalPolicy::Stochastic] {
+        for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
+            let evaluation = evaluate(run, &trained.sac, dynamics, policy)?;
+            for (ep, (traj, metrics)) in evaluation.states.iter().zip(&evaluation.episodes).enumerate() {
+                for (k, w) in traj.windows(2).enumerate() {
+                    let (s, sn): (Vec2, Vec2) = (w[0], w[1]);
+                    let (base, _) = run.env.task.base_reward(s, sn);
+                    let last = k + 2 == traj.len();
+                    let (term, trunc) = (last && metrics.reached_goal, last && !metrics.reached_goal && traj.len() > run.env.horizon as usize);
+                    let p = policy.name();
+                    writeln!(csv, "{p},{name},{ep},{k},{},{},{},{},{base},{},{},{}", s.x, s.y, sn.x, sn.y, shaping.reward_2d(&oracle, s, sn), term as u8, trunc as u8)?;
+                }
+            }
+            eprintln!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, goal_directed));
+            match policy {
+                EvalPolicy::Deterministic => {
+                    recorder.evaluation(name, &evaluation.states)?;
+                    summaries.insert(name.into(), serde_json::to_value(evaluation.summary)?);
+                    evaluations.push((name, evaluation));
+                }
+                EvalPolicy::Stochastic => {
+                    stochastic.insert(name.into(), serde_json::to_value(evaluation.summary)?);
+                }
             }
         }
-        recorder.evaluation(name, &evaluation.states)?;
-        eprintln!("   {name}: {}", describe(&evaluation.summary, goal_directed));
-        summaries.insert(name.into(), serde_json::to_value(evaluation.summary)?);
-        evaluations.push((name, evaluation));
     }
+    summaries.insert("stochastic".into(), stochastic.into());
     write_atomic(&dir.join("eval").join("trajectories.csv"), csv)?;
 
     let maps: Vec<(&str, &[Vec<Vec2>])> = evaluations.iter().map(|(name, e)| (*name, e.states.as_slice())).collect();
@@ -218,6 +232,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     figures::training_curves(&dir.join("figures").join("training.png"), &[panel], goal_directed)?;
 
     summaries.insert("updates".into(), trained.sac.updates().into());
+    summaries.insert("alpha".into(), trained.sac.alpha().into());
     summaries.insert("env_steps".into(), trained.env_steps.into());
     summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
     write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&summaries)?)?;

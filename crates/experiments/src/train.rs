@@ -209,7 +209,7 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
         observer.step(env_steps, sac.updates());
         if t.eval_every_updates > 0 && sac.updates() >= next_eval {
             next_eval += t.eval_every_updates as u64;
-            let point = EvalPoint { updates: sac.updates(), env_steps, summary: evaluate(run, &sac, Dynamics::Simulator)?.summary };
+            let point = EvalPoint { updates: sac.updates(), env_steps, summary: evaluate(run, &sac, Dynamics::Simulator, EvalPolicy::Deterministic)?.summary };
             observer.eval(&sac, &point)?;
             curve.push(point);
         }
@@ -228,8 +228,29 @@ pub struct Evaluation {
     pub states: Vec<Vec<Vec2>>,
 }
 
-/// Runs `eval_episodes` episodes of the frozen, deterministic policy on `dynamics`.
-pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics) -> Result<Evaluation, RunError> {
+/// How the frozen policy picks its actions in an evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EvalPolicy {
+    /// The deterministic action (the tanh-Gaussian's mean, the flow's image of `z = 0`).
+    Deterministic,
+    /// A sample of the policy, as a deployed SAC agent is often run. It draws from
+    /// libtorch's generator, so it belongs after training, where it cannot change
+    /// the training run.
+    Stochastic,
+}
+
+impl EvalPolicy {
+    /// Its name in files: `deterministic` or `stochastic`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Deterministic => "deterministic",
+            Self::Stochastic => "stochastic",
+        }
+    }
+}
+
+/// Runs `eval_episodes` episodes of the frozen policy on `dynamics`.
+pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
     let oracle = run.oracle.build()?;
     let w = match run.shaping.build(2)? {
         Shaping::VectorField(v) => v.w,
@@ -243,7 +264,7 @@ pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics) -> Result<Evalua
     let mut ended: Vec<Option<bool>> = vec![None; n];
     let mut obs = batch.obs().to_vec();
     for _ in 0..run.env.horizon {
-        let actions = sac.act(&obs, true)?;
+        let actions = sac.act(&obs, policy == EvalPolicy::Deterministic)?;
         batch.step(&actions)?;
         for (k, fin) in batch.final_obs().chunks(batch.obs_dim()).enumerate() {
             if ended[k].is_none() {

@@ -66,7 +66,7 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
         }
     }
     let trained = train(&run, tch::Device::Cpu, &mut Log(&recorder)).unwrap();
-    let evaluation = evaluate(&run, &trained.sac, boxworld::Dynamics::Simulator).unwrap();
+    let evaluation = evaluate(&run, &trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic).unwrap();
     recorder.evaluation("simulator", &evaluation.states).unwrap();
     recorder.finish().unwrap();
     let (entities, timelines) = entities_and_timelines(&storage.take());
@@ -132,9 +132,13 @@ fn a_run_writes_every_file_and_nothing_half_written() {
     assert_eq!(curve.lines().count(), 1 + outcome.curve.len());
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["simulator"]["episodes"], 3);
+    assert_eq!(summary["stochastic"]["real"]["episodes"], 3);
     assert_eq!(summary["updates"], 60);
+    assert!(summary["alpha"].as_f64().unwrap() > 0.0, "the final temperature");
     let csv = std::fs::read_to_string(dir.join("eval/trajectories.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 2 * 3 * 60, "header + 2 dynamics × 3 episodes × 60 steps");
+    assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3 * 60, "header + 2 policies × 2 dynamics × 3 episodes × 60 steps");
+    assert!(csv.starts_with("policy,dynamics,episode,step,"));
+    assert!(csv.lines().nth(1).unwrap().starts_with("deterministic,simulator,0,0,") && csv.lines().last().unwrap().starts_with("stochastic,real,2,59,"));
     // The checkpoint loads back and acts like the learner it saved.
     let sac = sac_flow::Sac::load(&dir.join("checkpoints/final"), tch::Device::Cpu).unwrap();
     assert_eq!(sac.updates(), 60);

@@ -20,7 +20,7 @@ use experiments::train::RunConfig;
 struct Args {
     /// `pure-exploration` or `goal-directed` (any folder of the profile).
     scenario: String,
-    /// Config profile: a folder of `configs/` (`default`, or `paper` for Table 1).
+    /// Config profile: a folder of `configs/` (`default`; `flow` for a 4-block flow actor; `paper` for Table 1).
     #[arg(long, default_value = "default")]
     profile: String,
     /// Number of seeds.
