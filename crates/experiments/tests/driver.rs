@@ -2,7 +2,7 @@
 //! dynamics and reports metrics in their ranges.
 
 use boxworld::Dynamics;
-use experiments::train::{EvalPoint, RunConfig, TrainConfig, evaluate, train};
+use experiments::train::{EvalPoint, EvalPolicy, RunConfig, TrainConfig, evaluate, train};
 
 fn tiny(shaping: &str) -> RunConfig {
     let mut run: RunConfig = serde_json::from_str(&format!(
@@ -22,13 +22,17 @@ fn a_tiny_run_trains_and_evaluates() {
         let trained = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| seen += 1).unwrap();
         assert_eq!(trained.sac.updates(), 60, "updates after the warm-up: (480 − 240) / 4 steps × 1");
         assert_eq!((seen, trained.curve.len(), trained.env_steps, trained.stopped), (1, 1, 480, false));
-        for dynamics in [Dynamics::Simulator, Dynamics::Real] {
-            let experiments::train::Evaluation { summary, episodes, states } = evaluate(&run, &trained.sac, dynamics).unwrap();
+        for (dynamics, policy) in [Dynamics::Simulator, Dynamics::Real].into_iter().flat_map(|d| [(d, EvalPolicy::Deterministic), (d, EvalPolicy::Stochastic)]) {
+            let experiments::train::Evaluation { summary, episodes, states } = evaluate(&run, &trained.sac, dynamics, policy).unwrap();
             assert_eq!((summary.episodes, episodes.len(), states.len()), (3, 3, 3));
             assert!(states.iter().all(|s| s.len() == 61), "pure exploration: every episode runs the 60-step horizon");
             assert!((0.0..=1.0).contains(&summary.coverage) && (0.0..=1.0).contains(&summary.unsafe_rate));
             assert_eq!(summary.success_rate, 0.0);
         }
+        // The deterministic policy is a function of the state: two evaluations agree.
+        let again = |policy| evaluate(&run, &trained.sac, Dynamics::Simulator, policy).unwrap().states;
+        assert_eq!(again(EvalPolicy::Deterministic), again(EvalPolicy::Deterministic));
+        assert_ne!(again(EvalPolicy::Stochastic), again(EvalPolicy::Deterministic), "a sampled policy moves differently");
     }
 }
 
@@ -36,7 +40,7 @@ fn a_tiny_run_trains_and_evaluates() {
 fn shipped_run_configs_parse() {
     let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     let mut seen = 0;
-    for profile in ["default", "paper"] {
+    for profile in ["default", "flow", "paper"] {
         for scenario in ["pure-exploration", "goal-directed"] {
             for design in ["vector-field", "state-intrinsic"] {
                 let path = configs.join(profile).join(scenario).join(format!("{design}.json"));
@@ -50,6 +54,26 @@ fn shipped_run_configs_parse() {
             }
         }
     }
-    assert_eq!(seen, 8);
+    assert_eq!(seen, 12);
     assert!(serde_json::from_str::<RunConfig>(r#"{"oracle": {"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.1}, "shaping": {"kind": "none"}, "trian": {}}"#).is_err());
+}
+
+/// The flow profile is the default profile with the flow actor: nothing else may
+/// drift between the two.
+#[test]
+fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
+    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let read = |profile: &str, scenario: &str, design: &str| -> RunConfig {
+        let path = configs.join(profile).join(scenario).join(format!("{design}.json"));
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+    };
+    for scenario in ["pure-exploration", "goal-directed"] {
+        for design in ["vector-field", "state-intrinsic"] {
+            let (default, flow) = (read("default", scenario, design), read("flow", scenario, design));
+            assert!(matches!(flow.learner.actor, sac_flow::ActorConfig::Flow { blocks: 4, .. }), "{scenario}/{design}");
+            let mut same = flow.clone();
+            same.learner.actor = default.learner.actor.clone();
+            assert_eq!(same, default, "{scenario}/{design}: the flow profile differs from the default in more than the actor");
+        }
+    }
 }
