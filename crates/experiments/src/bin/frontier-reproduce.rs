@@ -47,6 +47,13 @@ struct Args {
     /// Stream the recordings to a running Rerun viewer (default URL if none given).
     #[arg(long, num_args = 0..=1, default_missing_value = record::DEFAULT_VIEWER_URL, value_name = "URL")]
     connect: Option<String>,
+    /// libtorch's CPU threads for the learner. The default, 1, makes a run's numbers
+    /// independent of the machine's core count: more threads split the matrix
+    /// products' sums differently, and the runs drift apart within a few thousand
+    /// updates. The environments always use every core (rayon) and stay
+    /// deterministic.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
+    learner_threads: i32,
     /// The repository's `configs/` folder.
     #[arg(long, default_value = "configs")]
     configs: PathBuf,
@@ -57,6 +64,7 @@ const DESIGNS: [&str; 2] = ["vector-field", "state-intrinsic"];
 fn main() -> Result<()> {
     let args = Args::parse();
     let device = sac_flow::parse_device(&args.device)?;
+    tch::set_num_threads(args.learner_threads);
     let dir = args.configs.join(&args.profile).join(&args.scenario);
     if !dir.is_dir() {
         bail!("no configs for scenario `{}` in profile `{}`: {} does not exist", args.scenario, args.profile, dir.display());
