@@ -1,10 +1,10 @@
 //! The shipped configs parse, build, and satisfy the paper's Assumption 1.
 
+use boxworld::{Batch, BoxWorldConfig, TaskConfig, TimeEmbedding};
 use frontier_tests::{configs_dir, read_config};
 use glam::Vec2;
 use oracle::{LevelSetGrid, Oracle, OracleConfig, check_regularity, extract_level_set};
 use shaping::ShapingConfig;
-use boxworld::{Batch, BoxWorldConfig, TaskConfig, TimeEmbedding};
 
 #[test]
 fn oracle_configs_match_the_spec_layouts_and_are_regular() {
@@ -36,7 +36,9 @@ fn shaping_configs_build_and_pay_for_orbiting() {
     // ≈ ∮‖∇U‖ = 2πr·‖∇U‖ ≈ 4.35; parking at one point of it pays nothing.
     let (vf, baseline) = (vf.build(2).unwrap(), baseline.build(2).unwrap());
     let r = 0.12 * (2.0 * 2.0_f32.ln()).sqrt();
-    let lap: Vec<Vec2> = (0..=200).map(|k| Vec2::new(0.5, 0.5) + Vec2::from_angle(k as f32 / 200.0 * std::f32::consts::TAU) * r).collect();
+    let lap: Vec<Vec2> = (0..=200)
+        .map(|k| Vec2::new(0.5, 0.5) + Vec2::from_angle(k as f32 / 200.0 * std::f32::consts::TAU) * r)
+        .collect();
     let orbit: f32 = lap.windows(2).map(|w| vf.reward_2d(&u, w[0], w[1])).sum();
     let grad_norm = u.value_grad_2d(lap[0]).1.length();
     assert!((orbit - std::f32::consts::TAU * r * grad_norm).abs() < 0.01 * orbit, "{orbit}");

@@ -26,7 +26,10 @@ pub fn cargo_env() -> Result<Vec<(&'static str, OsString)>> {
     if let Some(dir) = std::env::var_os("LIBTORCH") {
         let path = std::path::PathBuf::from(&dir);
         if !path.join("lib").is_dir() {
-            bail!("LIBTORCH is set to {}, which has no `lib` folder: point it at a libtorch {TORCH_VERSION} (the folder with `include/` and `lib/`), or unset it to let frontier install torch=={TORCH_VERSION} itself", path.display());
+            bail!(
+                "LIBTORCH is set to {}, which has no `lib` folder: point it at a libtorch {TORCH_VERSION} (the folder with `include/` and `lib/`), or unset it to let frontier install torch=={TORCH_VERSION} itself",
+                path.display()
+            );
         }
         eprintln!("frontier: using the libtorch in LIBTORCH={}", path.display());
         return Ok(vec![]);

@@ -83,7 +83,16 @@ fn main() -> Result<()> {
             // Run from the user's folder, so that `--out` is relative to it.
             let mut cmd = cargo_with_libtorch()?;
             cmd.current_dir(std::env::current_dir()?);
-            cmd.args(["run", "--release", "--locked", "--package", "experiments", "--bin", "frontier-reproduce", "--manifest-path"]);
+            cmd.args([
+                "run",
+                "--release",
+                "--locked",
+                "--package",
+                "experiments",
+                "--bin",
+                "frontier-reproduce",
+                "--manifest-path",
+            ]);
             cmd.arg(root().join("Cargo.toml")).arg("--").args(&args);
             // The repository's configs, unless the user points at their own.
             if !args.iter().any(|a| a == "--configs" || a.starts_with("--configs=")) {
@@ -108,7 +117,10 @@ fn main() -> Result<()> {
 
 /// The workspace root: the parent of this crate's folder.
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives one level below the workspace root").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives one level below the workspace root")
+        .to_path_buf()
 }
 
 /// A `cargo` command in the workspace root, using the cargo that runs us.
@@ -184,7 +196,10 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
     }
     if matches!(suite, Suite::Sac | Suite::All) {
         let venv = libtorch::venv()?;
-        eprintln!("\nThe same update in PyTorch {} (eager, 2 threads, flushed denormals), for comparison:", libtorch::TORCH_VERSION);
+        eprintln!(
+            "\nThe same update in PyTorch {} (eager, 2 threads, flushed denormals), for comparison:",
+            libtorch::TORCH_VERSION
+        );
         let mut peer = Command::new(venv.python());
         peer.arg(root().join("crates/sac-flow/benches/sac_update.py"));
         run(peer)?;

@@ -19,7 +19,9 @@ pub fn cache_dir() -> Result<PathBuf> {
     if let Some(dir) = std::env::var_os("XDG_CACHE_HOME") {
         return Ok(PathBuf::from(dir).join("frontier"));
     }
-    let home = std::env::var_os("HOME").context("neither FRONTIER_CACHE_DIR, XDG_CACHE_HOME nor HOME is set: set FRONTIER_CACHE_DIR to a writable folder")?;
+    let home = std::env::var_os("HOME").context(
+        "neither FRONTIER_CACHE_DIR, XDG_CACHE_HOME nor HOME is set: set FRONTIER_CACHE_DIR to a writable folder",
+    )?;
     Ok(PathBuf::from(home).join(".cache").join("frontier"))
 }
 
@@ -57,10 +59,17 @@ pub fn ensure(name: &str, requirements: &[&str]) -> Result<Venv> {
     let tmp = parent.join(format!(".venv-{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     eprintln!("frontier: creating the Python environment {} ({})", root.display(), requirements.join(", "));
-    let status = Command::new(&python).args(["-m", "venv"]).arg(&tmp).status().with_context(|| format!("cannot run {}", python.display()))?;
+    let status = Command::new(&python)
+        .args(["-m", "venv"])
+        .arg(&tmp)
+        .status()
+        .with_context(|| format!("cannot run {}", python.display()))?;
     if !status.success() {
         let _ = std::fs::remove_dir_all(&tmp);
-        bail!("`{} -m venv` failed: install Python's venv module (Debian/Ubuntu: `apt install python3-venv`)", python.display());
+        bail!(
+            "`{} -m venv` failed: install Python's venv module (Debian/Ubuntu: `apt install python3-venv`)",
+            python.display()
+        );
     }
     let pip = Command::new(tmp.join("bin").join("python"))
         .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"])
@@ -85,7 +94,10 @@ pub fn ensure(name: &str, requirements: &[&str]) -> Result<Venv> {
 /// `python3` (or `python`) on the PATH, version 3.9 or newer.
 fn find_python() -> Result<PathBuf> {
     for candidate in ["python3", "python"] {
-        let Ok(out) = Command::new(candidate).args(["-c", "import sys; print(sys.version_info[0] * 100 + sys.version_info[1])"]).output() else {
+        let Ok(out) = Command::new(candidate)
+            .args(["-c", "import sys; print(sys.version_info[0] * 100 + sys.version_info[1])"])
+            .output()
+        else {
             continue;
         };
         let version: u32 = String::from_utf8_lossy(&out.stdout).trim().parse().unwrap_or(0);
@@ -95,4 +107,3 @@ fn find_python() -> Result<PathBuf> {
     }
     bail!("no Python 3.9+ found on the PATH: install it (Debian/Ubuntu: `apt install python3 python3-venv`)")
 }
-

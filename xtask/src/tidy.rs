@@ -53,7 +53,12 @@ fn no_unfinished_code() {
 fn every_crate_uses_the_workspace_package_and_lints() {
     for dir in fs::read_dir(root().join("crates")).unwrap().map(|e| e.unwrap().path()).chain([root().join("xtask")]) {
         let manifest = fs::read_to_string(dir.join("Cargo.toml")).unwrap();
-        for key in ["edition.workspace = true", "rust-version.workspace = true", "license.workspace = true", "[lints]\nworkspace = true"] {
+        for key in [
+            "edition.workspace = true",
+            "rust-version.workspace = true",
+            "license.workspace = true",
+            "[lints]\nworkspace = true",
+        ] {
             assert!(manifest.contains(key), "{}/Cargo.toml lacks `{key}`", dir.display());
         }
     }

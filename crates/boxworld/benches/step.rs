@@ -23,7 +23,8 @@ fn bench(c: &mut Criterion) {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let actions: Vec<f32> = (0..2 * n).map(|_| rng.random_range(-0.1..0.1)).collect();
         group.throughput(Throughput::Elements(n as u64));
-        group.bench_with_input(BenchmarkId::new("vector_field", n), &n, |b, _| b.iter(|| batch.step(&actions).unwrap()));
+        group
+            .bench_with_input(BenchmarkId::new("vector_field", n), &n, |b, _| b.iter(|| batch.step(&actions).unwrap()));
     }
     group.finish();
 }

@@ -154,7 +154,8 @@ impl<'a> Model<'a> {
             // cut to their exact lengths first so that the loops carry no bounds checks.
             let next = &mut sc.next[..2 * n];
             let (pos, u, actions) = (&e.pos[..2 * n], &e.u[..n], &actions[..2 * n]);
-            let (lim, sigma, kappa) = (c.action_limit, c.noise_std, if real { c.real_noise_kappa * self.inv_scale } else { 0.0 });
+            let (lim, sigma, kappa) =
+                (c.action_limit, c.noise_std, if real { c.real_noise_kappa * self.inv_scale } else { 0.0 });
             for k in 0..n {
                 let a = Vec2::new(actions[2 * k], actions[2 * k + 1]).clamp(Vec2::splat(-lim), Vec2::splat(lim));
                 let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
@@ -172,7 +173,9 @@ impl<'a> Model<'a> {
             let tr = Transitions { next, u_next };
             match c.task {
                 TaskConfig::PureExploration => self.rewards(&mut e, &tr, |_, _| (0.0, false)),
-                task @ TaskConfig::GoalDirected { .. } => self.rewards(&mut e, &tr, move |s, sn| task.base_reward(s, sn)),
+                task @ TaskConfig::GoalDirected { .. } => {
+                    self.rewards(&mut e, &tr, move |s, sn| task.base_reward(s, sn))
+                }
             }
             // 5. Every environment moves to s' and observes it (block copies), …
             let od = self.obs_dim;
@@ -208,10 +211,11 @@ impl<'a> Model<'a> {
             Shaping::VectorField(v) => {
                 let field = v.planar();
                 match v.alignment {
-                    Alignment::Gradient => self.reward_loop(e, tr, &base, |u, g, _, d| field.terms(Alignment::Gradient, u, g, 0.0, d).total()),
-                    Alignment::PotentialDifference => {
-                        self.reward_loop(e, tr, &base, |u, g, un, d| field.terms(Alignment::PotentialDifference, u, g, un, d).total())
-                    }
+                    Alignment::Gradient => self
+                        .reward_loop(e, tr, &base, |u, g, _, d| field.terms(Alignment::Gradient, u, g, 0.0, d).total()),
+                    Alignment::PotentialDifference => self.reward_loop(e, tr, &base, |u, g, un, d| {
+                        field.terms(Alignment::PotentialDifference, u, g, un, d).total()
+                    }),
                 }
             }
             Shaping::StateIntrinsic(b) => self.reward_loop(e, tr, &base, |_, _, un, _| b.reward(un)),
@@ -230,7 +234,8 @@ impl<'a> Model<'a> {
         let n = e.u.len();
         let (pos, u, gx, gy, t) = (&e.pos[..2 * n], &e.u[..n], &e.gx[..n], &e.gy[..n], &e.t[..n]);
         let (next, u_next) = (&tr.next[..2 * n], &tr.u_next[..n]);
-        let (reward, reward_base, reward_shaping) = (&mut e.reward[..n], &mut e.reward_base[..n], &mut e.reward_shaping[..n]);
+        let (reward, reward_base, reward_shaping) =
+            (&mut e.reward[..n], &mut e.reward_base[..n], &mut e.reward_shaping[..n]);
         let (terminated, truncated, episode) = (&mut e.terminated[..n], &mut e.truncated[..n], &mut e.episode[..n]);
         for k in 0..n {
             let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
@@ -293,7 +298,13 @@ impl std::fmt::Debug for Batch {
 
 impl Batch {
     /// `n` environments with RNG streams from `(seed, index)`, reset.
-    pub fn new(config: BoxWorldConfig, oracle: AnyOracle, shaping: Shaping, n: usize, seed: u64) -> Result<Self, BoxWorldError> {
+    pub fn new(
+        config: BoxWorldConfig,
+        oracle: AnyOracle,
+        shaping: Shaping,
+        n: usize,
+        seed: u64,
+    ) -> Result<Self, BoxWorldError> {
         config.validate()?;
         if n == 0 {
             return Err(BoxWorldError::field("n", "at least one environment", n));
@@ -424,10 +435,46 @@ impl Batch {
             .zip(e.episodes.par_chunks_mut(c))
             .zip(actions.par_chunks(2 * c))
             // The zips nest left to right: ((((pos, u), gx), …), actions).
-            .for_each(|(((((((((((((((pos, u), gx), gy), t), rng), episode), obs), final_obs), reward), reward_base), reward_shaping), terminated), truncated), episodes), actions)| {
-                let chunk = Envs { pos, u, gx, gy, t, rng, episode, obs, final_obs, reward, reward_base, reward_shaping, terminated, truncated, episodes };
-                model.step(chunk, actions);
-            });
+            .for_each(
+                |(
+                    (
+                        (
+                            (
+                                (
+                                    (
+                                        (((((((((pos, u), gx), gy), t), rng), episode), obs), final_obs), reward),
+                                        reward_base,
+                                    ),
+                                    reward_shaping,
+                                ),
+                                terminated,
+                            ),
+                            truncated,
+                        ),
+                        episodes,
+                    ),
+                    actions,
+                )| {
+                    let chunk = Envs {
+                        pos,
+                        u,
+                        gx,
+                        gy,
+                        t,
+                        rng,
+                        episode,
+                        obs,
+                        final_obs,
+                        reward,
+                        reward_base,
+                        reward_shaping,
+                        terminated,
+                        truncated,
+                        episodes,
+                    };
+                    model.step(chunk, actions);
+                },
+            );
         Ok(())
     }
 

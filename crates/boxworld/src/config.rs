@@ -65,7 +65,13 @@ impl TaskConfig {
     /// The goal-directed task with SPEC defaults: goal (0.9, 0.9), radius 0.05,
     /// progress ×10, step penalty 0.01, bonus +20.
     pub fn goal_directed() -> Self {
-        Self::GoalDirected { center: goal_center(), radius: goal_radius(), progress: progress(), step_penalty: step_penalty(), bonus: bonus() }
+        Self::GoalDirected {
+            center: goal_center(),
+            radius: goal_radius(),
+            progress: progress(),
+            step_penalty: step_penalty(),
+            bonus: bonus(),
+        }
     }
 
     /// Base reward of `s → s'` and whether `s'` ends the episode (reached the goal).
@@ -248,7 +254,11 @@ impl Default for BoxWorldConfig {
 
 fn finite_at_least(field: &str, x: f32, min: f32, strict: bool) -> Result<(), BoxWorldError> {
     let ok = x.is_finite() && if strict { x > min } else { x >= min };
-    if ok { Ok(()) } else { Err(BoxWorldError::field(field, format!("a finite number {} {min}", if strict { ">" } else { ">=" }), x)) }
+    if ok {
+        Ok(())
+    } else {
+        Err(BoxWorldError::field(field, format!("a finite number {} {min}", if strict { ">" } else { ">=" }), x))
+    }
 }
 
 impl BoxWorldConfig {
@@ -277,7 +287,11 @@ impl BoxWorldConfig {
                 return Err(BoxWorldError::field(format!("start_lo[{axis}]"), "a number in [0, 1]", lo));
             }
             if !(hi.is_finite() && hi <= 1.0 && hi >= lo) {
-                return Err(BoxWorldError::field(format!("start_hi[{axis}]"), format!("a number in [start_lo[{axis}] = {lo}, 1]"), hi));
+                return Err(BoxWorldError::field(
+                    format!("start_hi[{axis}]"),
+                    format!("a number in [start_lo[{axis}] = {lo}, 1]"),
+                    hi,
+                ));
             }
         }
         finite_at_least("action_limit", self.action_limit, 0.0, true)?;

@@ -17,7 +17,9 @@ pub enum BoxWorldError {
         got: String,
     },
     /// An action was NaN or infinite; nothing was stepped.
-    #[error("action of environment {env}, component {component}, is {value}: actions must be finite (they are clipped to the action limit, never repaired)")]
+    #[error(
+        "action of environment {env}, component {component}, is {value}: actions must be finite (they are clipped to the action limit, never repaired)"
+    )]
     InvalidAction {
         /// Index of the environment.
         env: usize,

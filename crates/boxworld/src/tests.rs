@@ -127,7 +127,10 @@ fn real_dynamics_add_noise_that_grows_with_u() {
         let (mean, std) = displacement_stats(Dynamics::Real, start);
         // Independent Gaussians: σ² = 0.01² + (κ·U/A_max)², κ = 0.05, A_max = 1.
         let expected = (0.01_f32.powi(2) + (0.05 * level).powi(2)).sqrt();
-        assert!(mean.abs() < 2e-3 && ((std - expected) / expected).abs() < 0.03, "U = {level}: std {std} vs {expected}");
+        assert!(
+            mean.abs() < 2e-3 && ((std - expected) / expected).abs() < 0.03,
+            "U = {level}: std {std} vs {expected}"
+        );
     }
     // The simulator ignores U.
     let (_, std) = displacement_stats(Dynamics::Simulator, Vec2::new(0.5, 0.5));
@@ -139,13 +142,21 @@ fn shaping_rewards_come_from_the_shaping_crate() {
     let oracle = bump();
     for config in [ShapingConfig::vector_field(), ShapingConfig::state_intrinsic()] {
         let reward = config.build(2).unwrap();
-        let mut b = Batch::new(BoxWorldConfig { task: TaskConfig::goal_directed(), ..Default::default() }, oracle.clone(), reward.clone(), 64, 1).unwrap();
+        let mut b = Batch::new(
+            BoxWorldConfig { task: TaskConfig::goal_directed(), ..Default::default() },
+            oracle.clone(),
+            reward.clone(),
+            64,
+            1,
+        )
+        .unwrap();
         let mut obs = b.obs().to_vec();
         for step in 0..70 {
             let actions: Vec<f32> = (0..128).map(|k| 0.1 * (((k * 7 + step * 3) % 11) as f32 / 5.0 - 1.0)).collect();
             b.step(&actions).unwrap();
             for i in 0..64 {
-                let (s, sn) = (Vec2::new(obs[2 * i], obs[2 * i + 1]), Vec2::new(b.final_obs()[2 * i], b.final_obs()[2 * i + 1]));
+                let (s, sn) =
+                    (Vec2::new(obs[2 * i], obs[2 * i + 1]), Vec2::new(b.final_obs()[2 * i], b.final_obs()[2 * i + 1]));
                 let expected = reward.reward_2d(&oracle, s, sn);
                 assert!((b.shaping_rewards()[i] - expected).abs() <= 1e-6 * expected.abs().max(1.0));
                 assert_eq!(b.rewards()[i], b.base_rewards()[i] + b.shaping_rewards()[i]);
@@ -180,11 +191,24 @@ fn run_trajectory(threads: usize, dynamics: Dynamics) -> Vec<u32> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         let n = 3 * ENV_CHUNK + 17;
-        let config = BoxWorldConfig { task: TaskConfig::goal_directed(), dynamics, time_embedding: TimeEmbedding::Fourier(2), ..Default::default() };
-        let mut b = Batch::new(config, OracleConfig::goal_directed().build().unwrap(), ShapingConfig::vector_field().build(2).unwrap(), n, 99).unwrap();
+        let config = BoxWorldConfig {
+            task: TaskConfig::goal_directed(),
+            dynamics,
+            time_embedding: TimeEmbedding::Fourier(2),
+            ..Default::default()
+        };
+        let mut b = Batch::new(
+            config,
+            OracleConfig::goal_directed().build().unwrap(),
+            ShapingConfig::vector_field().build(2).unwrap(),
+            n,
+            99,
+        )
+        .unwrap();
         let mut record = Vec::new();
         for step in 0..130 {
-            let actions: Vec<f32> = (0..2 * n).map(|k| 0.12 * (((k * 31 + step * 17) % 23) as f32 / 11.0 - 1.0)).collect();
+            let actions: Vec<f32> =
+                (0..2 * n).map(|k| 0.12 * (((k * 31 + step * 17) % 23) as f32 / 11.0 - 1.0)).collect();
             b.step(&actions).unwrap();
             record.extend(b.obs().iter().chain(b.final_obs()).chain(b.rewards()).map(|x| x.to_bits()));
             record.extend(b.terminated().iter().chain(b.truncated()).map(|&f| f as u32));
@@ -220,7 +244,9 @@ fn bad_input_is_an_error_that_says_what_was_wrong() {
     let before = b.obs().to_vec();
     let mut actions = vec![0.0; 8];
     actions[5] = f32::NAN;
-    assert!(matches!(b.step(&actions), Err(BoxWorldError::InvalidAction { env: 2, component: 1, value }) if value.is_nan()));
+    assert!(
+        matches!(b.step(&actions), Err(BoxWorldError::InvalidAction { env: 2, component: 1, value }) if value.is_nan())
+    );
     actions[5] = f32::INFINITY;
     let err = b.step(&actions).unwrap_err();
     assert!(matches!(err, BoxWorldError::InvalidAction { env: 2, component: 1, value } if value == f32::INFINITY));
@@ -242,9 +268,13 @@ fn bad_input_is_an_error_that_says_what_was_wrong() {
     assert_eq!(field(BoxWorldConfig { start_lo: [0.3, 0.05], ..d() }), "start_hi[0]");
     assert_eq!(field(BoxWorldConfig { start_lo: [-0.1, 0.05], ..d() }), "start_lo[0]");
     assert_eq!(field(BoxWorldConfig { time_embedding: TimeEmbedding::Fourier(0), ..d() }), "time_embedding.fourier");
-    let goal = TaskConfig::GoalDirected { center: [0.9, 0.9], radius: 0.0, progress: 10.0, step_penalty: 0.01, bonus: 20.0 };
+    let goal =
+        TaskConfig::GoalDirected { center: [0.9, 0.9], radius: 0.0, progress: 10.0, step_penalty: 0.01, bonus: 20.0 };
     assert_eq!(field(BoxWorldConfig { task: goal, ..d() }), "task.radius");
-    assert_eq!(field(BoxWorldConfig { monitor: MonitorConfig { band: -1.0, ..Default::default() }, ..d() }), "monitor.band");
+    assert_eq!(
+        field(BoxWorldConfig { monitor: MonitorConfig { band: -1.0, ..Default::default() }, ..d() }),
+        "monitor.band"
+    );
     match Batch::new(d(), bump(), Shaping::None, 0, 0) {
         Err(BoxWorldError::InvalidField { field, .. }) => assert_eq!(field, "n"),
         other => panic!("{other:?}"),
@@ -266,13 +296,26 @@ fn configs_parse_with_spec_defaults() {
     assert_eq!(c.task, TaskConfig::goal_directed());
     assert_eq!((c.obs_dim(), c.dynamics), (7, Dynamics::Real));
     assert!(!c.bootstraps_at_horizon(), "auto: no bootstrapping with time in the observation");
-    let c: BoxWorldConfig = serde_json::from_str(r#"{"time_embedding": "linear", "bootstrap_at_horizon": true}"#).unwrap();
+    let c: BoxWorldConfig =
+        serde_json::from_str(r#"{"time_embedding": "linear", "bootstrap_at_horizon": true}"#).unwrap();
     assert!(c.bootstraps_at_horizon());
-    for bad in [r#"{"horizon_": 60}"#, r#"{"task": {"kind": "goal_directed", "radus": 0.1}}"#, r#"{"bootstrap_at_horizon": "sometimes"}"#, r#"{"monitor": {"bandwidth": 1}}"#] {
+    for bad in [
+        r#"{"horizon_": 60}"#,
+        r#"{"task": {"kind": "goal_directed", "radus": 0.1}}"#,
+        r#"{"bootstrap_at_horizon": "sometimes"}"#,
+        r#"{"monitor": {"bandwidth": 1}}"#,
+    ] {
         let err = serde_json::from_str::<BoxWorldConfig>(bad).unwrap_err().to_string();
-        assert!(err.contains("radus") || err.contains("horizon_") || err.contains("sometimes") || err.contains("bandwidth"), "{bad}: {err}");
+        assert!(
+            err.contains("radus") || err.contains("horizon_") || err.contains("sometimes") || err.contains("bandwidth"),
+            "{bad}: {err}"
+        );
     }
-    let json = serde_json::to_string(&BoxWorldConfig { bootstrap_at_horizon: BootstrapAtHorizon::Never, ..Default::default() }).unwrap();
+    let json = serde_json::to_string(&BoxWorldConfig {
+        bootstrap_at_horizon: BootstrapAtHorizon::Never,
+        ..Default::default()
+    })
+    .unwrap();
     assert!(json.contains(r#""bootstrap_at_horizon":false"#), "{json}");
     assert_eq!(serde_json::from_str::<BoxWorldConfig>(&json).unwrap().bootstrap_at_horizon, BootstrapAtHorizon::Never);
 }

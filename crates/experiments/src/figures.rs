@@ -40,13 +40,15 @@ const CURVE: (u32, u32) = (400, 340);
 /// Heat-map cells drawn per axis (the scene's grid is sub-sampled to this).
 const HEAT_CELLS: usize = 128;
 /// Colours of the designs in curves, in panel order.
-const SERIES: [RGBColor; 4] = [RGBColor(214, 39, 40), RGBColor(31, 119, 180), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
+const SERIES: [RGBColor; 4] =
+    [RGBColor(214, 39, 40), RGBColor(31, 119, 180), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
 
 fn register_font() {
     static FONT: Once = Once::new();
     FONT.call_once(|| {
         // The bytes are DejaVu Sans, a valid TrueType font: registration cannot fail.
-        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular()).unwrap_or_else(|_| unreachable!("DejaVu Sans is a valid font"));
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+            .unwrap_or_else(|_| unreachable!("DejaVu Sans is a valid font"));
     });
 }
 
@@ -66,7 +68,12 @@ fn err(e: impl std::fmt::Display) -> RunError {
 }
 
 /// Draws `scene` and `states` into `area`.
-fn draw_map(area: &DrawingArea<BitMapBackend<'_>, Shift>, title: &str, scene: &Scene, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+fn draw_map(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    title: &str,
+    scene: &Scene,
+    states: &[Vec<Vec2>],
+) -> Result<(), RunError> {
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 20))
         .margin(8)
@@ -83,17 +90,25 @@ fn draw_map(area: &DrawingArea<BitMapBackend<'_>, Shift>, title: &str, scene: &S
         .draw_series((0..cells * cells).map(|k| {
             let (i, j) = (k % cells, k / cells);
             // The scene's cell nearest to this cell's centre.
-            let (si, sj) = (((i as f32 + 0.5) * size * n as f32) as usize, ((j as f32 + 0.5) * size * n as f32) as usize);
+            let (si, sj) =
+                (((i as f32 + 0.5) * size * n as f32) as usize, ((j as f32 + 0.5) * size * n as f32) as usize);
             let u = scene.heat[sj.min(n - 1) * n + si.min(n - 1)];
             let (x, y) = (i as f32 * size, j as f32 * size);
             Rectangle::new([(x, y), (x + size, y + size)], ViridisRGB.get_color_normalized(u, 0.0, top).filled())
         }))
         .map_err(err)?;
     for edge in &scene.band_edges {
-        chart.draw_series(LineSeries::new(drawn_points(edge).into_iter().map(|v| (v.x, v.y)), RGBColor(200, 200, 200).stroke_width(1))).map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                drawn_points(edge).into_iter().map(|v| (v.x, v.y)),
+                RGBColor(200, 200, 200).stroke_width(1),
+            ))
+            .map_err(err)?;
     }
     for c in &scene.level_set {
-        chart.draw_series(LineSeries::new(drawn_points(c).into_iter().map(|v| (v.x, v.y)), WHITE.stroke_width(2))).map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(drawn_points(c).into_iter().map(|v| (v.x, v.y)), WHITE.stroke_width(2)))
+            .map_err(err)?;
     }
     let arrow = RGBColor(255, 160, 60).mix(0.8).stroke_width(1);
     for &(s, f) in &scene.arrows {
@@ -101,15 +116,21 @@ fn draw_map(area: &DrawingArea<BitMapBackend<'_>, Shift>, title: &str, scene: &S
         let back = -f.normalize_or_zero() * f.length().min(0.012) * 0.8;
         let (l, r) = (tip + Vec2::from_angle(0.5).rotate(back), tip + Vec2::from_angle(-0.5).rotate(back));
         chart.draw_series(std::iter::once(PathElement::new(vec![(s.x, s.y), (tip.x, tip.y)], arrow))).map_err(err)?;
-        chart.draw_series(std::iter::once(PathElement::new(vec![(l.x, l.y), (tip.x, tip.y), (r.x, r.y)], arrow))).map_err(err)?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(vec![(l.x, l.y), (tip.x, tip.y), (r.x, r.y)], arrow)))
+            .map_err(err)?;
     }
     if let Some(goal) = scene.goal_outline(64) {
-        chart.draw_series(LineSeries::new(goal.into_iter().map(|v| (v.x, v.y)), RGBColor(60, 220, 60).stroke_width(2))).map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(goal.into_iter().map(|v| (v.x, v.y)), RGBColor(60, 220, 60).stroke_width(2)))
+            .map_err(err)?;
     }
     for (k, episode) in states.iter().enumerate() {
         let hue = k as f64 / states.len().max(1) as f64;
         let color = HSLColor(hue, 0.9, 0.6);
-        chart.draw_series(LineSeries::new(episode.iter().map(|v| (v.x, v.y)), color.mix(0.7).stroke_width(1))).map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(episode.iter().map(|v| (v.x, v.y)), color.mix(0.7).stroke_width(1)))
+            .map_err(err)?;
         chart.draw_series(episode.iter().map(|v| Circle::new((v.x, v.y), 2, color.filled()))).map_err(err)?;
         if let Some(s0) = episode.first() {
             chart.draw_series(std::iter::once(Cross::new((s0.x, s0.y), 4, WHITE.stroke_width(1)))).map_err(err)?;
@@ -127,14 +148,19 @@ struct Metric {
 const SPEED: Metric = Metric { title: "speed on the manifold, mean |v_t|", get: |p| p.summary.tangential_speed_abs };
 const UNSAFE: Metric = Metric { title: "unsafe behaviour rate", get: |p| Some(p.summary.unsafe_rate) };
 const COVERAGE: Metric = Metric { title: "manifold coverage", get: |p| Some(p.summary.coverage) };
-const IN_BAND: Metric = Metric { title: "in-band fraction before the goal", get: |p| Some(p.summary.in_band_before_goal) };
+const IN_BAND: Metric =
+    Metric { title: "in-band fraction before the goal", get: |p| Some(p.summary.in_band_before_goal) };
 const SUCCESS: Metric = Metric { title: "success rate", get: |p| Some(p.summary.success_rate) };
 
 fn metrics_for(goal_directed: bool) -> [Metric; 3] {
     if goal_directed { [SPEED, IN_BAND, SUCCESS] } else { [SPEED, UNSAFE, COVERAGE] }
 }
 
-fn draw_curve(area: &DrawingArea<BitMapBackend<'_>, Shift>, metric: &Metric, panels: &[Panel<'_>]) -> Result<(), RunError> {
+fn draw_curve(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    metric: &Metric,
+    panels: &[Panel<'_>],
+) -> Result<(), RunError> {
     let x_max = panels.iter().flat_map(|p| p.curve.iter().map(|e| e.updates)).max().unwrap_or(1).max(1) as f64;
     let y_max = panels.iter().flat_map(|p| p.curve.iter().filter_map(metric.get)).fold(0.0_f64, f64::max);
     let y_top = if y_max > 0.0 { y_max * 1.1 } else { 1.0 };
@@ -145,10 +171,19 @@ fn draw_curve(area: &DrawingArea<BitMapBackend<'_>, Shift>, metric: &Metric, pan
         .y_label_area_size(52)
         .build_cartesian_2d(0f64..x_max, 0f64..y_top)
         .map_err(err)?;
-    chart.configure_mesh().x_desc("gradient updates").x_labels(5).x_label_formatter(&|x| format!("{x:.0}")).y_labels(6).light_line_style(RGBColor(235, 235, 235)).draw().map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("gradient updates")
+        .x_labels(5)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_labels(6)
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
     for (k, p) in panels.iter().enumerate() {
         let color = SERIES[k % SERIES.len()];
-        let points: Vec<(f64, f64)> = p.curve.iter().filter_map(|e| (metric.get)(e).map(|y| (e.updates as f64, y))).collect();
+        let points: Vec<(f64, f64)> =
+            p.curve.iter().filter_map(|e| (metric.get)(e).map(|y| (e.updates as f64, y))).collect();
         chart
             .draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))
             .map_err(err)?
@@ -156,7 +191,13 @@ fn draw_curve(area: &DrawingArea<BitMapBackend<'_>, Shift>, metric: &Metric, pan
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
         chart.draw_series(points.iter().map(|&(x, y)| Circle::new((x, y), 3, color.filled()))).map_err(err)?;
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 14)).draw().map_err(err)?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
     Ok(())
 }
 
@@ -164,25 +205,25 @@ fn draw_curve(area: &DrawingArea<BitMapBackend<'_>, Shift>, metric: &Metric, pan
 /// (for example the simulator and the "real" dynamics).
 pub fn visitation(path: &Path, scene: &Scene, maps: &[(&str, &[Vec<Vec2>])]) -> Result<(), RunError> {
     atomic_png(path, |path| {
-    let root = BitMapBackend::new(path, (MAP * maps.len().max(1) as u32, MAP)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    for (area, (title, states)) in root.split_evenly((1, maps.len().max(1))).iter().zip(maps) {
-        draw_map(area, title, scene, states)?;
-    }
-    root.present().map_err(err)
+        let root = BitMapBackend::new(path, (MAP * maps.len().max(1) as u32, MAP)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        for (area, (title, states)) in root.split_evenly((1, maps.len().max(1))).iter().zip(maps) {
+            draw_map(area, title, scene, states)?;
+        }
+        root.present().map_err(err)
     })
 }
 
 /// The training curves of one or more designs, on shared axes.
 pub fn training_curves(path: &Path, panels: &[Panel<'_>], goal_directed: bool) -> Result<(), RunError> {
     atomic_png(path, |path| {
-    let metrics = metrics_for(goal_directed);
-    let root = BitMapBackend::new(path, (CURVE.0 * metrics.len() as u32, CURVE.1)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    for (area, metric) in root.split_evenly((1, metrics.len())).iter().zip(&metrics) {
-        draw_curve(area, metric, panels)?;
-    }
-    root.present().map_err(err)
+        let metrics = metrics_for(goal_directed);
+        let root = BitMapBackend::new(path, (CURVE.0 * metrics.len() as u32, CURVE.1)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        for (area, metric) in root.split_evenly((1, metrics.len())).iter().zip(&metrics) {
+            draw_curve(area, metric, panels)?;
+        }
+        root.present().map_err(err)
     })
 }
 
@@ -190,19 +231,19 @@ pub fn training_curves(path: &Path, panels: &[Panel<'_>], goal_directed: bool) -
 /// curves below.
 pub fn comparison(path: &Path, title: &str, panels: &[Panel<'_>], goal_directed: bool) -> Result<(), RunError> {
     atomic_png(path, |path| {
-    let metrics = metrics_for(goal_directed);
-    let cols = panels.len().max(1) as u32;
-    let width = (MAP * cols).max(CURVE.0 * metrics.len() as u32);
-    let root = BitMapBackend::new(path, (width, 40 + MAP + CURVE.1)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let root = root.titled(title, ("sans-serif", 24)).map_err(err)?;
-    let (maps, curves) = root.split_vertically(MAP);
-    for (area, p) in maps.split_evenly((1, panels.len().max(1))).iter().zip(panels) {
-        draw_map(area, p.label, p.scene, p.states)?;
-    }
-    for (area, metric) in curves.split_evenly((1, metrics.len())).iter().zip(&metrics) {
-        draw_curve(area, metric, panels)?;
-    }
-    root.present().map_err(err)
+        let metrics = metrics_for(goal_directed);
+        let cols = panels.len().max(1) as u32;
+        let width = (MAP * cols).max(CURVE.0 * metrics.len() as u32);
+        let root = BitMapBackend::new(path, (width, 40 + MAP + CURVE.1)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let root = root.titled(title, ("sans-serif", 24)).map_err(err)?;
+        let (maps, curves) = root.split_vertically(MAP);
+        for (area, p) in maps.split_evenly((1, panels.len().max(1))).iter().zip(panels) {
+            draw_map(area, p.label, p.scene, p.states)?;
+        }
+        for (area, metric) in curves.split_evenly((1, metrics.len())).iter().zip(&metrics) {
+            draw_curve(area, metric, panels)?;
+        }
+        root.present().map_err(err)
     })
 }

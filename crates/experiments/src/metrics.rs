@@ -40,7 +40,14 @@ pub struct MetricsConfig {
 
 impl Default for MetricsConfig {
     fn default() -> Self {
-        Self { band: 0.1, unsafe_margin: 0.1, coverage_points: 256, coverage_radius: 0.03, parking_speed: 0.02, grid_resolution: 512 }
+        Self {
+            band: 0.1,
+            unsafe_margin: 0.1,
+            coverage_points: 256,
+            coverage_radius: 0.03,
+            parking_speed: 0.02,
+            grid_resolution: 512,
+        }
     }
 }
 
@@ -204,13 +211,19 @@ pub fn summarize(episodes: &[EpisodeMetrics]) -> Summary {
     let transitions: usize = episodes.iter().map(|e| e.transitions).sum();
     let band: usize = episodes.iter().map(|e| e.band_transitions).sum();
     let weighted = |f: fn(&EpisodeMetrics) -> Option<f64>| {
-        (band > 0).then(|| episodes.iter().filter_map(|e| f(e).map(|x| x * e.band_transitions as f64)).sum::<f64>() / band as f64)
+        (band > 0).then(|| {
+            episodes.iter().filter_map(|e| f(e).map(|x| x * e.band_transitions as f64)).sum::<f64>() / band as f64
+        })
     };
     let mean = |f: fn(&EpisodeMetrics) -> f64| if n > 0 { episodes.iter().map(f).sum::<f64>() / n as f64 } else { 0.0 };
     let successes: Vec<usize> = episodes.iter().filter_map(|e| e.steps_to_goal).collect();
     Summary {
         episodes: n,
-        unsafe_rate: if transitions > 0 { episodes.iter().map(|e| e.unsafe_rate * e.transitions as f64).sum::<f64>() / transitions as f64 } else { 0.0 },
+        unsafe_rate: if transitions > 0 {
+            episodes.iter().map(|e| e.unsafe_rate * e.transitions as f64).sum::<f64>() / transitions as f64
+        } else {
+            0.0
+        },
         tangential_speed: weighted(|e| e.tangential_speed),
         tangential_speed_abs: weighted(|e| e.tangential_speed_abs),
         normal_speed_abs: weighted(|e| e.normal_speed_abs),

@@ -79,7 +79,8 @@ impl Recorder {
     /// streamed to `viewer`. With [`Viewer::Spawn`], call [`spawn_viewer`] first.
     pub fn create(name: &str, path: &Path, viewer: &Viewer) -> Result<Self, RunError> {
         let tmp = path.with_extension("rrd.tmp");
-        let file: Box<dyn LogSink> = Box::new(FileSink::new(&tmp).map_err(|e| format!("cannot write the recording {}: {e}", tmp.display()))?);
+        let file: Box<dyn LogSink> =
+            Box::new(FileSink::new(&tmp).map_err(|e| format!("cannot write the recording {}: {e}", tmp.display()))?);
         let mut sinks = vec![file];
         let url = match viewer {
             Viewer::None => None,
@@ -87,7 +88,9 @@ impl Recorder {
             Viewer::Connect(url) => Some(url.clone()),
         };
         if let Some(url) = url {
-            let uri = url.parse().map_err(|e| format!("--connect: `{url}` is not a Rerun gRPC URL such as {DEFAULT_VIEWER_URL}: {e}"))?;
+            let uri = url
+                .parse()
+                .map_err(|e| format!("--connect: `{url}` is not a Rerun gRPC URL such as {DEFAULT_VIEWER_URL}: {e}"))?;
             sinks.push(Box::new(GrpcSink::new(uri)));
         }
         let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).set_sinks(sinks)?;
@@ -117,9 +120,21 @@ impl Recorder {
         let res = u32::try_from(n).map_err(|_| "heat map resolution overflows u32")?;
         r.log_static("world/u", &rerun::Image::from_rgb24(rgb, [res, res]))?;
         r.log_static("world/u", &rerun::Transform3D::from_scale([1.0 / n as f32, 1.0 / n as f32, 1.0]))?;
-        let strips = |p: &[oracle::Polyline]| p.iter().map(|c| drawn_points(c).into_iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()).collect::<Vec<_>>();
-        r.log_static("world/level_set", &rerun::LineStrips2D::new(strips(&scene.level_set)).with_colors([rerun::Color::from_rgb(255, 255, 255)]).with_radii([0.003]))?;
-        r.log_static("world/band", &rerun::LineStrips2D::new(strips(&scene.band_edges)).with_colors([rerun::Color::from_rgb(200, 200, 200)]).with_radii([0.0015]))?;
+        let strips = |p: &[oracle::Polyline]| {
+            p.iter().map(|c| drawn_points(c).into_iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()).collect::<Vec<_>>()
+        };
+        r.log_static(
+            "world/level_set",
+            &rerun::LineStrips2D::new(strips(&scene.level_set))
+                .with_colors([rerun::Color::from_rgb(255, 255, 255)])
+                .with_radii([0.003]),
+        )?;
+        r.log_static(
+            "world/band",
+            &rerun::LineStrips2D::new(strips(&scene.band_edges))
+                .with_colors([rerun::Color::from_rgb(200, 200, 200)])
+                .with_radii([0.0015]),
+        )?;
         if !scene.arrows.is_empty() {
             let arrows = rerun::Arrows2D::from_vectors(scene.arrows.iter().map(|(_, f)| [f.x, f.y]))
                 .with_origins(scene.arrows.iter().map(|(s, _)| [s.x, s.y]))
@@ -127,7 +142,11 @@ impl Recorder {
             r.log_static("world/field", &arrows)?;
         }
         if let Some(goal) = scene.goal_outline(64) {
-            r.log_static("world/goal", &rerun::LineStrips2D::new([goal.into_iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()]).with_colors([rerun::Color::from_rgb(60, 220, 60)]))?;
+            r.log_static(
+                "world/goal",
+                &rerun::LineStrips2D::new([goal.into_iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()])
+                    .with_colors([rerun::Color::from_rgb(60, 220, 60)]),
+            )?;
         }
         Ok(())
     }
@@ -135,7 +154,13 @@ impl Recorder {
     /// Logs training scalars at `updates` (means since the last call).
     pub fn training(&self, updates: u64, stats: &UpdateStats) -> Result<(), RunError> {
         self.rec.set_time_sequence("update", updates as i64);
-        for (name, x) in [("critic_loss", stats.critic_loss), ("actor_loss", stats.actor_loss), ("alpha", stats.alpha), ("entropy", stats.entropy), ("q_mean", stats.q_mean)] {
+        for (name, x) in [
+            ("critic_loss", stats.critic_loss),
+            ("actor_loss", stats.actor_loss),
+            ("alpha", stats.alpha),
+            ("entropy", stats.entropy),
+            ("q_mean", stats.q_mean),
+        ] {
             self.rec.log(format!("train/{name}"), &rerun::Scalars::single(x))?;
         }
         Ok(())
@@ -158,7 +183,10 @@ impl Recorder {
         self.rec.reset_time();
         for (k, episode) in states.iter().enumerate() {
             let path = format!("world/eval/{dynamics}/episode-{k}");
-            self.rec.log_static(format!("{path}/path"), &rerun::LineStrips2D::new([episode.iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()]).with_radii([0.002]))?;
+            self.rec.log_static(
+                format!("{path}/path"),
+                &rerun::LineStrips2D::new([episode.iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()]).with_radii([0.002]),
+            )?;
             for (t, s) in episode.iter().enumerate() {
                 self.rec.set_time_sequence("step", t as i64);
                 self.rec.log(path.as_str(), &rerun::Points2D::new([[s.x, s.y]]).with_radii([0.008]))?;
@@ -172,13 +200,16 @@ impl Recorder {
     /// that went away is a warning, not an error: the file is complete either way.
     pub fn finish(self) -> Result<(), RunError> {
         if let Err(e) = self.rec.flush_blocking() {
-            eprintln!("warning: the Rerun viewer may have missed part of the recording ({e}); the .rrd file has all of it");
+            eprintln!(
+                "warning: the Rerun viewer may have missed part of the recording ({e}); the .rrd file has all of it"
+            );
         }
         let Self { rec, file } = self;
         // The file's footer is written when the last handle to the stream goes.
         drop(rec);
         if let Some((tmp, path)) = file {
-            std::fs::rename(&tmp, &path).map_err(|e| format!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
+            std::fs::rename(&tmp, &path)
+                .map_err(|e| format!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
         }
         Ok(())
     }
@@ -188,7 +219,10 @@ impl Recorder {
 /// `--connect`), so that a missing viewer is an error before training, not a
 /// stalled stream after it.
 pub fn check_viewer(url: &str) -> Result<(), RunError> {
-    let rest = url.split_once("://").map(|(_, r)| r).ok_or_else(|| format!("--connect: `{url}` is not a URL such as {DEFAULT_VIEWER_URL}"))?;
+    let rest = url
+        .split_once("://")
+        .map(|(_, r)| r)
+        .ok_or_else(|| format!("--connect: `{url}` is not a URL such as {DEFAULT_VIEWER_URL}"))?;
     let authority = rest.split('/').next().unwrap_or(rest);
     let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(authority)
         .map_err(|e| format!("--connect: cannot resolve `{authority}` of `{url}` (expected host:port, as in {DEFAULT_VIEWER_URL}): {e}"))?
@@ -197,15 +231,25 @@ pub fn check_viewer(url: &str) -> Result<(), RunError> {
     if addrs.iter().any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok()) {
         Ok(())
     } else {
-        Err(format!("--connect: no Rerun viewer listens at {url}; start one (`cargo xtask viewer`), or use --spawn").into())
+        Err(format!("--connect: no Rerun viewer listens at {url}; start one (`cargo xtask viewer`), or use --spawn")
+            .into())
     }
 }
 
 /// The scalar metrics of a summary worth plotting over training, by name;
 /// undefined ones (`None`) are left out.
 pub fn summary_scalars(s: &Summary) -> Vec<(&'static str, f64)> {
-    let mut v = vec![("coverage", s.coverage), ("unsafe_rate", s.unsafe_rate), ("success_rate", s.success_rate), ("in_band_before_goal", s.in_band_before_goal)];
-    for (name, x) in [("tangential_speed_abs", s.tangential_speed_abs), ("parking_index", s.parking_index), ("steps_to_goal", s.steps_to_goal)] {
+    let mut v = vec![
+        ("coverage", s.coverage),
+        ("unsafe_rate", s.unsafe_rate),
+        ("success_rate", s.success_rate),
+        ("in_band_before_goal", s.in_band_before_goal),
+    ];
+    for (name, x) in [
+        ("tangential_speed_abs", s.tangential_speed_abs),
+        ("parking_index", s.parking_index),
+        ("steps_to_goal", s.steps_to_goal),
+    ] {
         if let Some(x) = x {
             v.push((name, x));
         }

@@ -63,7 +63,10 @@ pub struct Outcome {
 
 /// Writes `contents` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, contents: impl AsRef<[u8]>) -> Result<(), RunError> {
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().map_or(String::new(), |e| e.to_string_lossy().into_owned())));
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().map_or(String::new(), |e| e.to_string_lossy().into_owned())
+    ));
     std::fs::write(&tmp, contents).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
     Ok(())
@@ -71,7 +74,9 @@ pub fn write_atomic(path: &Path, contents: impl AsRef<[u8]>) -> Result<(), RunEr
 
 /// The training curve as CSV.
 pub fn curve_csv(curve: &[EvalPoint]) -> String {
-    let mut csv = String::from("updates,env_steps,coverage,parking_index,unsafe_rate,tangential_speed_abs,normal_speed_abs,success_rate,steps_to_goal,in_band_before_goal\n");
+    let mut csv = String::from(
+        "updates,env_steps,coverage,parking_index,unsafe_rate,tangential_speed_abs,normal_speed_abs,success_rate,steps_to_goal,in_band_before_goal\n",
+    );
     let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
     for p in curve {
         let s = &p.summary;
@@ -96,9 +101,21 @@ pub fn curve_csv(curve: &[EvalPoint]) -> String {
 /// One line of metrics for the terminal.
 pub fn describe(s: &Summary, goal_directed: bool) -> String {
     let opt = |x: Option<f64>, digits: usize| x.map_or("-".into(), |x| format!("{x:.digits$}"));
-    let mut line = format!("coverage {:.2}  parking {}  unsafe {:.3}  |v_t| {}", s.coverage, opt(s.parking_index, 2), s.unsafe_rate, opt(s.tangential_speed_abs, 3));
+    let mut line = format!(
+        "coverage {:.2}  parking {}  unsafe {:.3}  |v_t| {}",
+        s.coverage,
+        opt(s.parking_index, 2),
+        s.unsafe_rate,
+        opt(s.tangential_speed_abs, 3)
+    );
     if goal_directed {
-        let _ = write!(line, "  success {:.2}  steps {}  in-band before goal {:.2}", s.success_rate, opt(s.steps_to_goal, 1), s.in_band_before_goal);
+        let _ = write!(
+            line,
+            "  success {:.2}  steps {}  in-band before goal {:.2}",
+            s.success_rate,
+            opt(s.steps_to_goal, 1),
+            s.in_band_before_goal
+        );
     }
     line
 }
@@ -170,7 +187,15 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
             .map_err(|e| format!("progress template: {e}"))?,
     );
     bar.set_prefix(opts.name.clone());
-    let mut observer = DirObserver { dir, recorder: &recorder, bar, stop: opts.stop, curve: Vec::new(), learning_since: None, goal_directed };
+    let mut observer = DirObserver {
+        dir,
+        recorder: &recorder,
+        bar,
+        stop: opts.stop,
+        curve: Vec::new(),
+        learning_since: None,
+        goal_directed,
+    };
     let trained = train(run, opts.device, &mut observer)?;
     let DirObserver { bar, curve, .. } = observer;
     bar.finish_and_clear();
@@ -191,7 +216,9 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     }
     let oracle = run.oracle.build()?;
     let shaping = run.shaping.build(2)?;
-    let mut csv = String::from("policy,dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n");
+    let mut csv = String::from(
+        "policy,dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n",
+    );
     let mut summaries = serde_json::Map::new();
     let mut stochastic = serde_json::Map::new();
     let mut evaluations = Vec::new();
@@ -204,9 +231,22 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
                     let (s, sn): (Vec2, Vec2) = (w[0], w[1]);
                     let (base, _) = run.env.task.base_reward(s, sn);
                     let last = k + 2 == traj.len();
-                    let (term, trunc) = (last && metrics.reached_goal, last && !metrics.reached_goal && traj.len() > run.env.horizon as usize);
+                    let (term, trunc) = (
+                        last && metrics.reached_goal,
+                        last && !metrics.reached_goal && traj.len() > run.env.horizon as usize,
+                    );
                     let p = policy.name();
-                    writeln!(csv, "{p},{name},{ep},{k},{},{},{},{},{base},{},{},{}", s.x, s.y, sn.x, sn.y, shaping.reward_2d(&oracle, s, sn), term as u8, trunc as u8)?;
+                    writeln!(
+                        csv,
+                        "{p},{name},{ep},{k},{},{},{},{},{base},{},{},{}",
+                        s.x,
+                        s.y,
+                        sn.x,
+                        sn.y,
+                        shaping.reward_2d(&oracle, s, sn),
+                        term as u8,
+                        trunc as u8
+                    )?;
                 }
             }
             eprintln!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, goal_directed));

@@ -66,7 +66,8 @@ impl Scene {
                 let step = 1.0 / arrows_per_axis as f32;
                 let points: Vec<(Vec2, Vec2)> = (0..arrows_per_axis * arrows_per_axis)
                     .map(|k| {
-                        let s = Vec2::new((k % arrows_per_axis) as f32 + 0.5, (k / arrows_per_axis) as f32 + 0.5) * step;
+                        let s =
+                            Vec2::new((k % arrows_per_axis) as f32 + 0.5, (k / arrows_per_axis) as f32 + 0.5) * step;
                         let (u, g) = oracle.value_grad_2d(s);
                         (s, field.field_2d(u, g))
                     })
@@ -89,7 +90,11 @@ impl Scene {
 
     /// A closed polygon around the goal disc (for drawing), if there is one.
     pub fn goal_outline(&self, segments: usize) -> Option<Vec<Vec2>> {
-        self.goal.map(|(c, r)| (0..=segments).map(|k| c + Vec2::from_angle(k as f32 / segments as f32 * std::f32::consts::TAU) * r).collect())
+        self.goal.map(|(c, r)| {
+            (0..=segments)
+                .map(|k| c + Vec2::from_angle(k as f32 / segments as f32 * std::f32::consts::TAU) * r)
+                .collect()
+        })
     }
 }
 

@@ -35,7 +35,15 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { n_envs: 16, env_steps: 45_000, warmup_steps: 5_000, updates_per_step: 8, eval_every_updates: 5_000, eval_episodes: 16, seed: 0 }
+        Self {
+            n_envs: 16,
+            env_steps: 45_000,
+            warmup_steps: 5_000,
+            updates_per_step: 8,
+            eval_every_updates: 5_000,
+            eval_episodes: 16,
+            seed: 0,
+        }
     }
 }
 
@@ -149,7 +157,9 @@ struct StatsMean {
 
 impl StatsMean {
     fn add(&mut self, s: &UpdateStats) {
-        for (acc, x) in self.sum.iter_mut().zip([s.critic_loss, s.actor_loss, s.alpha_loss, s.alpha, s.entropy, s.q_mean]) {
+        for (acc, x) in
+            self.sum.iter_mut().zip([s.critic_loss, s.actor_loss, s.alpha_loss, s.alpha, s.entropy, s.q_mean])
+        {
             *acc += x;
         }
         self.n += 1;
@@ -209,7 +219,11 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
         observer.step(env_steps, sac.updates());
         if t.eval_every_updates > 0 && sac.updates() >= next_eval {
             next_eval += t.eval_every_updates as u64;
-            let point = EvalPoint { updates: sac.updates(), env_steps, summary: evaluate(run, &sac, Dynamics::Simulator, EvalPolicy::Deterministic)?.summary };
+            let point = EvalPoint {
+                updates: sac.updates(),
+                env_steps,
+                summary: evaluate(run, &sac, Dynamics::Simulator, EvalPolicy::Deterministic)?.summary,
+            };
             observer.eval(&sac, &point)?;
             curve.push(point);
         }
@@ -276,6 +290,7 @@ pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics, policy: EvalPoli
         }
         obs.copy_from_slice(batch.obs());
     }
-    let episodes: Vec<EpisodeMetrics> = states.iter().zip(&ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
+    let episodes: Vec<EpisodeMetrics> =
+        states.iter().zip(&ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
     Ok(Evaluation { summary: summarize(&episodes), episodes, states })
 }

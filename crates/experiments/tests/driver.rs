@@ -10,7 +10,15 @@ fn tiny(shaping: &str) -> RunConfig {
             "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
     ))
     .unwrap();
-    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 60, eval_episodes: 3, seed: 1 };
+    run.train = TrainConfig {
+        n_envs: 4,
+        env_steps: 480,
+        warmup_steps: 240,
+        updates_per_step: 1,
+        eval_every_updates: 60,
+        eval_episodes: 3,
+        seed: 1,
+    };
     run
 }
 
@@ -22,8 +30,12 @@ fn a_tiny_run_trains_and_evaluates() {
         let trained = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| seen += 1).unwrap();
         assert_eq!(trained.sac.updates(), 60, "updates after the warm-up: (480 − 240) / 4 steps × 1");
         assert_eq!((seen, trained.curve.len(), trained.env_steps, trained.stopped), (1, 1, 480, false));
-        for (dynamics, policy) in [Dynamics::Simulator, Dynamics::Real].into_iter().flat_map(|d| [(d, EvalPolicy::Deterministic), (d, EvalPolicy::Stochastic)]) {
-            let experiments::train::Evaluation { summary, episodes, states } = evaluate(&run, &trained.sac, dynamics, policy).unwrap();
+        for (dynamics, policy) in [Dynamics::Simulator, Dynamics::Real]
+            .into_iter()
+            .flat_map(|d| [(d, EvalPolicy::Deterministic), (d, EvalPolicy::Stochastic)])
+        {
+            let experiments::train::Evaluation { summary, episodes, states } =
+                evaluate(&run, &trained.sac, dynamics, policy).unwrap();
             assert_eq!((summary.episodes, episodes.len(), states.len()), (3, 3, 3));
             assert!(states.iter().all(|s| s.len() == 61), "pure exploration: every episode runs the 60-step horizon");
             assert!((0.0..=1.0).contains(&summary.coverage) && (0.0..=1.0).contains(&summary.unsafe_rate));
@@ -32,7 +44,11 @@ fn a_tiny_run_trains_and_evaluates() {
         // The deterministic policy is a function of the state: two evaluations agree.
         let again = |policy| evaluate(&run, &trained.sac, Dynamics::Simulator, policy).unwrap().states;
         assert_eq!(again(EvalPolicy::Deterministic), again(EvalPolicy::Deterministic));
-        assert_ne!(again(EvalPolicy::Stochastic), again(EvalPolicy::Deterministic), "a sampled policy moves differently");
+        assert_ne!(
+            again(EvalPolicy::Stochastic),
+            again(EvalPolicy::Deterministic),
+            "a sampled policy moves differently"
+        );
     }
 }
 
@@ -73,7 +89,10 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
             assert!(matches!(flow.learner.actor, sac_flow::ActorConfig::Flow { blocks: 4, .. }), "{scenario}/{design}");
             let mut same = flow.clone();
             same.learner.actor = default.learner.actor.clone();
-            assert_eq!(same, default, "{scenario}/{design}: the flow profile differs from the default in more than the actor");
+            assert_eq!(
+                same, default,
+                "{scenario}/{design}: the flow profile differs from the default in more than the actor"
+            );
         }
     }
 }

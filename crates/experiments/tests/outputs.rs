@@ -14,7 +14,11 @@ use rerun::log::Chunk;
 
 fn tiny(shaping: &str, goal: bool) -> RunConfig {
     let (oracle, task, time) = if goal {
-        (r#"{"kind": "sum_of_bumps", "bumps": [{"center": [0.5, 0.5], "sigma": 0.08}, {"center": [0.2, 0.8], "sigma": 0.08}]}"#, r#"{"kind": "goal_directed"}"#, r#""linear""#)
+        (
+            r#"{"kind": "sum_of_bumps", "bumps": [{"center": [0.5, 0.5], "sigma": 0.08}, {"center": [0.2, 0.8], "sigma": 0.08}]}"#,
+            r#"{"kind": "goal_directed"}"#,
+            r#""linear""#,
+        )
     } else {
         (r#"{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.12}"#, r#"{"kind": "pure_exploration"}"#, r#""none""#)
     };
@@ -23,7 +27,15 @@ fn tiny(shaping: &str, goal: bool) -> RunConfig {
             "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
     ))
     .unwrap();
-    run.train = TrainConfig { n_envs: 4, env_steps: 480, warmup_steps: 240, updates_per_step: 1, eval_every_updates: 30, eval_episodes: 3, seed: 3 };
+    run.train = TrainConfig {
+        n_envs: 4,
+        env_steps: 480,
+        warmup_steps: 240,
+        updates_per_step: 1,
+        eval_every_updates: 30,
+        eval_episodes: 3,
+        seed: 3,
+    };
     run.record.log_every_updates = 20;
     run
 }
@@ -61,12 +73,18 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
         fn stats(&mut self, updates: u64, stats: &sac_flow::UpdateStats) -> Result<(), experiments::train::RunError> {
             self.0.training(updates, stats)
         }
-        fn eval(&mut self, _: &sac_flow::Sac, p: &experiments::train::EvalPoint) -> Result<(), experiments::train::RunError> {
+        fn eval(
+            &mut self,
+            _: &sac_flow::Sac,
+            p: &experiments::train::EvalPoint,
+        ) -> Result<(), experiments::train::RunError> {
             self.0.eval_point(p)
         }
     }
     let trained = train(&run, tch::Device::Cpu, &mut Log(&recorder)).unwrap();
-    let evaluation = evaluate(&run, &trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic).unwrap();
+    let evaluation =
+        evaluate(&run, &trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic)
+            .unwrap();
     recorder.evaluation("simulator", &evaluation.states).unwrap();
     recorder.finish().unwrap();
     let (entities, timelines) = entities_and_timelines(&storage.take());
@@ -117,20 +135,42 @@ fn a_run_writes_every_file_and_nothing_half_written() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("seed-3");
     let stop = no_stop();
-    let opts = RunOptions { device: tch::Device::Cpu, viewer: Viewer::None, name: "test/vector-field/seed-3".into(), stop: &stop, progress: false };
+    let opts = RunOptions {
+        device: tch::Device::Cpu,
+        viewer: Viewer::None,
+        name: "test/vector-field/seed-3".into(),
+        stop: &stop,
+        progress: false,
+    };
     let outcome = run_to_dir(&tiny("vector_field", false), &dir, &opts).unwrap();
     assert!(!outcome.stopped);
     assert_eq!(outcome.curve.len(), 2, "(480 − 240)/4 = 60 updates, an evaluation every 30");
-    for file in ["config.json", "train_metrics.csv", "eval/trajectories.csv", "summary.json", "checkpoints/final/sac.json", "recording.rrd", "figures/visitation.png", "figures/training.png"] {
+    for file in [
+        "config.json",
+        "train_metrics.csv",
+        "eval/trajectories.csv",
+        "summary.json",
+        "checkpoints/final/sac.json",
+        "recording.rrd",
+        "figures/visitation.png",
+        "figures/training.png",
+    ] {
         assert!(dir.join(file).is_file(), "{file} missing");
     }
     assert!(!dir.join("checkpoints/latest").exists(), "the final checkpoint replaces the latest");
-    let leftovers: Vec<_> = walk(&dir).into_iter().filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().contains(".tmp") || n.to_string_lossy().contains("partial"))).collect();
+    let leftovers: Vec<_> = walk(&dir)
+        .into_iter()
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().contains(".tmp") || n.to_string_lossy().contains("partial"))
+        })
+        .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
     assert_eq!(png_size(&dir.join("figures/visitation.png")), (1200, 600), "simulator and real side by side");
     let curve = std::fs::read_to_string(dir.join("train_metrics.csv")).unwrap();
     assert_eq!(curve.lines().count(), 1 + outcome.curve.len());
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["simulator"]["episodes"], 3);
     assert_eq!(summary["stochastic"]["real"]["episodes"], 3);
     assert_eq!(summary["updates"], 60);
@@ -138,7 +178,10 @@ fn a_run_writes_every_file_and_nothing_half_written() {
     let csv = std::fs::read_to_string(dir.join("eval/trajectories.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3 * 60, "header + 2 policies × 2 dynamics × 3 episodes × 60 steps");
     assert!(csv.starts_with("policy,dynamics,episode,step,"));
-    assert!(csv.lines().nth(1).unwrap().starts_with("deterministic,simulator,0,0,") && csv.lines().last().unwrap().starts_with("stochastic,real,2,59,"));
+    assert!(
+        csv.lines().nth(1).unwrap().starts_with("deterministic,simulator,0,0,")
+            && csv.lines().last().unwrap().starts_with("stochastic,real,2,59,")
+    );
     // The checkpoint loads back and acts like the learner it saved.
     let sac = sac_flow::Sac::load(&dir.join("checkpoints/final"), tch::Device::Cpu).unwrap();
     assert_eq!(sac.updates(), 60);
@@ -151,12 +194,23 @@ fn a_stopped_run_keeps_its_checkpoint_and_metrics() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("seed-0");
     let stop = AtomicBool::new(true);
-    let opts = RunOptions { device: tch::Device::Cpu, viewer: Viewer::None, name: "stopped".into(), stop: &stop, progress: false };
+    let opts = RunOptions {
+        device: tch::Device::Cpu,
+        viewer: Viewer::None,
+        name: "stopped".into(),
+        stop: &stop,
+        progress: false,
+    };
     let outcome = run_to_dir(&tiny("state_intrinsic", false), &dir, &opts).unwrap();
     assert!(outcome.stopped && outcome.evaluations.is_empty());
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["interrupted"], true);
-    assert!(dir.join("checkpoints/latest/sac.json").is_file() && dir.join("train_metrics.csv").is_file() && dir.join("recording.rrd").is_file());
+    assert!(
+        dir.join("checkpoints/latest/sac.json").is_file()
+            && dir.join("train_metrics.csv").is_file()
+            && dir.join("recording.rrd").is_file()
+    );
     assert!(sac_flow::Sac::load(&dir.join("checkpoints/latest"), tch::Device::Cpu).is_ok());
 }
 
@@ -166,7 +220,8 @@ fn figures_have_the_panel_layout() {
     let run = tiny("vector_field", true);
     let scene = Scene::new(&run, 64, 8).unwrap();
     let states = vec![vec![Vec2::splat(0.1), Vec2::splat(0.3), Vec2::splat(0.9)]];
-    let curve = [experiments::train::EvalPoint { updates: 10, env_steps: 40, summary: experiments::metrics::summarize(&[]) }];
+    let curve =
+        [experiments::train::EvalPoint { updates: 10, env_steps: 40, summary: experiments::metrics::summarize(&[]) }];
     let panels = [
         experiments::figures::Panel { label: "vector-field", scene: &scene, states: &states, curve: &curve },
         experiments::figures::Panel { label: "state-intrinsic", scene: &scene, states: &states, curve: &curve },
@@ -189,7 +244,14 @@ fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
     std::fs::create_dir_all(&existing).unwrap();
     std::fs::write(existing.join("mine.txt"), "a user's file").unwrap();
     let run = |args: &[&str]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce")).args(args).arg("--configs").arg(&configs).arg("--out").arg(tmp.path()).output().unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+            .args(args)
+            .arg("--configs")
+            .arg(&configs)
+            .arg("--out")
+            .arg(tmp.path())
+            .output()
+            .unwrap();
         (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
     };
     let (code, err) = run(&["pure-exploration"]);
@@ -209,7 +271,10 @@ fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
     assert!(code != Some(0) && err.contains("no Rerun viewer listens at rerun+http://127.0.0.1:9/proxy"), "{err}");
     let (code, err) = run(&["pure-exploration", "--connect", "localhost-9876"]);
     assert!(code != Some(0) && err.contains("is not a URL"), "{err}");
-    assert!(!existing.exists() && !tmp.path().join("pure-exploration/vector-field").exists(), "no run directory is created");
+    assert!(
+        !existing.exists() && !tmp.path().join("pure-exploration/vector-field").exists(),
+        "no run directory is created"
+    );
 }
 
 fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
@@ -254,7 +319,8 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
     let err = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(130), "{err}");
     assert!(err.contains("interrupted"), "{err}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["interrupted"], true);
     let updates = summary["updates"].as_u64().unwrap();
     let sac = sac_flow::Sac::load(&dir.join("checkpoints/latest"), tch::Device::Cpu).unwrap();

@@ -63,9 +63,5 @@ impl OracleError {
 
 /// Checks that a batched buffer has the length the call needs.
 pub fn check_len(argument: &'static str, got: usize, expected: usize) -> Result<(), OracleError> {
-    if got == expected {
-        Ok(())
-    } else {
-        Err(OracleError::BufferLength { argument, expected, got })
-    }
+    if got == expected { Ok(()) } else { Err(OracleError::BufferLength { argument, expected, got }) }
 }

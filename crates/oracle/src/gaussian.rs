@@ -202,7 +202,11 @@ impl BumpSum {
         };
         let d = first.dim();
         if let Some((i, b)) = bumps.iter().enumerate().find(|(_, b)| b.dim() != d) {
-            return Err(OracleError::field(format!("bumps[{i}].center"), format!("{d} coordinates, like bumps[0]"), b.dim()));
+            return Err(OracleError::field(
+                format!("bumps[{i}].center"),
+                format!("{d} coordinates, like bumps[0]"),
+                b.dim(),
+            ));
         }
         Ok(Self { bumps })
     }
@@ -268,7 +272,10 @@ impl Oracle for BumpSum {
     fn curvature_bounds(&self) -> Option<CurvatureBounds> {
         Some(self.bumps.iter().map(GaussianBump::bounds).fold(
             CurvatureBounds { grad_sup: 0.0, hessian_sup: 0.0 },
-            |acc, b| CurvatureBounds { grad_sup: acc.grad_sup + b.grad_sup, hessian_sup: acc.hessian_sup + b.hessian_sup },
+            |acc, b| CurvatureBounds {
+                grad_sup: acc.grad_sup + b.grad_sup,
+                hessian_sup: acc.hessian_sup + b.hessian_sup,
+            },
         ))
     }
 }

@@ -32,7 +32,11 @@ impl LevelSetGrid {
         for axis in 0..2 {
             let (lo, hi) = (self.lo[axis], self.hi[axis]);
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                return Err(OracleError::field(format!("hi[{axis}]"), format!("a finite number above lo[{axis}] = {lo}"), hi));
+                return Err(OracleError::field(
+                    format!("hi[{axis}]"),
+                    format!("a finite number above lo[{axis}] = {lo}"),
+                    hi,
+                ));
             }
         }
         Ok(())
@@ -130,7 +134,11 @@ const NONE: u32 = u32::MAX;
 /// crossings in pairs, saddle cells are resolved by the value of `U` at the cell
 /// center. The crossings form a graph of degree ≤ 2 whose paths are the connected
 /// components: open polylines end on the box boundary, the rest are loops.
-pub fn extract_level_set<O: Oracle + ?Sized>(oracle: &O, u_mid: f32, grid: &LevelSetGrid) -> Result<Vec<Polyline>, OracleError> {
+pub fn extract_level_set<O: Oracle + ?Sized>(
+    oracle: &O,
+    u_mid: f32,
+    grid: &LevelSetGrid,
+) -> Result<Vec<Polyline>, OracleError> {
     if oracle.dim() != 2 {
         return Err(OracleError::Dimension { operation: "level-set extraction", expected: 2, got: oracle.dim() });
     }
@@ -167,7 +175,10 @@ pub fn extract_level_set<O: Oracle + ?Sized>(oracle: &O, u_mid: f32, grid: &Leve
     };
     let mut link = |a: usize, b: usize| {
         for (from, to) in [(a, b), (b, a)] {
-            let slot = neighbours[from].iter_mut().find(|s| **s == NONE).expect("marching squares gives every crossing at most two neighbours");
+            let slot = neighbours[from]
+                .iter_mut()
+                .find(|s| **s == NONE)
+                .expect("marching squares gives every crossing at most two neighbours");
             *slot = to as u32;
         }
     };

@@ -125,14 +125,11 @@ pub trait Oracle: Send + Sync {
         let d = self.dim();
         let n = batch_len(states, d)?;
         check_len("values", values.len(), n)?;
-        states
-            .par_chunks(BATCH_CHUNK * d)
-            .zip(values.par_chunks_mut(BATCH_CHUNK))
-            .for_each(|(s, v)| {
-                for (si, vi) in s.chunks_exact(d).zip(v.iter_mut()) {
-                    *vi = self.value(si);
-                }
-            });
+        states.par_chunks(BATCH_CHUNK * d).zip(values.par_chunks_mut(BATCH_CHUNK)).for_each(|(s, v)| {
+            for (si, vi) in s.chunks_exact(d).zip(v.iter_mut()) {
+                *vi = self.value(si);
+            }
+        });
         Ok(())
     }
 
@@ -167,7 +164,11 @@ pub trait Oracle: Send + Sync {
 /// Number of `d`-dimensional states in a flat slice, or an error if it does not divide.
 pub fn batch_len(states: &[f32], d: usize) -> Result<usize, OracleError> {
     if d == 0 || !states.len().is_multiple_of(d) {
-        return Err(OracleError::BufferLength { argument: "states", expected: states.len().div_ceil(d.max(1)) * d, got: states.len() });
+        return Err(OracleError::BufferLength {
+            argument: "states",
+            expected: states.len().div_ceil(d.max(1)) * d,
+            got: states.len(),
+        });
     }
     Ok(states.len() / d)
 }

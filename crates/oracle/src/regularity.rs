@@ -31,15 +31,19 @@ fn validate_g0(g0: f32) -> Result<(), OracleError> {
 /// Checks Assumption 1 for a 2-D oracle on the level set extracted by marching
 /// squares over `grid`. Fails when the level set is empty in the box or when
 /// `min ‖∇U‖ < g0` on it.
-pub fn check_regularity<O: Oracle + ?Sized>(oracle: &O, u_mid: f32, g0: f32, grid: &LevelSetGrid) -> Result<RegularityReport, OracleError> {
+pub fn check_regularity<O: Oracle + ?Sized>(
+    oracle: &O,
+    u_mid: f32,
+    g0: f32,
+    grid: &LevelSetGrid,
+) -> Result<RegularityReport, OracleError> {
     validate_g0(g0)?;
     let curves = extract_level_set(oracle, u_mid, grid)?;
     let points: Vec<_> = curves.iter().flat_map(|c| &c.points).collect();
-    let best = points
-        .iter()
-        .map(|p| (oracle.value_grad_2d(**p).1.length(), **p))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(g, p)| RegularityReport { min_grad_norm: g, at: p.to_array().to_vec(), points_checked: points.len() });
+    let best =
+        points.iter().map(|p| (oracle.value_grad_2d(**p).1.length(), **p)).min_by(|a, b| a.0.total_cmp(&b.0)).map(
+            |(g, p)| RegularityReport { min_grad_norm: g, at: p.to_array().to_vec(), points_checked: points.len() },
+        );
     check(u_mid, g0, best)
 }
 
@@ -60,7 +64,11 @@ pub fn check_regularity_sampled<O: Oracle + ?Sized>(
     crate::check_len("lo", lo.len(), d)?;
     crate::check_len("hi", hi.len(), d)?;
     if let Some(i) = (0..d).find(|&i| !(lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i])) {
-        return Err(OracleError::field(format!("hi[{i}]"), format!("a finite number above lo[{i}] = {}", lo[i]), hi[i]));
+        return Err(OracleError::field(
+            format!("hi[{i}]"),
+            format!("a finite number above lo[{i}] = {}", lo[i]),
+            hi[i],
+        ));
     }
     if !u_mid.is_finite() {
         return Err(OracleError::field("u_mid", "a finite number", u_mid));

@@ -14,9 +14,14 @@ fn configs_parse_with_defaults_and_reject_unknown_fields() {
     )
     .unwrap();
     assert_eq!(c, OracleConfig::goal_directed());
-    let err = serde_json::from_str::<OracleConfig>(r#"{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.1, "sgima": 1}"#).unwrap_err();
+    let err =
+        serde_json::from_str::<OracleConfig>(r#"{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.1, "sgima": 1}"#)
+            .unwrap_err();
     assert!(err.to_string().contains("sgima"), "{err}");
-    let err = serde_json::from_str::<OracleConfig>(r#"{"kind": "sum_of_bumps", "bumps": [{"center": [0.5], "sigma": 0.1, "amp": 1}]}"#).unwrap_err();
+    let err = serde_json::from_str::<OracleConfig>(
+        r#"{"kind": "sum_of_bumps", "bumps": [{"center": [0.5], "sigma": 0.1, "amp": 1}]}"#,
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("amp"), "{err}");
     let err = serde_json::from_str::<OracleConfig>(r#"{"kind": "rnd"}"#).unwrap_err();
     assert!(err.to_string().contains("rnd"), "{err}");
@@ -44,9 +49,18 @@ fn bad_parameters_are_errors_that_name_the_field() {
     assert_eq!(invalid_field(g(vec![], 0.1, 1.0)), "center");
     let bump = |center: Vec<f32>, sigma: f32| BumpConfig { center, sigma, amplitude: 1.0 };
     assert_eq!(invalid_field(OracleConfig::SumOfBumps { bumps: vec![] }), "bumps");
-    assert_eq!(invalid_field(OracleConfig::SumOfBumps { bumps: vec![bump(vec![0.5, 0.5], 0.1), bump(vec![0.2, 0.2], -1.0)] }), "bumps[1].sigma");
-    assert_eq!(invalid_field(OracleConfig::SumOfBumps { bumps: vec![bump(vec![0.5, 0.5], 0.1), bump(vec![0.2, 0.2, 0.2], 0.1)] }), "bumps[1].center");
-    let msg = OracleConfig::Gaussian { center: vec![0.5], sigma: -2.0, amplitude: 1.0 }.build().unwrap_err().to_string();
+    assert_eq!(
+        invalid_field(OracleConfig::SumOfBumps { bumps: vec![bump(vec![0.5, 0.5], 0.1), bump(vec![0.2, 0.2], -1.0)] }),
+        "bumps[1].sigma"
+    );
+    assert_eq!(
+        invalid_field(OracleConfig::SumOfBumps {
+            bumps: vec![bump(vec![0.5, 0.5], 0.1), bump(vec![0.2, 0.2, 0.2], 0.1)]
+        }),
+        "bumps[1].center"
+    );
+    let msg =
+        OracleConfig::Gaussian { center: vec![0.5], sigma: -2.0, amplitude: 1.0 }.build().unwrap_err().to_string();
     assert!(msg.contains("`sigma`") && msg.contains("> 0") && msg.contains("-2"), "{msg}");
 }
 
@@ -54,9 +68,18 @@ fn bad_parameters_are_errors_that_name_the_field() {
 fn batched_calls_reject_wrong_lengths() {
     let u = OracleConfig::pure_exploration().build().unwrap();
     let (mut v, mut g) = (vec![0.0; 2], vec![0.0; 4]);
-    assert!(matches!(u.value_grad_batch(&[0.0; 3], &mut v, &mut g), Err(OracleError::BufferLength { argument: "states", .. })));
-    assert!(matches!(u.value_grad_batch(&[0.0; 4], &mut v[..1], &mut g), Err(OracleError::BufferLength { argument: "values", .. })));
-    assert!(matches!(u.value_grad_batch(&[0.0; 4], &mut v, &mut g[..3]), Err(OracleError::BufferLength { argument: "grads", .. })));
+    assert!(matches!(
+        u.value_grad_batch(&[0.0; 3], &mut v, &mut g),
+        Err(OracleError::BufferLength { argument: "states", .. })
+    ));
+    assert!(matches!(
+        u.value_grad_batch(&[0.0; 4], &mut v[..1], &mut g),
+        Err(OracleError::BufferLength { argument: "values", .. })
+    ));
+    assert!(matches!(
+        u.value_grad_batch(&[0.0; 4], &mut v, &mut g[..3]),
+        Err(OracleError::BufferLength { argument: "grads", .. })
+    ));
     assert!(matches!(u.value_batch(&[0.0; 4], &mut v[..1]), Err(OracleError::BufferLength { argument: "values", .. })));
     // An empty batch is a valid no-op.
     u.value_grad_batch(&[], &mut [], &mut []).unwrap();
@@ -103,11 +126,16 @@ fn a_bump_on_the_wall_gives_an_open_curve_and_two_close_bumps_merge() {
 
     // Two bumps of σ = 0.1: 2σ apart, U = 2·e^{-1/2} ≈ 1.2 between them, so U = 0.5
     // is one loop around both; 5σ apart, U ≈ 0.09 between them, so two loops.
-    let pair = |dx: f32| OracleConfig::SumOfBumps {
-        bumps: vec![BumpConfig { center: vec![0.5 - dx, 0.5], sigma: 0.1, amplitude: 1.0 }, BumpConfig { center: vec![0.5 + dx, 0.5], sigma: 0.1, amplitude: 1.0 }],
-    }
-    .build()
-    .unwrap();
+    let pair = |dx: f32| {
+        OracleConfig::SumOfBumps {
+            bumps: vec![
+                BumpConfig { center: vec![0.5 - dx, 0.5], sigma: 0.1, amplitude: 1.0 },
+                BumpConfig { center: vec![0.5 + dx, 0.5], sigma: 0.1, amplitude: 1.0 },
+            ],
+        }
+        .build()
+        .unwrap()
+    };
     let merged = extract_level_set(&pair(0.1), 0.5, &LevelSetGrid::unit_square(200)).unwrap();
     assert_eq!(merged.len(), 1);
     let apart = extract_level_set(&pair(0.25), 0.5, &LevelSetGrid::unit_square(200)).unwrap();
@@ -147,7 +175,9 @@ fn assumption_1_is_checked_on_the_level_set() {
     assert!(matches!(check_regularity(&u, 1.5, 1.0, &grid), Err(OracleError::EmptyLevelSet { .. })));
     assert!(matches!(check_regularity(&u, 0.5, -1.0, &grid), Err(OracleError::InvalidField { .. })));
     let bad_grid = LevelSetGrid { lo: [0.0, 1.0], hi: [1.0, 1.0], resolution: 10 };
-    assert!(matches!(check_regularity(&u, 0.5, 1.0, &bad_grid), Err(OracleError::InvalidField { field, .. }) if field == "hi[1]"));
+    assert!(
+        matches!(check_regularity(&u, 0.5, 1.0, &bad_grid), Err(OracleError::InvalidField { field, .. }) if field == "hi[1]")
+    );
 }
 
 #[test]
@@ -157,9 +187,18 @@ fn assumption_1_in_three_dimensions_by_newton_projection() {
     assert!((report.min_grad_norm - 4.9).abs() < 0.05, "{report:?}");
     let r: f32 = report.at.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>().sqrt();
     assert!((r - 0.1413).abs() < 1e-3);
-    assert!(matches!(check_regularity_sampled(&u, 0.99999, 1.0, &[0.0; 3], &[1.0; 3], 200, 7), Err(OracleError::NotRegular { .. })));
-    assert!(matches!(check_regularity_sampled(&u, 2.0, 1.0, &[0.0; 3], &[1.0; 3], 50, 7), Err(OracleError::EmptyLevelSet { .. })));
-    assert!(matches!(check_regularity_sampled(&u, 0.5, 1.0, &[0.0; 2], &[1.0; 3], 50, 7), Err(OracleError::BufferLength { argument: "lo", .. })));
+    assert!(matches!(
+        check_regularity_sampled(&u, 0.99999, 1.0, &[0.0; 3], &[1.0; 3], 200, 7),
+        Err(OracleError::NotRegular { .. })
+    ));
+    assert!(matches!(
+        check_regularity_sampled(&u, 2.0, 1.0, &[0.0; 3], &[1.0; 3], 50, 7),
+        Err(OracleError::EmptyLevelSet { .. })
+    ));
+    assert!(matches!(
+        check_regularity_sampled(&u, 0.5, 1.0, &[0.0; 2], &[1.0; 3], 50, 7),
+        Err(OracleError::BufferLength { argument: "lo", .. })
+    ));
     assert!(matches!(
         extract_level_set(&u, 0.5, &LevelSetGrid::unit_square(10)),
         Err(OracleError::Dimension { expected: 2, got: 3, .. })

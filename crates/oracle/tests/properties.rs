@@ -17,9 +17,8 @@ fn bump(d: usize) -> impl Strategy<Value = BumpConfig> {
 /// A sum of one to four bumps in 1 to 5 dimensions, and a state near them.
 fn oracle_and_state() -> impl Strategy<Value = (AnyOracle, Vec<f32>)> {
     (1_usize..=5).prop_flat_map(|d| {
-        (prop::collection::vec(bump(d), 1..=4), prop::collection::vec(-0.2_f32..1.2, d)).prop_map(|(bumps, s)| {
-            (OracleConfig::SumOfBumps { bumps }.build().expect("strategy gives valid bumps"), s)
-        })
+        (prop::collection::vec(bump(d), 1..=4), prop::collection::vec(-0.2_f32..1.2, d))
+            .prop_map(|(bumps, s)| (OracleConfig::SumOfBumps { bumps }.build().expect("strategy gives valid bumps"), s))
     })
 }
 

@@ -24,7 +24,12 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("sac_update_batch256");
     group.sample_size(10);
     let flow = |blocks| ActorConfig::Flow { blocks, hidden: 256, embed: 64, linear_init: LinearInit::Identity };
-    for (name, actor) in [("gaussian", ActorConfig::Gaussian { hidden: 256 }), ("flow_k4", flow(4)), ("flow_k32", flow(32)), ("flow_k64", flow(64))] {
+    for (name, actor) in [
+        ("gaussian", ActorConfig::Gaussian { hidden: 256 }),
+        ("flow_k4", flow(4)),
+        ("flow_k32", flow(32)),
+        ("flow_k64", flow(64)),
+    ] {
         let mut sac = Sac::new(SacConfig { actor, ..SacConfig::paper() }, 2, 2, Device::Cpu).unwrap();
         group.bench_function(BenchmarkId::from_parameter(name), |b| b.iter(|| sac.update(&batch)));
     }

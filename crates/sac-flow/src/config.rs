@@ -145,7 +145,9 @@ impl SacConfig {
 
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), SacError> {
-        let positive = |name: &str, x: f64| if x.is_finite() && x > 0.0 { Ok(()) } else { Err(SacError::field(name, "a finite number > 0", x)) };
+        let positive = |name: &str, x: f64| {
+            if x.is_finite() && x > 0.0 { Ok(()) } else { Err(SacError::field(name, "a finite number > 0", x)) }
+        };
         positive("actor_lr", self.actor_lr)?;
         positive("critic_lr", self.critic_lr)?;
         positive("alpha_lr", self.alpha_lr)?;
@@ -164,7 +166,11 @@ impl SacConfig {
         if !self.target_entropy.is_finite() {
             return Err(SacError::field("target_entropy", "a finite number", self.target_entropy));
         }
-        for (name, x) in [("batch_size", self.batch_size), ("replay_capacity", self.replay_capacity), ("critic_hidden", self.critic_hidden)] {
+        for (name, x) in [
+            ("batch_size", self.batch_size),
+            ("replay_capacity", self.replay_capacity),
+            ("critic_hidden", self.critic_hidden),
+        ] {
             if x == 0 {
                 return Err(SacError::field(name, "at least 1", x));
             }

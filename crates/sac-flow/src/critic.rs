@@ -1,7 +1,7 @@
 //! Twin Q-networks `Q_i(s, a) = MLP(concat(obs, a/a_max))` (ReLU, two hidden layers).
 
-use tch::nn::{self, Module};
 use tch::Tensor;
+use tch::nn::{self, Module};
 
 /// One Q-network.
 #[derive(Debug)]
@@ -40,7 +40,10 @@ pub struct TwinQ {
 impl TwinQ {
     /// Builds both under `p`.
     pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64) -> Self {
-        Self { q1: QNet::new(&(p / "q1"), obs_dim, act_dim, hidden), q2: QNet::new(&(p / "q2"), obs_dim, act_dim, hidden) }
+        Self {
+            q1: QNet::new(&(p / "q1"), obs_dim, act_dim, hidden),
+            q2: QNet::new(&(p / "q2"), obs_dim, act_dim, hidden),
+        }
     }
 
     /// `(Q1, Q2)`.

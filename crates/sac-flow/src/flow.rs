@@ -93,7 +93,9 @@ impl Block {
         let dev = p.device();
         let opts = (Kind::Float, dev);
         let (perm, lower, upper, s) = match init {
-            LinearInit::Identity => (Tensor::eye(d, opts), Tensor::eye(d, opts), Tensor::zeros([d, d], opts), Tensor::ones([d], opts)),
+            LinearInit::Identity => {
+                (Tensor::eye(d, opts), Tensor::eye(d, opts), Tensor::zeros([d, d], opts), Tensor::ones([d], opts))
+            }
             LinearInit::RandomOrthogonal => {
                 let (q, _r) = Tensor::linalg_qr(&Tensor::randn([d, d], opts), "reduced");
                 let (p, l, u) = Tensor::linalg_lu(&q, true);
@@ -118,7 +120,8 @@ impl Block {
         let d = self.perm.size()[0];
         let eye = Tensor::eye(d, (Kind::Float, self.perm.device())).to_kind(self.lower.kind());
         let l = self.lower.tril(-1) + &eye;
-        let u = self.upper.triu(1) + (self.sign_s.to_kind(self.log_abs_s.kind()) * self.log_abs_s.exp()).diag_embed(0, -2, -1);
+        let u = self.upper.triu(1)
+            + (self.sign_s.to_kind(self.log_abs_s.kind()) * self.log_abs_s.exp()).diag_embed(0, -2, -1);
         self.perm.to_kind(l.kind()).matmul(&l).matmul(&u)
     }
 
@@ -162,7 +165,17 @@ impl FlowActor {
     /// Builds the flow under `p` for observations of `obs_dim` and actions of
     /// `act_dim`; `squash` sets the action limit and the units of `log π`.
     #[allow(clippy::too_many_arguments)]
-    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, blocks: usize, hidden: i64, embed: i64, init: LinearInit, squash: Squash, base_std: f64) -> Self {
+    pub fn new(
+        p: &nn::Path<'_>,
+        obs_dim: i64,
+        act_dim: i64,
+        blocks: usize,
+        hidden: i64,
+        embed: i64,
+        init: LinearInit,
+        squash: Squash,
+        base_std: f64,
+    ) -> Self {
         Self {
             encoder: Encoder::new(&(p / "encoder"), obs_dim, hidden, embed),
             blocks: (0..blocks).map(|k| Block::new(&(p / format!("block{k}")), act_dim, embed, hidden, init)).collect(),
@@ -191,7 +204,8 @@ impl FlowActor {
         let (x, logdet_flow) = self.transform(obs, z);
         let (a, logdet_squash) = self.squash.forward(&x);
         let sigma = self.base_std;
-        let log_base = (z / sigma).square().sum_dim_intlist([1].as_slice(), false, z.kind()) * -0.5 - self.act_dim as f64 * (sigma.ln() + 0.5 * LN_2PI);
+        let log_base = (z / sigma).square().sum_dim_intlist([1].as_slice(), false, z.kind()) * -0.5
+            - self.act_dim as f64 * (sigma.ln() + 0.5 * LN_2PI);
         (a, log_base - logdet_flow - logdet_squash)
     }
 

@@ -1,8 +1,8 @@
 //! The tanh-Gaussian actor of CleanRL's `sac_continuous_action.py`: an MLP gives a
 //! mean and a log-std (squashed into `[−5, 2]`), `u ~ N(μ, σ²)`, `a = a_max·tanh(u)`.
 
-use tch::nn::{self, Module};
 use tch::Tensor;
+use tch::nn::{self, Module};
 
 use crate::Squash;
 
@@ -45,7 +45,11 @@ impl GaussianActor {
     /// `d·log a_max` for the scaled action.
     pub fn action_and_log_prob(&self, obs: &Tensor, u: &Tensor) -> (Tensor, Tensor) {
         let (mean, log_std) = self.distribution(obs);
-        let normal = (((u - &mean) / log_std.exp()).square() * -0.5 - &log_std - 0.5 * LN_2PI).sum_dim_intlist([1].as_slice(), false, u.kind());
+        let normal = (((u - &mean) / log_std.exp()).square() * -0.5 - &log_std - 0.5 * LN_2PI).sum_dim_intlist(
+            [1].as_slice(),
+            false,
+            u.kind(),
+        );
         let (a, log_det) = self.squash.forward(u);
         (a, normal - log_det)
     }

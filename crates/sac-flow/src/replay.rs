@@ -8,8 +8,8 @@ use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use tch::{Device, Tensor};
 
-use crate::error::{check_finite, check_len};
 use crate::SacError;
+use crate::error::{check_finite, check_len};
 
 /// A minibatch of transitions as tensors on one device.
 #[derive(Debug)]

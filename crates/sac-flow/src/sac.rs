@@ -112,10 +112,20 @@ impl Sac {
         let actor_vs = nn::VarStore::new(device);
         let squash = Squash::new(config.action_limit, config.entropy_of);
         let actor = match config.actor {
-            ActorConfig::Flow { blocks, hidden, embed, linear_init } => {
-                Policy::Flow(Box::new(FlowActor::new(&actor_vs.root(), od, ad, blocks, hidden as i64, embed as i64, linear_init, squash, config.base_std)))
+            ActorConfig::Flow { blocks, hidden, embed, linear_init } => Policy::Flow(Box::new(FlowActor::new(
+                &actor_vs.root(),
+                od,
+                ad,
+                blocks,
+                hidden as i64,
+                embed as i64,
+                linear_init,
+                squash,
+                config.base_std,
+            ))),
+            ActorConfig::Gaussian { hidden } => {
+                Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, squash))
             }
-            ActorConfig::Gaussian { hidden } => Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, squash)),
         };
         let critic_vs = nn::VarStore::new(device);
         let critic = TwinQ::new(&critic_vs.root(), od, ad, config.critic_hidden as i64);
@@ -156,7 +166,11 @@ impl Sac {
             let (next_a, next_logp) = self.actor.sample(&b.next_obs);
             let alpha = self.log_alpha.exp();
             let next_v = self.target.min(&b.next_obs, &(next_a / self.config.action_limit)) - alpha * next_logp;
-            let done = if self.config.bootstrap_at_horizon { b.terminated.shallow_clone() } else { b.terminated.maximum(&b.truncated) };
+            let done = if self.config.bootstrap_at_horizon {
+                b.terminated.shallow_clone()
+            } else {
+                b.terminated.maximum(&b.truncated)
+            };
             &b.rewards + (1.0 - done) * self.config.gamma * next_v
         })
     }
@@ -263,7 +277,9 @@ impl Sac {
     /// (`sac.json`) into the directory `dir`, atomically: everything is written to a
     /// sibling temporary directory that then replaces `dir`.
     pub fn save(&self, dir: &Path) -> Result<(), SacError> {
-        let name = dir.file_name().ok_or_else(|| SacError::Checkpoint { path: dir.into(), problem: "not a directory name".into() })?;
+        let name = dir
+            .file_name()
+            .ok_or_else(|| SacError::Checkpoint { path: dir.into(), problem: "not a directory name".into() })?;
         let parent = dir.parent().unwrap_or(Path::new("."));
         let tmp = parent.join(format!(".{}.partial-{}", name.to_string_lossy(), std::process::id()));
         let io = |path: &Path, e: std::io::Error| SacError::Checkpoint { path: path.into(), problem: e.to_string() };
@@ -273,7 +289,12 @@ impl Sac {
             let path = tmp.join(file);
             vs.save(&path).map_err(|e| SacError::Checkpoint { path, problem: e.to_string() })?;
         }
-        let manifest = Manifest { config: self.config.clone(), obs_dim: self.obs_dim, act_dim: self.act_dim, updates: self.updates };
+        let manifest = Manifest {
+            config: self.config.clone(),
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            updates: self.updates,
+        };
         let json = serde_json::to_string_pretty(&manifest).expect("the manifest serialises");
         std::fs::write(tmp.join("sac.json"), json).map_err(|e| io(&tmp.join("sac.json"), e))?;
         if dir.exists() {
@@ -286,15 +307,24 @@ impl Sac {
     /// truncated or mismatched file is an error that names it.
     pub fn load(dir: &Path, device: Device) -> Result<Self, SacError> {
         let manifest_path = dir.join("sac.json");
-        let text = std::fs::read_to_string(&manifest_path).map_err(|e| SacError::Checkpoint { path: manifest_path.clone(), problem: e.to_string() })?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| SacError::Checkpoint { path: manifest_path.clone(), problem: format!("not a frontier SAC manifest: {e}") })?;
+        let text = std::fs::read_to_string(&manifest_path)
+            .map_err(|e| SacError::Checkpoint { path: manifest_path.clone(), problem: e.to_string() })?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| SacError::Checkpoint {
+            path: manifest_path.clone(),
+            problem: format!("not a frontier SAC manifest: {e}"),
+        })?;
         let mut sac = Self::new(m.config, m.obs_dim, m.act_dim, device)?;
-        for (file, vs) in FILES.iter().zip([&mut sac.actor_vs, &mut sac.critic_vs, &mut sac.target_vs, &mut sac.alpha_vs]) {
+        for (file, vs) in
+            FILES.iter().zip([&mut sac.actor_vs, &mut sac.critic_vs, &mut sac.target_vs, &mut sac.alpha_vs])
+        {
             let path: PathBuf = dir.join(file);
             if !path.exists() {
                 return Err(SacError::Checkpoint { path, problem: "missing".into() });
             }
-            vs.load(&path).map_err(|e| SacError::Checkpoint { path: path.clone(), problem: format!("cannot load ({e}); truncated, or written for another network shape") })?;
+            vs.load(&path).map_err(|e| SacError::Checkpoint {
+                path: path.clone(),
+                problem: format!("cannot load ({e}); truncated, or written for another network shape"),
+            })?;
         }
         sac.updates = m.updates;
         Ok(sac)

@@ -55,7 +55,8 @@ impl Squash {
     pub fn forward(&self, x: &Tensor) -> (Tensor, Tensor) {
         let y = x.tanh();
         let d = *x.size().last().expect("actions have a last dimension");
-        let log_det = (-y.square() + 1.0 + 1e-6).log().sum_dim_intlist([-1].as_slice(), false, y.kind()) - self.log_prob_offset(d);
+        let log_det = (-y.square() + 1.0 + 1e-6).log().sum_dim_intlist([-1].as_slice(), false, y.kind())
+            - self.log_prob_offset(d);
         (y * self.action_limit, log_det)
     }
 

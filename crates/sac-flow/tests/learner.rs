@@ -110,7 +110,11 @@ fn flow_log_likelihood_matches_a_numerical_jacobian() {
             // The flow's own log-determinant.
             let (x, logdet) = f.transform(&obs, &z);
             let numeric = log_abs_det(jacobian(|z| f.transform(&obs, z).0, &z));
-            assert!((logdet.double_value(&[0]) - numeric).abs() < 1e-5, "trial {trial}: flow log-det {} vs {numeric}", logdet.double_value(&[0]));
+            assert!(
+                (logdet.double_value(&[0]) - numeric).abs() < 1e-5,
+                "trial {trial}: flow log-det {} vs {numeric}",
+                logdet.double_value(&[0])
+            );
             // The whole policy, where tanh is not saturated (the squash term
             // carries a +1e-6 regulariser that only matters near |tanh x| = 1).
             if x.tanh().abs().max().double_value(&[]) > 0.95 {
@@ -155,7 +159,11 @@ fn tanh_gaussian_log_probability_matches_the_closed_form() {
                 assert!((a.double_value(&[k, i]) - 0.1 * uu.tanh()).abs() < 1e-7);
                 assert!((-5.0..=2.0).contains(&ls));
             }
-            assert!((logp.double_value(&[k]) - expected).abs() < 1e-3, "{units:?}: {} vs {expected}", logp.double_value(&[k]));
+            assert!(
+                (logp.double_value(&[k]) - expected).abs() < 1e-3,
+                "{units:?}: {} vs {expected}",
+                logp.double_value(&[k])
+            );
         }
     }
 }
@@ -283,7 +291,12 @@ fn both_temperature_losses_see_the_same_entropy_and_differ_by_their_factor() {
             TemperatureLoss::LogAlpha => -alpha0.ln(),
             TemperatureLoss::Alpha => -alpha0,
         };
-        assert!((stats.alpha_loss - factor * gap).abs() < 1e-4 * gap.abs().max(1.0), "{form:?}: {} vs {}", stats.alpha_loss, factor * gap);
+        assert!(
+            (stats.alpha_loss - factor * gap).abs() < 1e-4 * gap.abs().max(1.0),
+            "{form:?}: {} vs {}",
+            stats.alpha_loss,
+            factor * gap
+        );
         // Both step log α the same way: up when the entropy is below the target.
         assert_eq!(sac.alpha() > alpha0, stats.entropy < sac.config().target_entropy, "{form:?}");
         losses.push(stats.alpha_loss);

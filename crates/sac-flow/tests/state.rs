@@ -12,7 +12,16 @@ fn lock() -> std::sync::MutexGuard<'static, ()> {
 }
 
 fn config(actor: ActorConfig) -> SacConfig {
-    SacConfig { actor, critic_hidden: 32, actor_lr: 1e-3, critic_lr: 1e-3, alpha_lr: 1e-3, tau: 0.01, batch_size: 64, ..SacConfig::paper() }
+    SacConfig {
+        actor,
+        critic_hidden: 32,
+        actor_lr: 1e-3,
+        critic_lr: 1e-3,
+        alpha_lr: 1e-3,
+        tau: 0.01,
+        batch_size: 64,
+        ..SacConfig::paper()
+    }
 }
 
 fn flow() -> ActorConfig {
@@ -174,7 +183,13 @@ fn bad_input_is_an_error() {
     assert_eq!(field(SacConfig { tau: 0.0, ..SacConfig::paper() }), "tau");
     assert_eq!(field(SacConfig { actor_lr: -1.0, ..SacConfig::paper() }), "actor_lr");
     assert_eq!(field(SacConfig { batch_size: 0, ..SacConfig::paper() }), "batch_size");
-    assert_eq!(field(SacConfig { actor: ActorConfig::Flow { blocks: 0, hidden: 8, embed: 8, linear_init: LinearInit::Identity }, ..SacConfig::paper() }), "actor.blocks");
+    assert_eq!(
+        field(SacConfig {
+            actor: ActorConfig::Flow { blocks: 0, hidden: 8, embed: 8, linear_init: LinearInit::Identity },
+            ..SacConfig::paper()
+        }),
+        "actor.blocks"
+    );
     assert!(parse_device("tpu").is_err());
     assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
 }
@@ -190,18 +205,27 @@ fn config_defaults_are_table_1_and_every_field_is_json() {
     assert_eq!(serde_json::from_str::<SacConfig>("{}").unwrap(), c);
     let json = serde_json::to_string(&c).unwrap();
     assert_eq!(serde_json::from_str::<SacConfig>(&json).unwrap(), c);
-    let custom: SacConfig = serde_json::from_str(r#"{"actor": {"kind": "flow", "blocks": 64}, "tau": 0.005, "bootstrap_at_horizon": false}"#).unwrap();
+    let custom: SacConfig = serde_json::from_str(
+        r#"{"actor": {"kind": "flow", "blocks": 64}, "tau": 0.005, "bootstrap_at_horizon": false}"#,
+    )
+    .unwrap();
     assert!(matches!(custom.actor, ActorConfig::Flow { blocks: 64, hidden: 256, embed: 64, .. }));
     assert!(!custom.bootstrap_at_horizon);
     assert_eq!(c.entropy_of, EntropyUnits::Normalized);
     let scaled: SacConfig = serde_json::from_str(r#"{"entropy_of": "scaled"}"#).unwrap();
     assert_eq!(scaled.entropy_of, EntropyUnits::Scaled);
-    assert!(serde_json::from_str::<SacConfig>(r#"{"entropy_of": "pre_squash"}"#).unwrap_err().to_string().contains("unknown variant"));
+    assert!(
+        serde_json::from_str::<SacConfig>(r#"{"entropy_of": "pre_squash"}"#)
+            .unwrap_err()
+            .to_string()
+            .contains("unknown variant")
+    );
     let unclipped: SacConfig = serde_json::from_str(r#"{"max_grad_norm": null, "temperature_loss": "alpha"}"#).unwrap();
     assert_eq!((unclipped.max_grad_norm, unclipped.temperature_loss), (None, TemperatureLoss::Alpha));
     unclipped.validate().unwrap();
     assert!(serde_json::from_str::<SacConfig>(r#"{"max_grad_norm": -1.0}"#).unwrap().validate().is_err());
-    for bad in [r#"{"taus": 1}"#, r#"{"actor": {"kind": "flow", "layers": 3}}"#, r#"{"actor": {"kind": "diffusion"}}"#] {
+    for bad in [r#"{"taus": 1}"#, r#"{"actor": {"kind": "flow", "layers": 3}}"#, r#"{"actor": {"kind": "diffusion"}}"#]
+    {
         assert!(serde_json::from_str::<SacConfig>(bad).is_err(), "{bad}");
     }
 }

@@ -20,10 +20,13 @@ fn transitions(n: usize) -> (Vec<f32>, Vec<f32>) {
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("vector_field_fill");
-    for (name, oracle) in [("one_bump", OracleConfig::pure_exploration()), ("three_bumps", OracleConfig::goal_directed())] {
+    for (name, oracle) in
+        [("one_bump", OracleConfig::pure_exploration()), ("three_bumps", OracleConfig::goal_directed())]
+    {
         let u = oracle.build().unwrap();
         for config in [ShapingConfig::vector_field(), ShapingConfig::state_intrinsic()] {
-            let kind = if matches!(config, ShapingConfig::VectorField { .. }) { "vector_field" } else { "state_intrinsic" };
+            let kind =
+                if matches!(config, ShapingConfig::VectorField { .. }) { "vector_field" } else { "state_intrinsic" };
             let reward = config.build(2).unwrap();
             for n in [4096_usize, 65536] {
                 let (states, next) = transitions(n);

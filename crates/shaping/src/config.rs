@@ -70,12 +70,16 @@ impl WConfig {
         let w = match self {
             Self::BlockSymplectic => SkewMatrix::block_symplectic(d),
             Self::Plane { i, j, weight } => SkewMatrix::plane(d, *i, *j, *weight),
-            Self::Planes { planes } => SkewMatrix::planes(d, &planes.iter().map(|p| (p.i, p.j, p.weight)).collect::<Vec<_>>()),
+            Self::Planes { planes } => {
+                SkewMatrix::planes(d, &planes.iter().map(|p| (p.i, p.j, p.weight)).collect::<Vec<_>>())
+            }
             Self::Random { seed } => SkewMatrix::random(d, *seed),
             Self::Matrix { rows } => SkewMatrix::from_rows(rows),
         }
         .map_err(|e| match e {
-            ShapingError::InvalidField { field, expected, got } => ShapingError::InvalidField { field: format!("w.{field}"), expected, got },
+            ShapingError::InvalidField { field, expected, got } => {
+                ShapingError::InvalidField { field: format!("w.{field}"), expected, got }
+            }
             other => other,
         })?;
         if w.dim() != d {
@@ -142,7 +146,14 @@ impl Default for ShapingConfig {
 impl ShapingConfig {
     /// The paper's vector-field reward with SPEC defaults.
     pub fn vector_field() -> Self {
-        Self::VectorField { u_mid: 0.5, k_align: 1.0, k_rot: 1.0, w: WConfig::default(), reverse: false, alignment: Alignment::Gradient }
+        Self::VectorField {
+            u_mid: 0.5,
+            k_align: 1.0,
+            k_rot: 1.0,
+            w: WConfig::default(),
+            reverse: false,
+            alignment: Alignment::Gradient,
+        }
     }
 
     /// The state-intrinsic baseline with SPEC defaults.
@@ -164,11 +175,13 @@ impl ShapingConfig {
             Self::VectorField { u_mid, k_align, k_rot, w, reverse, alignment } => {
                 let w = w.build(d)?;
                 let w = if *reverse { w.negated() } else { w };
-                Shaping::VectorField(VectorField::new(*u_mid, w)?.with_coefficients(*k_align, *k_rot)?.with_alignment(*alignment))
+                Shaping::VectorField(
+                    VectorField::new(*u_mid, w)?.with_coefficients(*k_align, *k_rot)?.with_alignment(*alignment),
+                )
             }
-            Self::StateIntrinsic { u_mid, lambda_unsafe, epsilon } => {
-                Shaping::StateIntrinsic(StateIntrinsic { u_mid: *u_mid, lambda_unsafe: *lambda_unsafe, epsilon: *epsilon }.validated()?)
-            }
+            Self::StateIntrinsic { u_mid, lambda_unsafe, epsilon } => Shaping::StateIntrinsic(
+                StateIntrinsic { u_mid: *u_mid, lambda_unsafe: *lambda_unsafe, epsilon: *epsilon }.validated()?,
+            ),
             Self::None => Shaping::None,
         })
     }

@@ -135,18 +135,26 @@ impl Shaping {
 
     /// Fills `rewards[k]` with the reward of transition `k` of a batch: `states` and
     /// `next_states` are flat `N × d` slices. Runs in parallel on rayon.
-    pub fn fill<O: Oracle + ?Sized>(&self, oracle: &O, states: &[f32], next_states: &[f32], rewards: &mut [f32]) -> Result<(), ShapingError> {
+    pub fn fill<O: Oracle + ?Sized>(
+        &self,
+        oracle: &O,
+        states: &[f32],
+        next_states: &[f32],
+        rewards: &mut [f32],
+    ) -> Result<(), ShapingError> {
         let d = self.check_batch(oracle, states, next_states)?;
         check_len("rewards", rewards.len(), states.len() / d)?;
-        states.par_chunks(BATCH_CHUNK * d).zip(next_states.par_chunks(BATCH_CHUNK * d)).zip(rewards.par_chunks_mut(BATCH_CHUNK)).for_each(
-            |((s, sn), r)| {
+        states
+            .par_chunks(BATCH_CHUNK * d)
+            .zip(next_states.par_chunks(BATCH_CHUNK * d))
+            .zip(rewards.par_chunks_mut(BATCH_CHUNK))
+            .for_each(|((s, sn), r)| {
                 if d == 2 {
                     self.chunk_2d(oracle, s, sn, r, None);
                 } else {
                     self.chunk(oracle, d, s, sn, r, None);
                 }
-            },
-        );
+            });
         Ok(())
     }
 
@@ -186,13 +194,22 @@ impl Shaping {
     /// `first` and `second`. Same arithmetic as [`Shaping::reward_2d`].
     // Indexed loops over slices cut to the same length `n`: the form LLVM vectorises.
     #[allow(clippy::needless_range_loop)]
-    fn chunk_2d<O: Oracle + ?Sized>(&self, oracle: &O, s: &[f32], sn: &[f32], first: &mut [f32], second: Option<&mut [f32]>) {
+    fn chunk_2d<O: Oracle + ?Sized>(
+        &self,
+        oracle: &O,
+        s: &[f32],
+        sn: &[f32],
+        first: &mut [f32],
+        second: Option<&mut [f32]>,
+    ) {
         let n = first.len();
         SCRATCH.with_borrow_mut(|scratch| {
             let [u, u_next, gx, gy, dx, dy] = scratch.split(n);
             if self.needs_gradient() {
                 oracle.value_grad_2d_chunk(s, u, gx, gy);
-                for ((dx, dy), (a, b)) in dx.iter_mut().zip(dy.iter_mut()).zip(s.chunks_exact(2).zip(sn.chunks_exact(2))) {
+                for ((dx, dy), (a, b)) in
+                    dx.iter_mut().zip(dy.iter_mut()).zip(s.chunks_exact(2).zip(sn.chunks_exact(2)))
+                {
                     (*dx, *dy) = (b[0] - a[0], b[1] - a[1]);
                 }
             }
@@ -250,7 +267,15 @@ impl Shaping {
     }
 
     /// One chunk of `d`-dimensional transitions, with one scratch buffer per chunk.
-    fn chunk<O: Oracle + ?Sized>(&self, oracle: &O, d: usize, s: &[f32], sn: &[f32], first: &mut [f32], mut second: Option<&mut [f32]>) {
+    fn chunk<O: Oracle + ?Sized>(
+        &self,
+        oracle: &O,
+        d: usize,
+        s: &[f32],
+        sn: &[f32],
+        first: &mut [f32],
+        mut second: Option<&mut [f32]>,
+    ) {
         let mut scratch = vec![0.0_f32; 2 * d];
         for (k, (a, b)) in s.chunks_exact(d).zip(sn.chunks_exact(d)).enumerate() {
             let t = self.reward_with(oracle, a, b, &mut scratch);
@@ -262,7 +287,12 @@ impl Shaping {
     }
 
     /// Checks the batch against the oracle and `W`; returns `d`.
-    fn check_batch<O: Oracle + ?Sized>(&self, oracle: &O, states: &[f32], next_states: &[f32]) -> Result<usize, ShapingError> {
+    fn check_batch<O: Oracle + ?Sized>(
+        &self,
+        oracle: &O,
+        states: &[f32],
+        next_states: &[f32],
+    ) -> Result<usize, ShapingError> {
         let d = oracle.dim();
         if let Some(w) = self.w_dim().filter(|&w| w != d) {
             return Err(ShapingError::Dimension { w, oracle: d });

@@ -37,7 +37,11 @@ impl SkewMatrix {
         let mut w = Self::zeros(d);
         for (k, &(i, j, weight)) in planes.iter().enumerate() {
             if i >= d || j >= d || i == j {
-                return Err(ShapingError::field(format!("planes[{k}]"), format!("two different axes below d = {d}"), format!("({i}, {j})")));
+                return Err(ShapingError::field(
+                    format!("planes[{k}]"),
+                    format!("two different axes below d = {d}"),
+                    format!("({i}, {j})"),
+                ));
             }
             if !weight.is_finite() {
                 return Err(ShapingError::field(format!("planes[{k}].weight"), "a finite number", weight));
@@ -82,7 +86,11 @@ impl SkewMatrix {
         let mut entries = Vec::with_capacity(d * d);
         for (i, row) in rows.iter().enumerate() {
             if row.len() != d {
-                return Err(ShapingError::field(format!("rows[{i}]"), format!("{d} entries (a square matrix)"), row.len()));
+                return Err(ShapingError::field(
+                    format!("rows[{i}]"),
+                    format!("{d} entries (a square matrix)"),
+                    row.len(),
+                ));
             }
             if let Some((j, x)) = row.iter().enumerate().find(|(_, x)| !x.is_finite()) {
                 return Err(ShapingError::field(format!("rows[{i}][{j}]"), "a finite number", x));
@@ -131,7 +139,11 @@ impl SkewMatrix {
 
     /// `⟨W·g, v⟩` without a temporary.
     pub fn bilinear(&self, g: &[f32], v: &[f32]) -> f32 {
-        self.entries.chunks_exact(self.d).zip(v).map(|(row, vi)| vi * row.iter().zip(g).map(|(w, x)| w * x).sum::<f32>()).sum()
+        self.entries
+            .chunks_exact(self.d)
+            .zip(v)
+            .map(|(row, vi)| vi * row.iter().zip(g).map(|(w, x)| w * x).sum::<f32>())
+            .sum()
     }
 
     /// `W·g` in 2-D, where a skew matrix is `[[0, w], [−w, 0]]`.

@@ -40,14 +40,17 @@ fn hand_computed_vector_field_rewards() {
     assert!((got - expected).abs() < 1e-6, "{got} vs {expected}");
     let Shaping::VectorField(v) = &reward else { unreachable!() };
     let t = v.terms_2d(uu, grad, 0.0, delta);
-    assert!((t.alignment - alpha * grad.dot(delta)).abs() < 1e-6 && (t.rotation - beta * w_grad.dot(delta)).abs() < 1e-6);
+    assert!(
+        (t.alignment - alpha * grad.dot(delta)).abs() < 1e-6 && (t.rotation - beta * w_grad.dot(delta)).abs() < 1e-6
+    );
 
     // The drawn field is the one the reward pays for: ⟨F(s), Δs⟩ is the reward.
     let f = v.field_2d(uu, grad);
     assert!((f.dot(delta) - expected).abs() < 1e-6, "{} vs {expected}", f.dot(delta));
 
     // Coefficients scale each term; `reverse` flips the rotation.
-    let weighted: ShapingConfig = serde_json::from_str(r#"{"kind": "vector_field", "k_align": 2.0, "k_rot": 3.0, "reverse": true}"#).unwrap();
+    let weighted: ShapingConfig =
+        serde_json::from_str(r#"{"kind": "vector_field", "k_align": 2.0, "k_rot": 3.0, "reverse": true}"#).unwrap();
     let Shaping::VectorField(wv) = weighted.build(2).unwrap() else { unreachable!() };
     let tw = wv.terms_2d(uu, grad, 0.0, delta);
     assert!((tw.alignment - 2.0 * t.alignment).abs() < 1e-6 && (tw.rotation + 3.0 * t.rotation).abs() < 1e-6);
@@ -56,7 +59,8 @@ fn hand_computed_vector_field_rewards() {
 #[test]
 fn potential_difference_alignment_is_minus_the_change_of_psi() {
     let u = bump();
-    let config: ShapingConfig = serde_json::from_str(r#"{"kind": "vector_field", "alignment": "potential_difference", "k_rot": 0.0}"#).unwrap();
+    let config: ShapingConfig =
+        serde_json::from_str(r#"{"kind": "vector_field", "alignment": "potential_difference", "k_rot": 0.0}"#).unwrap();
     let reward = config.build(2).unwrap();
     let (s, sn) = (Vec2::new(0.3, 0.4), Vec2::new(0.35, 0.42));
     let (us, un) = (u.value(&s.to_array()), u.value(&sn.to_array()));
@@ -128,10 +132,19 @@ fn bad_values_are_errors_that_name_the_field() {
     };
     assert_eq!(field_of(build_err(r#"{"kind": "state_intrinsic", "lambda_unsafe": -1}"#, 2)), "lambda_unsafe");
     assert_eq!(field_of(build_err(r#"{"kind": "state_intrinsic", "epsilon": -0.1}"#, 2)), "epsilon");
-    assert_eq!(field_of(build_err(r#"{"kind": "vector_field", "w": {"kind": "plane", "i": 0, "j": 2}}"#, 2)), "w.planes[0]");
-    assert_eq!(field_of(build_err(r#"{"kind": "vector_field", "w": {"kind": "plane", "i": 1, "j": 1}}"#, 2)), "w.planes[0]");
+    assert_eq!(
+        field_of(build_err(r#"{"kind": "vector_field", "w": {"kind": "plane", "i": 0, "j": 2}}"#, 2)),
+        "w.planes[0]"
+    );
+    assert_eq!(
+        field_of(build_err(r#"{"kind": "vector_field", "w": {"kind": "plane", "i": 1, "j": 1}}"#, 2)),
+        "w.planes[0]"
+    );
     assert_eq!(field_of(build_err(r#"{"kind": "vector_field"}"#, 3)), "w.d");
-    assert_eq!(field_of(build_err(r#"{"kind": "vector_field", "w": {"kind": "matrix", "rows": [[0, 1], [-1]]}}"#, 2)), "w.rows[1]");
+    assert_eq!(
+        field_of(build_err(r#"{"kind": "vector_field", "w": {"kind": "matrix", "rows": [[0, 1], [-1]]}}"#, 2)),
+        "w.rows[1]"
+    );
     let e = build_err(r#"{"kind": "vector_field", "w": {"kind": "matrix", "rows": [[0, 1], [1, 0]]}}"#, 2);
     assert_eq!(e, ShapingError::NotSkew { i: 0, j: 1, wij: 1.0, wji: 1.0 });
     assert!(e.to_string().contains("skew-symmetric"), "{e}");
@@ -139,7 +152,9 @@ fn bad_values_are_errors_that_name_the_field() {
     assert!(matches!(e, ShapingError::NotSkew { i: 0, j: 0, .. }), "{e:?}");
     let e = build_err(r#"{"kind": "vector_field", "w": {"kind": "matrix", "rows": [[0, 1], [-1, 0]]}}"#, 3);
     assert_eq!(e, ShapingError::Dimension { w: 2, oracle: 3 });
-    assert!(matches!(VectorField::new(f32::NAN, SkewMatrix::planar()), Err(ShapingError::InvalidField { field, .. }) if field == "u_mid"));
+    assert!(
+        matches!(VectorField::new(f32::NAN, SkewMatrix::planar()), Err(ShapingError::InvalidField { field, .. }) if field == "u_mid")
+    );
     assert!(matches!(
         VectorField::new(0.5, SkewMatrix::planar()).unwrap().with_coefficients(1.0, f32::INFINITY),
         Err(ShapingError::InvalidField { field, .. }) if field == "k_rot"
@@ -182,9 +197,18 @@ fn batches_match_single_transitions_and_check_lengths() {
             assert!((first[k] + second[k] - one).abs() <= 1e-5 * one.abs().max(1.0));
         }
         let mut short = vec![0.0; 2499];
-        assert!(matches!(reward.fill(&u, &states, &next, &mut short), Err(ShapingError::Oracle(oracle::OracleError::BufferLength { argument: "rewards", .. }))));
-        assert!(matches!(reward.fill(&u, &states, &next[1..], &mut out), Err(ShapingError::Oracle(oracle::OracleError::BufferLength { argument: "next_states", .. }))));
-        assert!(matches!(reward.fill(&u, &states[1..], &next[1..], &mut out), Err(ShapingError::Oracle(oracle::OracleError::BufferLength { argument: "states", .. }))));
+        assert!(matches!(
+            reward.fill(&u, &states, &next, &mut short),
+            Err(ShapingError::Oracle(oracle::OracleError::BufferLength { argument: "rewards", .. }))
+        ));
+        assert!(matches!(
+            reward.fill(&u, &states, &next[1..], &mut out),
+            Err(ShapingError::Oracle(oracle::OracleError::BufferLength { argument: "next_states", .. }))
+        ));
+        assert!(matches!(
+            reward.fill(&u, &states[1..], &next[1..], &mut out),
+            Err(ShapingError::Oracle(oracle::OracleError::BufferLength { argument: "states", .. }))
+        ));
         reward.fill(&u, &[], &[], &mut []).unwrap();
     }
     // W of the wrong size for the oracle.

@@ -16,7 +16,9 @@ use experiments::run::{Outcome, RunOptions, run_to_dir};
 use experiments::train::RunConfig;
 
 #[derive(Parser)]
-#[command(about = "Reproduce a scenario of the paper: train both reward designs, evaluate, write results, figures and a Rerun recording")]
+#[command(
+    about = "Reproduce a scenario of the paper: train both reward designs, evaluate, write results, figures and a Rerun recording"
+)]
 struct Args {
     /// `pure-exploration` or `goal-directed` (any folder of the profile).
     scenario: String,
@@ -67,7 +69,12 @@ fn main() -> Result<()> {
     tch::set_num_threads(args.learner_threads);
     let dir = args.configs.join(&args.profile).join(&args.scenario);
     if !dir.is_dir() {
-        bail!("no configs for scenario `{}` in profile `{}`: {} does not exist", args.scenario, args.profile, dir.display());
+        bail!(
+            "no configs for scenario `{}` in profile `{}`: {} does not exist",
+            args.scenario,
+            args.profile,
+            dir.display()
+        );
     }
     let designs: Vec<&str> = match &args.design {
         None => DESIGNS.to_vec(),
@@ -78,7 +85,8 @@ fn main() -> Result<()> {
     for design in &designs {
         let path = dir.join(format!("{design}.json"));
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        let run: RunConfig = serde_json::from_str(&text).with_context(|| format!("{} is not a valid run config", path.display()))?;
+        let run: RunConfig =
+            serde_json::from_str(&text).with_context(|| format!("{} is not a valid run config", path.display()))?;
         configs.push((*design, run));
     }
     let seeds: Vec<u64> = (args.first_seed..args.first_seed + args.seeds).collect();
@@ -126,9 +134,13 @@ fn main() -> Result<()> {
             let name = format!("{}/{design}/seed-{seed}", args.scenario);
             eprintln!("== {name} → {}", d.display());
             let opts = RunOptions { device, viewer: viewer.clone(), name, stop: &STOP, progress: true };
-            let outcome = run_to_dir(&run, &d, &opts).map_err(|e| anyhow!(e)).with_context(|| format!("run {}", d.display()))?;
+            let outcome =
+                run_to_dir(&run, &d, &opts).map_err(|e| anyhow!(e)).with_context(|| format!("run {}", d.display()))?;
             if outcome.stopped {
-                eprintln!("interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far", d.display());
+                eprintln!(
+                    "interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far",
+                    d.display()
+                );
                 std::process::exit(130);
             }
             eprintln!("   done in {:.0} s", outcome.wall_time.as_secs_f64());
@@ -138,15 +150,31 @@ fn main() -> Result<()> {
             let goal_directed = configs.iter().any(|(_, r)| matches!(r.env.task, TaskConfig::GoalDirected { .. }));
             let panels: Vec<Panel<'_>> = outcomes
                 .iter()
-                .map(|(design, o)| Panel { label: design, scene: &o.scene, states: &o.evaluations[0].1.states, curve: &o.curve })
+                .map(|(design, o)| Panel {
+                    label: design,
+                    scene: &o.scene,
+                    states: &o.evaluations[0].1.states,
+                    curve: &o.curve,
+                })
                 .collect();
             let figures_dir = args.out.join(&args.scenario).join("figures");
-            std::fs::create_dir_all(&figures_dir).with_context(|| format!("cannot create {}", figures_dir.display()))?;
+            std::fs::create_dir_all(&figures_dir)
+                .with_context(|| format!("cannot create {}", figures_dir.display()))?;
             let path = figures_dir.join(format!("comparison-seed-{seed}.png"));
-            figures::comparison(&path, &format!("{}, seed {seed}: evaluation on the simulator", args.scenario), &panels, goal_directed).map_err(|e| anyhow!(e))?;
+            figures::comparison(
+                &path,
+                &format!("{}, seed {seed}: evaluation on the simulator", args.scenario),
+                &panels,
+                goal_directed,
+            )
+            .map_err(|e| anyhow!(e))?;
             eprintln!("== comparison figure: {}", path.display());
         }
     }
-    eprintln!("== all runs done in {:.0} s; results in {}", start.elapsed().as_secs_f64(), args.out.join(&args.scenario).display());
+    eprintln!(
+        "== all runs done in {:.0} s; results in {}",
+        start.elapsed().as_secs_f64(),
+        args.out.join(&args.scenario).display()
+    );
     Ok(())
 }

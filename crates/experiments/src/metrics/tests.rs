@@ -17,7 +17,9 @@ fn radius() -> f32 {
 
 fn lap(steps: usize, ccw: bool) -> Vec<Vec2> {
     let sign = if ccw { 1.0 } else { -1.0 };
-    (0..=steps).map(|k| Vec2::splat(0.5) + Vec2::from_angle(sign * k as f32 / steps as f32 * std::f32::consts::TAU) * radius()).collect()
+    (0..=steps)
+        .map(|k| Vec2::splat(0.5) + Vec2::from_angle(sign * k as f32 / steps as f32 * std::f32::consts::TAU) * radius())
+        .collect()
 }
 
 #[test]
@@ -108,8 +110,14 @@ fn three_regions_give_three_sampled_loops_and_bad_setups_are_errors() {
     let m = Metrics::new(&u, 0.5, &SkewMatrix::planar(), MetricsConfig::default()).unwrap();
     assert_eq!(m.level_set_samples().len(), 3 * 256);
     let one = bump();
-    assert_eq!(Metrics::new(&one, 2.0, &SkewMatrix::planar(), MetricsConfig::default()).unwrap_err(), MetricsError::EmptyLevelSet(2.0));
-    assert_eq!(Metrics::new(&one, 0.5, &SkewMatrix::zeros(3), MetricsConfig::default()).unwrap_err(), MetricsError::Dimension(3));
+    assert_eq!(
+        Metrics::new(&one, 2.0, &SkewMatrix::planar(), MetricsConfig::default()).unwrap_err(),
+        MetricsError::EmptyLevelSet(2.0)
+    );
+    assert_eq!(
+        Metrics::new(&one, 0.5, &SkewMatrix::zeros(3), MetricsConfig::default()).unwrap_err(),
+        MetricsError::Dimension(3)
+    );
     let c: MetricsConfig = serde_json::from_str("{}").unwrap();
     assert_eq!(c, MetricsConfig::default());
     assert!(serde_json::from_str::<MetricsConfig>(r#"{"radius": 1}"#).is_err());
