@@ -72,3 +72,64 @@ fn ci_runs_the_readme_test_command() {
     assert!(readme.contains("cargo xtask test"), "README.md must give the test command");
     assert!(root().join("Cargo.lock").exists(), "Cargo.lock is committed");
 }
+
+/// Files a user reads: sources, benchmark peers, docs, configs and the README.
+fn documents() -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for entry in fs::read_dir(dir).unwrap().map(Result::unwrap) {
+            let path = entry.path();
+            if path.is_dir() {
+                if path.file_name().is_some_and(|n| n != "target") {
+                    walk(&path, out);
+                }
+            } else if path.extension().is_some_and(|e| ["rs", "md", "py", "toml", "json"].iter().any(|x| e == *x)) {
+                out.push(path);
+            }
+        }
+    }
+    let mut files = vec![root().join("README.md"), root().join("Cargo.toml")];
+    for dir in ["crates", "xtask", "tests", "docs", "configs"] {
+        walk(&root().join(dir), &mut files);
+    }
+    files
+}
+
+#[test]
+fn docs_stand_alone() {
+    // The repository is read without the team's notes: code and docs cite the
+    // repository's own docs or the paper, never a document or tracker outside it.
+    let outside = [concat!("SP", "EC §"), concat!("SP", "EC section"), concat!("the SP", "EC")];
+    for file in documents() {
+        let text = fs::read_to_string(&file).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            for word in outside {
+                assert!(
+                    !line.contains(word),
+                    "{}:{}: cites a document outside the repository: {line}",
+                    file.display(),
+                    n + 1
+                );
+            }
+            let lower = line.to_lowercase();
+            let issue = lower
+                .match_indices("issue ")
+                .any(|(i, m)| lower[i + m.len()..].trim_start_matches('#').starts_with(|c: char| c.is_ascii_digit()));
+            assert!(!issue, "{}:{}: cites an issue number, which a user cannot look up: {line}", file.display(), n + 1);
+        }
+    }
+}
+
+#[test]
+fn every_cited_doc_exists() {
+    for file in documents() {
+        let text = fs::read_to_string(&file).unwrap();
+        for (i, _) in text.match_indices("docs/") {
+            let rest = &text[i..];
+            let end = rest.find(|c: char| !(c.is_ascii_alphanumeric() || "/_-.".contains(c))).unwrap_or(rest.len());
+            let cited = rest[..end].trim_end_matches('.');
+            if cited.ends_with(".md") {
+                assert!(root().join(cited).exists(), "{} cites {cited}, which does not exist", file.display());
+            }
+        }
+    }
+}

@@ -5,7 +5,7 @@ Same work per environment and step: clip the action, Gaussian noise (sd 0.01),
 walls, U and grad U at the new state (one Gaussian bump, sigma 0.12), the
 vector-field shaping reward from the cached U and grad U of the current state,
 the horizon (60) and same-step autoreset into [0.05, 0.2]^2. One float32 array
-per coordinate (an (N, 2) array is ~10x slower, SPEC section 8).
+per coordinate (an (N, 2) array is ~10x slower, measured on the development machine).
 
 Prints one JSON object per batch size: {"n": N, "steps_per_s": ...}.
 """

@@ -1,4 +1,4 @@
-//! Environment steps per second of a box-world batch (issue 3): pure exploration,
+//! Environment steps per second of a box-world batch: pure exploration,
 //! vector-field shaping, simulator dynamics, autoreset — the step the numpy peer
 //! (`benches/numpy_step.py`) times. `cargo xtask bench boxworld` runs both.
 

@@ -138,7 +138,7 @@ impl<'a> Model<'a> {
         }
     }
 
-    /// One step of a chunk of environments (SPEC §4).
+    /// One step of a chunk of environments (`docs/design.md`).
     fn step(&self, mut e: Envs<'_>, actions: &[f32]) {
         SCRATCH.with_borrow_mut(|sc| {
             let n = e.u.len();

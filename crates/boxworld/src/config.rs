@@ -1,4 +1,4 @@
-//! The box world's configuration (SPEC §4), every field with the SPEC's default.
+//! The box world's configuration (`docs/design.md`), every field with its default.
 
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
@@ -62,7 +62,7 @@ fn bonus() -> f32 {
 }
 
 impl TaskConfig {
-    /// The goal-directed task with SPEC defaults: goal (0.9, 0.9), radius 0.05,
+    /// The goal-directed task with the defaults of `docs/design.md`: goal (0.9, 0.9), radius 0.05,
     /// progress ×10, step penalty 0.01, bonus +20.
     pub fn goal_directed() -> Self {
         Self::GoalDirected {
@@ -178,7 +178,7 @@ impl From<BootstrapAtHorizon> for BootstrapRepr {
     }
 }
 
-/// Thresholds of the per-episode statistics (SPEC §6 defaults).
+/// Thresholds of the per-episode statistics (defaults in `docs/design.md`, "The metrics").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MonitorConfig {
@@ -206,7 +206,7 @@ impl Default for MonitorConfig {
     }
 }
 
-/// The box world of the paper's appendix with SPEC §4's numbers.
+/// The box world of the paper's appendix with the numbers of `docs/design.md`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BoxWorldConfig {

@@ -1,5 +1,5 @@
 //! The continuous box world of the paper's appendix, as a batch of `N` environments
-//! stepped in parallel (SPEC §4).
+//! stepped in parallel (`docs/design.md`).
 //!
 //! State `s ∈ [0, 1]²`; actions clipped to `[−0.1, 0.1]²`; `s' = clip(s + a + n)` with
 //! `n ~ N(0, 0.01² I)` in the simulator, plus `κ·(U(s)/A_max)·ξ` in the "real"

@@ -1,7 +1,7 @@
 //! The paper's experiments: the one place that wires oracle, shaping, box world and
-//! learner together (SPEC §6–§7).
+//! learner together (`docs/design.md`).
 //!
-//! - [`metrics`]: the evaluation metrics of SPEC §6, defined once for training
+//! - [`metrics`]: the evaluation metrics of `docs/design.md`, defined once for training
 //!   curves, evaluation, summaries and figures;
 //! - [`train`]: the aggregate run config and the training driver;
 //! - [`scene`], [`figures`], [`record`]: the static picture of a run, drawn as PNG

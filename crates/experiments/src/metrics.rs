@@ -1,4 +1,4 @@
-//! The evaluation metrics of SPEC §6, defined once and used by training curves,
+//! The evaluation metrics of `docs/design.md`, defined once and used by training curves,
 //! evaluation, summaries and figures.
 //!
 //! An episode is the sequence of states `s_0, …, s_T` it visited (`T` transitions).
@@ -20,7 +20,7 @@ use oracle::{LevelSetGrid, Oracle, OracleError, extract_level_set};
 use serde::{Deserialize, Serialize};
 use shaping::SkewMatrix;
 
-/// Thresholds and resolutions of the metrics, SPEC §6 defaults.
+/// Thresholds and resolutions of the metrics, defaults of `docs/design.md`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MetricsConfig {

@@ -12,7 +12,7 @@
 //! | `world/eval/<dynamics>/episode-<k>` | `Points2D`, the agent's state | `step` |
 //! | `world/eval/<dynamics>/episode-<k>/path` | `LineStrips2D`, the whole episode | static |
 //! | `train/<scalar>` | `Scalars`: `critic_loss`, `actor_loss`, `alpha`, `entropy`, `q_mean` | `update` |
-//! | `eval/<metric>` | `Scalars`: the SPEC §6 summary of each training evaluation | `update` |
+//! | `eval/<metric>` | `Scalars`: the metrics summary of each training evaluation | `update` |
 //!
 //! Rerun's 2-D views draw `y` downwards, as images are, so the viewer shows the
 //! PNG figures mirrored top to bottom.

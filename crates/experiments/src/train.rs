@@ -1,6 +1,6 @@
 //! The training driver: a vectorised box-world batch feeding a SAC learner, with
 //! random warm-up, several gradient updates per batch step and periodic
-//! frozen-policy evaluation (SPEC §6–§7).
+//! frozen-policy evaluation (`docs/design.md`, "The metrics").
 
 use boxworld::{Batch, BoxWorldConfig, Dynamics};
 use glam::Vec2;

@@ -55,12 +55,12 @@ pub enum OracleConfig {
 }
 
 impl OracleConfig {
-    /// SPEC §2, pure exploration: one region at (0.5, 0.5), σ = 0.12, A = 1.
+    /// Pure exploration (`docs/design.md`): one region at (0.5, 0.5), σ = 0.12, A = 1.
     pub fn pure_exploration() -> Self {
         Self::Gaussian { center: vec![0.5, 0.5], sigma: 0.12, amplitude: 1.0 }
     }
 
-    /// SPEC §2, goal-directed: regions at (0.5, 0.5), (0.2, 0.8), (0.8, 0.2), each σ = 0.08.
+    /// Goal-directed (`docs/design.md`): regions at (0.5, 0.5), (0.2, 0.8), (0.8, 0.2), each σ = 0.08.
     pub fn goal_directed() -> Self {
         let bump = |x: f32, y: f32| BumpConfig { center: vec![x, y], sigma: 0.08, amplitude: 1.0 };
         Self::SumOfBumps { bumps: vec![bump(0.5, 0.5), bump(0.2, 0.8), bump(0.8, 0.2)] }

@@ -1,4 +1,4 @@
-//! Analytic Gaussian bumps (paper appendix) and their sums (SPEC §2).
+//! Analytic Gaussian bumps (paper appendix) and their sums (`docs/design.md`).
 
 use glam::Vec2;
 

@@ -1,6 +1,6 @@
 //! The target level set `𝒰 = {s : U(s) = U_mid}` in 2-D: marching squares over a
 //! grid, joined into one polyline per connected component, and equal-arc-length
-//! resampling (used by the coverage metric of SPEC §6).
+//! resampling (used by the coverage metric in `docs/design.md`).
 
 use glam::Vec2;
 use serde::{Deserialize, Serialize};

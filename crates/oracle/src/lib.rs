@@ -13,7 +13,7 @@
 //! ```
 //! use oracle::{Oracle, OracleConfig, LevelSetGrid, extract_level_set};
 //!
-//! // The pure-exploration layout of SPEC §2: one bump at (0.5, 0.5), σ = 0.12.
+//! // The pure-exploration layout (`docs/design.md`): one bump at (0.5, 0.5), σ = 0.12.
 //! let u = OracleConfig::pure_exploration().build().unwrap();
 //! let (value, grad) = u.value_grad_2d(glam::Vec2::new(0.5, 0.5));
 //! assert!((value - 1.0).abs() < 1e-6 && grad.length() < 1e-6);

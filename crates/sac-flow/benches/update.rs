@@ -1,4 +1,4 @@
-//! Full SAC updates per second at batch 256 (issue 4): the tanh-Gaussian actor and
+//! Full SAC updates per second at batch 256: the tanh-Gaussian actor and
 //! the flow actor with 4, 32 and 64 blocks (width 256, embedding 64), 2-D
 //! observations and actions, on the CPU. `benches/sac_update.py` runs the identical
 //! update in PyTorch; `cargo xtask bench sac` runs both in one go.

@@ -21,7 +21,7 @@ pub enum LinearInit {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TemperatureLoss {
-    /// `−log α·(log π + H̄)` (SPEC §5, Haarnoja et al.'s code): the gradient in
+    /// `−log α·(log π + H̄)` (Haarnoja et al.'s code): the gradient in
     /// `log α` does not depend on `α`.
     #[default]
     LogAlpha,
@@ -34,7 +34,7 @@ pub enum TemperatureLoss {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ActorConfig {
-    /// The normalizing-flow actor of SPEC §5.
+    /// The normalizing-flow actor of `docs/design.md`.
     Flow {
         /// Number of blocks `K` (PLU linear + affine coupling each).
         #[serde(default = "blocks")]

@@ -20,8 +20,8 @@ pub fn parse_device(name: &str) -> Result<Device, SacError> {
 /// thread; threads it starts afterwards (libtorch's intra-op pool) inherit them.
 ///
 /// The far-field gradients of a Gaussian `U` are tiny, and denormal floats make
-/// the CPU's arithmetic ~15× slower (SPEC §8: a PyTorch update took 120 ms instead of
-/// 8 ms without `torch.set_flush_denormal(True)`, which tch does not expose).
+/// the CPU's arithmetic ~15× slower (`docs/design.md`: a PyTorch update took 120 ms
+/// instead of 8 ms without `torch.set_flush_denormal(True)`, which tch does not expose).
 pub fn flush_denormals() {
     #[cfg(target_arch = "x86_64")]
     {

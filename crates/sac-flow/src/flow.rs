@@ -1,4 +1,4 @@
-//! The normalizing-flow actor (SPEC §5; Ghugare & Eysenbach 2025): a shared state
+//! The normalizing-flow actor (`docs/design.md`; Ghugare & Eysenbach 2025): a shared state
 //! encoder, `K` blocks of a PLU invertible linear layer and an affine coupling
 //! (RealNVP), and a tanh squash to the action limit, all with exact log-determinants.
 //!

@@ -1,6 +1,6 @@
 //! Soft Actor-Critic with a normalizing-flow actor, on `tch` (libtorch 2.13).
 //!
-//! The learner of the paper (SPEC §5, Table 1): a normalizing-flow policy (shared
+//! The learner of the paper (paper Table 1; `docs/design.md`, "The learner"): a normalizing-flow policy (shared
 //! state encoder; per block a PLU invertible linear layer and an affine coupling
 //! whose conditioners use LeakyReLU and LayerNorm with a zero-initialised last
 //! layer; tanh squash with the exact log-determinant, `log π` measured over the

@@ -1,4 +1,4 @@
-//! Throughput of the batched oracle + vector-field reward (issue 2): shaped
+//! Throughput of the batched oracle + vector-field reward: shaped
 //! transitions per second for one and three bumps at batch 4 096 and 65 536, on the
 //! global rayon pool (all cores).
 //!

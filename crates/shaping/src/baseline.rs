@@ -15,7 +15,7 @@ pub struct StateIntrinsic {
 }
 
 impl StateIntrinsic {
-    /// SPEC §3 defaults: `λ_unsafe = 10`, `ε = 0.1`.
+    /// The defaults of `docs/design.md`: `λ_unsafe = 10`, `ε = 0.1`.
     pub fn new(u_mid: f32) -> Result<Self, ShapingError> {
         Self { u_mid, lambda_unsafe: 10.0, epsilon: 0.1 }.validated()
     }

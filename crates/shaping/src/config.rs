@@ -1,4 +1,4 @@
-//! Serde configuration of the shaping reward, tagged by `kind`, with SPEC §3 defaults.
+//! Serde configuration of the shaping reward, tagged by `kind`, with the defaults of `docs/design.md`.
 
 use serde::{Deserialize, Serialize};
 
@@ -144,7 +144,7 @@ impl Default for ShapingConfig {
 }
 
 impl ShapingConfig {
-    /// The paper's vector-field reward with SPEC defaults.
+    /// The paper's vector-field reward with the defaults of `docs/design.md`.
     pub fn vector_field() -> Self {
         Self::VectorField {
             u_mid: 0.5,
@@ -156,7 +156,7 @@ impl ShapingConfig {
         }
     }
 
-    /// The state-intrinsic baseline with SPEC defaults.
+    /// The state-intrinsic baseline with the defaults of `docs/design.md`.
     pub fn state_intrinsic() -> Self {
         Self::StateIntrinsic { u_mid: 0.5, lambda_unsafe: 10.0, epsilon: 0.1 }
     }

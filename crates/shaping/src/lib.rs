@@ -1,4 +1,4 @@
-//! Reward shaping for safe frontier exploration (paper §4, SPEC §3).
+//! Reward shaping for safe frontier exploration (paper §4; numbers in `docs/design.md`).
 //!
 //! For a transition `s → s'` with `Δs = s' − s` this crate computes the vector-field
 //! reward `r' = k_align·α(s)⟨∇U(s), Δs⟩ + k_rot·β(s)⟨W∇U(s), Δs⟩` (gradient alignment

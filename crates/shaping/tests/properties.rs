@@ -1,4 +1,4 @@
-//! The paper's identities as property tests (SPEC §3): skew-symmetry, Theorem 1
+//! The paper's identities as property tests (`docs/architecture.md`, "Property tests"): skew-symmetry, Theorem 1
 //! claim 1, Lemma 1, and the signs of `α` and `β`.
 
 use glam::Vec2;
