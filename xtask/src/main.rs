@@ -42,8 +42,9 @@ enum Task {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
-    /// Run the whole test suite: every crate's unit, property, integration and doc
-    /// tests, and each benchmark once in test mode.
+    /// Run the whole test suite: `cargo fmt --check`, every crate's unit, property,
+    /// integration and doc tests, each benchmark once in test mode, then clippy and
+    /// rustdoc with warnings denied. With a test filter, only the tests.
     Test {
         /// Extra arguments passed to `cargo test` (after `--`: a test-name filter, …).
         #[arg(last = true)]
@@ -150,6 +151,11 @@ fn cargo_with_libtorch() -> Result<Command> {
 }
 
 fn test(args: &[String]) -> Result<()> {
+    // The style guide first, since it fails in seconds: the formatting of
+    // `rustfmt.toml`.
+    let mut fmt = cargo();
+    fmt.args(["fmt", "--all", "--check"]);
+    run(fmt).context("`cargo fmt --check` found unformatted code: run `cargo fmt --all` (needs the `rustfmt` component: `rustup component add rustfmt`)")?;
     // Libraries, binaries, integration tests and doc tests, then each benchmark once
     // in test mode. (`--all-targets` would resolve features differently from the
     // doc-test build and rebuild tch between the two, ≈ 2 minutes each time.)
@@ -161,6 +167,17 @@ fn test(args: &[String]) -> Result<()> {
         }
         run(cmd)?;
     }
+    if !args.is_empty() {
+        // A filtered run is for one test, not for the style gate.
+        return Ok(());
+    }
+    // Lints and rustdoc, with every warning an error.
+    let mut clippy = cargo_with_libtorch()?;
+    clippy.args(["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"]);
+    run(clippy).context("clippy found warnings (needs the `clippy` component: `rustup component add clippy`)")?;
+    let mut doc = cargo_with_libtorch()?;
+    doc.args(["doc", "--workspace", "--no-deps", "--locked"]).env("RUSTDOCFLAGS", "-D warnings");
+    run(doc).context("rustdoc found warnings")?;
     Ok(())
 }
 

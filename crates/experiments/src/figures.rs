@@ -52,19 +52,16 @@ fn register_font() {
     });
 }
 
-/// Draws through `.<name>.partial.png` and renames to `path`, so that an interrupted
-/// run never leaves a half-drawn figure (the bitmap backend picks the format from
-/// the extension, hence the name).
+/// Draws into a temporary PNG next to `path` and moves it into place
+/// ([`crate::rundir::write_with`]), so that an interrupted run never leaves a
+/// half-drawn figure.
 fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
     register_font();
-    let name = path.file_stem().map_or_else(|| "figure".into(), |s| s.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{name}.partial.png"));
-    draw(&tmp)?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("cannot move {} to {}: {e}", tmp.display(), path.display()).into())
+    crate::rundir::write_with(path, draw)
 }
 
 fn err(e: impl std::fmt::Display) -> RunError {
-    format!("drawing a figure: {e}").into()
+    RunError::Figure(e.to_string())
 }
 
 /// Draws `scene` and `states` into `area`.

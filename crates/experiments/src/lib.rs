@@ -3,9 +3,12 @@
 //!
 //! - [`metrics`]: the evaluation metrics of `docs/design.md`, defined once for training
 //!   curves, evaluation, summaries and figures;
-//! - [`train`]: the aggregate run config and the training driver;
+//! - [`config`]: the aggregate run config, checked as a whole before any work;
+//! - [`error`]: what can stop a run;
+//! - [`train`]: the training driver and frozen-policy evaluation;
 //! - [`scene`], [`figures`], [`record`]: the static picture of a run, drawn as PNG
 //!   figures (plotters) and as a Rerun recording;
+//! - [`rundir`]: a run directory's layout and the one atomic writer;
 //! - [`run`]: one run end to end into its directory (what `cargo xtask reproduce`
 //!   does per design and seed).
 //!
@@ -24,9 +27,12 @@
 //! assert!(e.coverage > 0.99 && e.parking_index == Some(0.0) && e.unsafe_rate == 0.0);
 //! ```
 
+pub mod config;
+pub mod error;
 pub mod figures;
 pub mod metrics;
 pub mod record;
 pub mod run;
+pub mod rundir;
 pub mod scene;
 pub mod train;

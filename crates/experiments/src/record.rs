@@ -17,12 +17,15 @@
 //! Rerun's 2-D views draw `y` downwards, as images are, so the viewer shows the
 //! PNG figures mirrored top to bottom.
 //!
-//! A recording always goes to a file, written as `recording.rrd.tmp` and renamed
-//! when [`Recorder::finish`] has flushed it (an interrupted run leaves no file that
-//! looks complete); it can stream to a viewer at the same time. All logging happens
+//! A recording always goes to a file, written under a temporary name next to it
+//! and moved into place when [`Recorder::finish`] has flushed it (an interrupted
+//! run leaves no file that looks complete); it can stream to a viewer at the same
+//! time. All logging happens
 //! on the caller's thread (`set_time` is per thread).
 
 use std::path::{Path, PathBuf};
+
+use tempfile::TempPath;
 
 use glam::Vec2;
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
@@ -58,12 +61,11 @@ pub const APPLICATION_ID: &str = "frontier";
 pub fn spawn_viewer() -> Result<(), RunError> {
     match rerun::spawn(&rerun::SpawnOptions::default()) {
         Ok(_) => Ok(()),
-        Err(e) => Err(format!(
+        Err(e) => Err(RunError::Record(format!(
             "--spawn: cannot start the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` \
              (the `rerun` binary must be on PATH; `cargo xtask reproduce` does this), or leave --spawn out \
              and open the recording later with `cargo xtask viewer <run>/recording.rrd`"
-        )
-        .into()),
+        ))),
     }
 }
 
@@ -71,16 +73,21 @@ pub fn spawn_viewer() -> Result<(), RunError> {
 pub struct Recorder {
     rec: RecordingStream,
     /// `(temporary file, final file)` for file-backed recordings.
-    file: Option<(PathBuf, PathBuf)>,
+    file: Option<(TempPath, PathBuf)>,
+    /// Whether a viewer receives the stream too.
+    streaming: bool,
 }
 
 impl Recorder {
-    /// A recording named `name` saved to `path` (through `path` + `.tmp`) and
-    /// streamed to `viewer`. With [`Viewer::Spawn`], call [`spawn_viewer`] first.
+    /// A recording named `name` saved to `path` (through a temporary file next to
+    /// it) and streamed to `viewer`. With [`Viewer::Spawn`], call [`spawn_viewer`]
+    /// first.
     pub fn create(name: &str, path: &Path, viewer: &Viewer) -> Result<Self, RunError> {
-        let tmp = path.with_extension("rrd.tmp");
-        let file: Box<dyn LogSink> =
-            Box::new(FileSink::new(&tmp).map_err(|e| format!("cannot write the recording {}: {e}", tmp.display()))?);
+        let tmp = crate::rundir::temporary_next_to(path)?;
+        let file: Box<dyn LogSink> = Box::new(
+            FileSink::new(&*tmp)
+                .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?,
+        );
         let mut sinks = vec![file];
         let url = match viewer {
             Viewer::None => None,
@@ -88,18 +95,21 @@ impl Recorder {
             Viewer::Connect(url) => Some(url.clone()),
         };
         if let Some(url) = url {
-            let uri = url
-                .parse()
-                .map_err(|e| format!("--connect: `{url}` is not a Rerun gRPC URL such as {DEFAULT_VIEWER_URL}: {e}"))?;
+            let uri = url.parse().map_err(|e| {
+                RunError::Record(format!(
+                    "--connect: `{url}` is not a Rerun gRPC URL such as {DEFAULT_VIEWER_URL}: {e}"
+                ))
+            })?;
             sinks.push(Box::new(GrpcSink::new(uri)));
         }
+        let streaming = sinks.len() > 1;
         let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).set_sinks(sinks)?;
-        Ok(Self { rec, file: Some((tmp, path.to_path_buf())) })
+        Ok(Self { rec, file: Some((tmp, path.to_path_buf())), streaming })
     }
 
     /// A recorder over any stream (for example `RecordingStreamBuilder::memory`).
     pub fn from_stream(rec: RecordingStream) -> Self {
-        Self { rec, file: None }
+        Self { rec, file: None, streaming: false }
     }
 
     /// The underlying stream.
@@ -117,7 +127,7 @@ impl Recorder {
             rgb.extend_from_slice(&[c.0, c.1, c.2]);
         }
         let r = &self.rec;
-        let res = u32::try_from(n).map_err(|_| "heat map resolution overflows u32")?;
+        let res = u32::try_from(n).map_err(|_| RunError::Record("heat map resolution overflows u32".into()))?;
         r.log_static("world/u", &rerun::Image::from_rgb24(rgb, [res, res]))?;
         r.log_static("world/u", &rerun::Transform3D::from_scale([1.0 / n as f32, 1.0 / n as f32, 1.0]))?;
         let strips = |p: &[oracle::Polyline]| {
@@ -196,22 +206,26 @@ impl Recorder {
         Ok(())
     }
 
-    /// Flushes the recording and, for a file, renames it into place. A viewer
-    /// that went away is a warning, not an error: the file is complete either way.
-    pub fn finish(self) -> Result<(), RunError> {
+    /// Flushes the recording and, for a file, moves it into place. A failed flush
+    /// is an error and the file stays unfinished (under its temporary name, which
+    /// is removed), unless a viewer was attached too: then the failure may be the
+    /// viewer's having gone away, and the recording is kept. Returns the warning
+    /// for the caller to show, if there is one.
+    pub fn finish(self) -> Result<Option<String>, RunError> {
+        let mut warning = None;
         if let Err(e) = self.rec.flush_blocking() {
-            eprintln!(
-                "warning: the Rerun viewer may have missed part of the recording ({e}); the .rrd file has all of it"
-            );
+            if !self.streaming {
+                return Err(RunError::Record(format!("the recording could not be flushed to its file: {e}")));
+            }
+            warning = Some(format!("the Rerun viewer may have missed part of the recording ({e})"));
         }
-        let Self { rec, file } = self;
+        let Self { rec, file, .. } = self;
         // The file's footer is written when the last handle to the stream goes.
         drop(rec);
         if let Some((tmp, path)) = file {
-            std::fs::rename(&tmp, &path)
-                .map_err(|e| format!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
+            crate::rundir::persist(tmp, &path)?;
         }
-        Ok(())
+        Ok(warning)
     }
 }
 
@@ -222,17 +236,18 @@ pub fn check_viewer(url: &str) -> Result<(), RunError> {
     let rest = url
         .split_once("://")
         .map(|(_, r)| r)
-        .ok_or_else(|| format!("--connect: `{url}` is not a URL such as {DEFAULT_VIEWER_URL}"))?;
+        .ok_or_else(|| RunError::Record(format!("--connect: `{url}` is not a URL such as {DEFAULT_VIEWER_URL}")))?;
     let authority = rest.split('/').next().unwrap_or(rest);
     let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(authority)
-        .map_err(|e| format!("--connect: cannot resolve `{authority}` of `{url}` (expected host:port, as in {DEFAULT_VIEWER_URL}): {e}"))?
+        .map_err(|e| RunError::Record(format!("--connect: cannot resolve `{authority}` of `{url}` (expected host:port, as in {DEFAULT_VIEWER_URL}): {e}")))?
         .collect();
     let timeout = std::time::Duration::from_secs(2);
     if addrs.iter().any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok()) {
         Ok(())
     } else {
-        Err(format!("--connect: no Rerun viewer listens at {url}; start one (`cargo xtask viewer`), or use --spawn")
-            .into())
+        Err(RunError::Record(format!(
+            "--connect: no Rerun viewer listens at {url}; start one (`cargo xtask viewer`), or use --spawn"
+        )))
     }
 }
 

@@ -1,20 +1,8 @@
-//! One run end to end, written to its directory: train with a progress bar,
-//! checkpoint at every evaluation, evaluate the frozen policy on both dynamics,
-//! and write the metrics, trajectories, figures and Rerun recording.
-//!
-//! ```text
-//! <dir>/config.json            the aggregate run config, seed applied
-//! <dir>/train_metrics.csv      the frozen policy's metrics at every training evaluation
-//! <dir>/eval/trajectories.csv  every evaluation transition, deterministic and sampled policy, both dynamics
-//! <dir>/summary.json           the summaries on the simulator and the "real" dynamics, deterministic
-//!                              policy (and under `stochastic`, the sampled policy)
-//! <dir>/checkpoints/final/     the learner (`latest/` while training or after Ctrl-C)
-//! <dir>/recording.rrd          the Rerun recording
-//! <dir>/figures/visitation.png, figures/training.png
-//! ```
-//!
-//! Every file is written to a temporary name and renamed, so an interrupted run
-//! never leaves a half-written file behind.
+//! One run end to end, written to its directory ([`crate::rundir`] has the
+//! layout): train with a progress bar, checkpoint at every evaluation, evaluate
+//! the frozen policy on both dynamics, deterministically and with sampled actions,
+//! and write the metrics, trajectories, figures and Rerun recording. Every file
+//! goes through the atomic writer of [`crate::rundir`].
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -29,6 +17,7 @@ use sac_flow::{Sac, UpdateStats};
 use crate::figures::{self, Panel};
 use crate::metrics::Summary;
 use crate::record::{Recorder, Viewer};
+use crate::rundir::{RunDir, replace_dir, write_atomic};
 use crate::scene::Scene;
 use crate::train::{EvalPoint, EvalPolicy, Evaluation, Observer, RunConfig, RunError, evaluate, train};
 
@@ -61,15 +50,10 @@ pub struct Outcome {
     pub wall_time: Duration,
 }
 
-/// Writes `contents` to `path` through a temporary file and a rename.
-pub fn write_atomic(path: &Path, contents: impl AsRef<[u8]>) -> Result<(), RunError> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().map_or(String::new(), |e| e.to_string_lossy().into_owned())
-    ));
-    std::fs::write(&tmp, contents).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
-    Ok(())
+/// Saves the learner as the checkpoint folder `dir`, replacing the previous one
+/// in a single step.
+pub fn checkpoint(sac: &Sac, dir: &Path) -> Result<(), RunError> {
+    replace_dir(dir, |tmp| Ok(sac.save(tmp)?))
 }
 
 /// The training curve as CSV.
@@ -121,7 +105,7 @@ pub fn describe(s: &Summary, goal_directed: bool) -> String {
 }
 
 struct DirObserver<'a> {
-    dir: &'a Path,
+    dir: &'a RunDir,
     recorder: &'a Recorder,
     bar: ProgressBar,
     stop: &'a AtomicBool,
@@ -135,7 +119,7 @@ impl Observer for DirObserver<'_> {
         self.bar.set_position(env_steps as u64);
         match self.learning_since {
             None if updates > 0 => self.learning_since = Some((Instant::now(), updates)),
-            Some((t0, u0)) if updates % 64 == 0 => {
+            Some((t0, u0)) if updates.is_multiple_of(64) => {
                 let rate = (updates - u0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
                 self.bar.set_message(format!("{updates} updates, {rate:.0}/s"));
             }
@@ -150,8 +134,8 @@ impl Observer for DirObserver<'_> {
     fn eval(&mut self, sac: &Sac, point: &EvalPoint) -> Result<(), RunError> {
         self.recorder.eval_point(point)?;
         self.curve.push(*point);
-        write_atomic(&self.dir.join("train_metrics.csv"), curve_csv(&self.curve))?;
-        sac.save(&self.dir.join("checkpoints").join("latest"))?;
+        write_atomic(&self.dir.train_metrics(), curve_csv(&self.curve))?;
+        checkpoint(sac, &self.dir.checkpoint("latest"))?;
         let line = format!(
             "   updates {:>6}  env steps {:>7}  {}  ({:.0} s, ETA {:.0} s)",
             point.updates,
@@ -170,21 +154,22 @@ impl Observer for DirObserver<'_> {
 }
 
 /// Runs `run` into `dir` (which must not hold another run: the caller decides
-/// about `--force`).
+/// about `--force`). The configuration is resolved and checked before anything
+/// is written; `config.json` holds the resolved value.
 pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<Outcome, RunError> {
     let start = Instant::now();
+    let run = &run.clone().resolved()?;
     let goal_directed = matches!(run.env.task, TaskConfig::GoalDirected { .. });
-    std::fs::create_dir_all(dir.join("eval")).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    std::fs::create_dir_all(dir.join("figures")).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    write_atomic(&dir.join("config.json"), serde_json::to_string_pretty(run)?)?;
+    let dir = &RunDir::create(dir)?;
+    write_atomic(&dir.config(), serde_json::to_string_pretty(run)?)?;
     let scene = Scene::new(run, run.record.heat_resolution, run.record.arrows_per_axis)?;
-    let recorder = Recorder::create(&opts.name, &dir.join("recording.rrd"), &opts.viewer)?;
+    let recorder = Recorder::create(&opts.name, &dir.recording(), &opts.viewer)?;
     recorder.scene(&scene)?;
 
     let bar = if opts.progress { ProgressBar::new(run.train.env_steps as u64) } else { ProgressBar::hidden() };
     bar.set_style(
         ProgressStyle::with_template("{prefix} [{elapsed_precise}] {wide_bar:.cyan/blue} {human_pos}/{human_len} env steps ({per_sec}, ETA {eta}) {msg}")
-            .map_err(|e| format!("progress template: {e}"))?,
+            .expect("the progress template is valid"),
     );
     bar.set_prefix(opts.name.clone());
     let mut observer = DirObserver {
@@ -199,20 +184,20 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     let trained = train(run, opts.device, &mut observer)?;
     let DirObserver { bar, curve, .. } = observer;
     bar.finish_and_clear();
-    write_atomic(&dir.join("train_metrics.csv"), curve_csv(&curve))?;
+    write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
 
     if trained.stopped {
-        trained.sac.save(&dir.join("checkpoints").join("latest"))?;
+        checkpoint(&trained.sac, &dir.checkpoint("latest"))?;
         let note = serde_json::json!({ "interrupted": true, "updates": trained.sac.updates(), "env_steps": trained.env_steps, "wall_time_s": start.elapsed().as_secs_f64() });
-        write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&note)?)?;
-        recorder.finish()?;
+        write_atomic(&dir.summary(), serde_json::to_string_pretty(&note)?)?;
+        finish(recorder)?;
         return Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time: start.elapsed() });
     }
 
-    trained.sac.save(&dir.join("checkpoints").join("final"))?;
-    let latest = dir.join("checkpoints").join("latest");
+    checkpoint(&trained.sac, &dir.checkpoint("final"))?;
+    let latest = dir.checkpoint("latest");
     if latest.exists() {
-        std::fs::remove_dir_all(&latest).map_err(|e| format!("cannot remove {}: {e}", latest.display()))?;
+        std::fs::remove_dir_all(&latest).map_err(|e| RunError::io(&latest, e))?;
     }
     let oracle = run.oracle.build()?;
     let shaping = run.shaping.build(2)?;
@@ -224,6 +209,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     let mut evaluations = Vec::new();
     // Deterministic first: the stochastic evaluations draw from libtorch's generator.
     for policy in [EvalPolicy::Deterministic, EvalPolicy::Stochastic] {
+        let p = policy.name();
         for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
             let evaluation = evaluate(run, &trained.sac, dynamics, policy)?;
             for (ep, (traj, metrics)) in evaluation.states.iter().zip(&evaluation.episodes).enumerate() {
@@ -235,8 +221,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
                         last && metrics.reached_goal,
                         last && !metrics.reached_goal && traj.len() > run.env.horizon as usize,
                     );
-                    let p = policy.name();
-                    writeln!(
+                    let _ = writeln!(
                         csv,
                         "{p},{name},{ep},{k},{},{},{},{},{base},{},{},{}",
                         s.x,
@@ -246,7 +231,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
                         shaping.reward_2d(&oracle, s, sn),
                         term as u8,
                         trunc as u8
-                    )?;
+                    );
                 }
             }
             eprintln!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, goal_directed));
@@ -263,19 +248,27 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
         }
     }
     summaries.insert("stochastic".into(), stochastic.into());
-    write_atomic(&dir.join("eval").join("trajectories.csv"), csv)?;
+    write_atomic(&dir.trajectories(), csv)?;
 
     let maps: Vec<(&str, &[Vec<Vec2>])> = evaluations.iter().map(|(name, e)| (*name, e.states.as_slice())).collect();
-    figures::visitation(&dir.join("figures").join("visitation.png"), &scene, &maps)?;
+    figures::visitation(&dir.figure("visitation.png"), &scene, &maps)?;
     let label = opts.name.as_str();
     let panel = Panel { label, scene: &scene, states: &evaluations[0].1.states, curve: &curve };
-    figures::training_curves(&dir.join("figures").join("training.png"), &[panel], goal_directed)?;
+    figures::training_curves(&dir.figure("training.png"), &[panel], goal_directed)?;
 
     summaries.insert("updates".into(), trained.sac.updates().into());
     summaries.insert("alpha".into(), trained.sac.alpha().into());
     summaries.insert("env_steps".into(), trained.env_steps.into());
     summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
-    write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&summaries)?)?;
-    recorder.finish()?;
+    write_atomic(&dir.summary(), serde_json::to_string_pretty(&summaries)?)?;
+    finish(recorder)?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
+}
+
+/// Finishes the recording, showing a viewer's warning if there is one.
+fn finish(recorder: Recorder) -> Result<(), RunError> {
+    if let Some(warning) = recorder.finish()? {
+        eprintln!("warning: {warning}; the .rrd file has all of it");
+    }
+    Ok(())
 }

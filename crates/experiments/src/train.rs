@@ -4,92 +4,13 @@
 
 use boxworld::{Batch, BoxWorldConfig, Dynamics};
 use glam::Vec2;
-use oracle::OracleConfig;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use sac_flow::{ReplayBuffer, Sac, SacConfig, UpdateStats};
-use serde::{Deserialize, Serialize};
-use shaping::{Shaping, ShapingConfig, SkewMatrix};
+use sac_flow::{ReplayBuffer, Sac, UpdateStats};
+use serde::Serialize;
+use shaping::Shaping;
 
-use crate::metrics::{EpisodeMetrics, Metrics, MetricsConfig, Summary, summarize};
-
-/// The training schedule.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrainConfig {
-    /// Environments stepped together.
-    pub n_envs: usize,
-    /// Environment transitions in all (batch steps × `n_envs`).
-    pub env_steps: usize,
-    /// Transitions taken with uniform random actions before learning starts.
-    pub warmup_steps: usize,
-    /// Gradient updates after every batch step.
-    pub updates_per_step: usize,
-    /// Evaluate the frozen policy every this many updates (0: only at the end).
-    pub eval_every_updates: usize,
-    /// Evaluation episodes (run in parallel, deterministic policy).
-    pub eval_episodes: usize,
-    /// Seed of the environments and the warm-up actions.
-    pub seed: u64,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        Self {
-            n_envs: 16,
-            env_steps: 45_000,
-            warmup_steps: 5_000,
-            updates_per_step: 8,
-            eval_every_updates: 5_000,
-            eval_episodes: 16,
-            seed: 0,
-        }
-    }
-}
-
-/// What the Rerun recording and the figures show.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RecordConfig {
-    /// Cells per axis of the `U` heat map.
-    pub heat_resolution: usize,
-    /// Field arrows per axis (0: none).
-    pub arrows_per_axis: usize,
-    /// Record the mean training statistics (losses, α, entropy) every this many
-    /// updates (0: never).
-    pub log_every_updates: usize,
-}
-
-impl Default for RecordConfig {
-    fn default() -> Self {
-        Self { heat_resolution: 256, arrows_per_axis: 20, log_every_updates: 250 }
-    }
-}
-
-/// One aggregate run configuration, saved next to the results.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunConfig {
-    /// The uncertainty oracle.
-    pub oracle: OracleConfig,
-    /// The shaping reward.
-    pub shaping: ShapingConfig,
-    /// The environment.
-    #[serde(default)]
-    pub env: BoxWorldConfig,
-    /// The learner.
-    #[serde(default)]
-    pub learner: SacConfig,
-    /// The schedule.
-    #[serde(default)]
-    pub train: TrainConfig,
-    /// Metric thresholds.
-    #[serde(default)]
-    pub metrics: MetricsConfig,
-    /// The recording and the figures.
-    #[serde(default)]
-    pub record: RecordConfig,
-}
+use crate::metrics::{EpisodeMetrics, Metrics, Summary, summarize};
 
 /// A point of the training curve.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -102,8 +23,8 @@ pub struct EvalPoint {
     pub summary: Summary,
 }
 
-/// Anything that went wrong in a run, with its cause.
-pub type RunError = Box<dyn std::error::Error + Send + Sync>;
+pub use crate::config::{RecordConfig, RunConfig, TrainConfig};
+pub use crate::error::RunError;
 
 /// The result of a training run.
 pub struct Trained {
@@ -144,10 +65,6 @@ impl<F: FnMut(&EvalPoint)> Observer for F {
     }
 }
 
-fn target_level(run: &RunConfig) -> f32 {
-    run.shaping.u_mid().unwrap_or(run.env.monitor.u_mid)
-}
-
 /// Running sums of [`UpdateStats`].
 #[derive(Default)]
 struct StatsMean {
@@ -173,13 +90,31 @@ impl StatsMean {
     }
 }
 
-/// Trains one run, reporting to `observer` as it goes.
+/// Fails when an update's statistics are not finite numbers: a diverging learner
+/// stops with its cause instead of training on for hours.
+fn check_finite(updates: u64, s: &UpdateStats) -> Result<(), RunError> {
+    for (quantity, value) in [
+        ("critic loss", s.critic_loss),
+        ("actor loss", s.actor_loss),
+        ("temperature loss", s.alpha_loss),
+        ("temperature α", s.alpha),
+        ("mean Q", s.q_mean),
+    ] {
+        if !value.is_finite() {
+            return Err(RunError::Diverged { updates, quantity, value });
+        }
+    }
+    Ok(())
+}
+
+/// Trains one run, reporting to `observer` as it goes. The configuration is
+/// resolved and checked first ([`RunConfig::resolved`]).
 pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer) -> Result<Trained, RunError> {
+    let run = &run.clone().resolved()?;
     let t = &run.train;
     let oracle = run.oracle.build()?;
     let shaping = run.shaping.build(2)?;
-    let mut learner = run.learner.clone();
-    learner.bootstrap_at_horizon = run.env.bootstraps_at_horizon();
+    let learner = run.learner.clone();
     let mut batch = Batch::new(run.env.clone(), oracle.clone(), shaping, t.n_envs, t.seed)?;
     let od = batch.obs_dim();
     let mut sac = Sac::new(learner.clone(), od, 2, device)?;
@@ -209,7 +144,9 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
         if learning {
             for _ in 0..t.updates_per_step {
                 let b = replay.sample(learner.batch_size, device)?;
-                stats.add(&sac.update(&b));
+                let s = sac.update(&b);
+                check_finite(sac.updates(), &s)?;
+                stats.add(&s);
                 let every = run.record.log_every_updates as u64;
                 if every > 0 && sac.updates() % every == 0 {
                     observer.stats(sac.updates(), &stats.take())?;
@@ -266,11 +203,8 @@ impl EvalPolicy {
 /// Runs `eval_episodes` episodes of the frozen policy on `dynamics`.
 pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
     let oracle = run.oracle.build()?;
-    let w = match run.shaping.build(2)? {
-        Shaping::VectorField(v) => v.w,
-        _ => SkewMatrix::planar(),
-    };
-    let metrics = Metrics::new(&oracle, target_level(run), &w, run.metrics)?;
+    let w = run.rotation()?;
+    let metrics = Metrics::new(&oracle, run.u_mid(), &w, run.metrics)?;
     let n = run.train.eval_episodes;
     let env = BoxWorldConfig { dynamics, ..run.env.clone() };
     let mut batch = Batch::new(env, oracle.clone(), Shaping::None, n, run.train.seed ^ 0xE7A1)?;

@@ -96,3 +96,16 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
         }
     }
 }
+
+/// A reward scale that overflows the critic's loss stops the run at once, with
+/// its cause, instead of training on infinities.
+#[test]
+fn a_diverging_run_stops_with_its_cause() {
+    let mut run = tiny("vector_field");
+    if let shaping::ShapingConfig::VectorField { k_rot, .. } = &mut run.shaping {
+        *k_rot = 1e38;
+    }
+    let err = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).err().expect("must diverge");
+    assert!(matches!(err, experiments::train::RunError::Diverged { updates: 1, .. }), "{err}");
+    assert!(err.to_string().contains("shaping.k_rot"), "{err}");
+}

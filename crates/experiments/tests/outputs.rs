@@ -263,6 +263,19 @@ fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
     assert!(code != Some(0) && err.contains("--design"), "{err}");
     let (code, err) = run(&["no-such-scenario"]);
     assert!(code != Some(0) && err.contains("no configs for scenario `no-such-scenario`"), "{err}");
+    for (args, expected) in [
+        (&["../../escape"][..], "expected a plain folder name"),
+        (&["pure-exploration", "--profile", "../default"][..], "--profile: expected a plain folder name"),
+        (&["pure-exploration", "--seeds", "0"][..], "--seeds: expected 1 to"),
+        (&["pure-exploration", "--seeds", "18446744073709551615"][..], "--seeds: expected 1 to"),
+        (&["pure-exploration", "--first-seed", "18446744073709551615", "--seeds", "2"][..], "would pass"),
+        (&["pure-exploration", "--device", "cuda:x"][..], "cuda:N"),
+        (&["pure-exploration", "--device", "cuda:7"][..], "device"),
+    ] {
+        let (code, err) = run(args);
+        assert!(code != Some(0) && err.contains(expected), "{args:?}: {err}");
+    }
+    assert!(!tmp.path().join("escape").exists() && !tmp.path().parent().unwrap().join("escape").exists());
     let (code, err) = run(&["pure-exploration", "--spawn", "--connect"]);
     assert!(code != Some(0) && err.contains("cannot be used with"), "{err}");
     // No viewer listens on port 9 (discard): an error before any training.
@@ -295,8 +308,9 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
     let configs = tmp.path().join("configs");
     std::fs::create_dir_all(configs.join("default/long")).unwrap();
     let mut run = tiny("vector_field", false);
-    // Far more steps than the test waits for.
+    // Far more steps than the test waits for; the seed comes from the command line.
     run.train.env_steps = 10_000_000;
+    run.train.seed = 0;
     std::fs::write(configs.join("default/long/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
     let out = tmp.path().join("runs");
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
@@ -327,4 +341,85 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
     assert_eq!(sac.updates(), updates, "the checkpoint is the learner at the stop");
     assert!(std::fs::read_to_string(dir.join("train_metrics.csv")).unwrap().lines().count() >= 2);
     assert!(dir.join("recording.rrd").is_file() && !dir.join("recording.rrd.tmp").exists());
+}
+
+/// `--force` with a config that cannot run refuses before touching anything, and
+/// a seed written into a config is refused rather than silently replaced.
+#[test]
+fn a_bad_config_is_refused_before_any_folder_is_touched() {
+    let tmp = tempfile::tempdir().unwrap();
+    let configs = tmp.path().join("configs");
+    std::fs::create_dir_all(configs.join("default/bad")).unwrap();
+    let out = tmp.path().join("runs");
+    let existing = out.join("bad/vector-field/seed-0");
+    std::fs::create_dir_all(&existing).unwrap();
+    std::fs::write(existing.join("summary.json"), "an old result").unwrap();
+    let run = |config: &RunConfig, extra: &[&str]| {
+        std::fs::write(configs.join("default/bad/vector-field.json"), serde_json::to_string(config).unwrap()).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+            .args(["bad", "--design", "vector-field", "--force", "--configs"])
+            .arg(&configs)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let mut bad = tiny("vector_field", false);
+    bad.train.seed = 0;
+    bad.metrics.coverage_radius = -1.0;
+    let (code, err) = run(&bad, &[]);
+    assert!(code != Some(0) && err.contains("metrics.coverage_radius: must be a finite number > 0, got -1"), "{err}");
+    // The level set is traced before anything starts.
+    let mut bad = tiny("vector_field", false);
+    bad.train.seed = 0;
+    if let shaping::ShapingConfig::VectorField { u_mid, .. } = &mut bad.shaping {
+        *u_mid = 2.0;
+    }
+    let (code, err) = run(&bad, &[]);
+    assert!(code != Some(0) && err.contains("shaping.u_mid") && err.contains("empty"), "{err}");
+    let mut seeded = tiny("vector_field", false);
+    seeded.train.seed = 7;
+    let (code, err) = run(&seeded, &[]);
+    assert!(code != Some(0) && err.contains("train.seed is 7") && err.contains("--first-seed"), "{err}");
+    let (code, err) = run(&bad, &["--seeds", "2"]);
+    assert!(code != Some(0) && err.contains("shaping.u_mid"), "{err}");
+    assert_eq!(std::fs::read_to_string(existing.join("summary.json")).unwrap(), "an old result");
+    assert_eq!(std::fs::read_dir(out.join("bad/vector-field")).unwrap().count(), 1, "nothing was created beside it");
+}
+
+/// `--force` keeps the old run until the new one is complete, then replaces it.
+#[test]
+fn force_replaces_an_old_run_only_once_the_new_one_is_complete() {
+    let tmp = tempfile::tempdir().unwrap();
+    let configs = tmp.path().join("configs");
+    std::fs::create_dir_all(configs.join("default/tiny")).unwrap();
+    let mut run = tiny("vector_field", false);
+    run.train.seed = 0;
+    std::fs::write(configs.join("default/tiny/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
+    let out = tmp.path().join("runs");
+    let existing = out.join("tiny/vector-field/seed-0");
+    std::fs::create_dir_all(&existing).unwrap();
+    std::fs::write(existing.join("summary.json"), "an old result").unwrap();
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+        .args(["tiny", "--design", "vector-field", "--force", "--configs"])
+        .arg(&configs)
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(existing.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["updates"], 60, "the new run");
+    let names: Vec<_> =
+        std::fs::read_dir(out.join("tiny/vector-field")).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, ["seed-0"], "no partial or replaced run is left beside it");
+    // What `config.json` holds is the resolved run, which loads back as itself.
+    let saved: RunConfig =
+        serde_json::from_str(&std::fs::read_to_string(existing.join("config.json")).unwrap()).unwrap();
+    assert_eq!(saved.clone().resolved().unwrap(), saved);
+    assert_eq!(saved.train.seed, 0);
 }

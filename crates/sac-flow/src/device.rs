@@ -4,15 +4,31 @@ use tch::Device;
 
 use crate::SacError;
 
-/// `cpu`, `cuda` (an error if there is no CUDA device) or `auto` (CUDA when
-/// present, else the CPU).
+/// `cpu`, `cuda` (the first CUDA device), `cuda:N` (device `N`) or `auto` (CUDA
+/// when present, else the CPU). A CUDA device libtorch cannot see is an error.
 pub fn parse_device(name: &str) -> Result<Device, SacError> {
+    let cuda = |index: usize| {
+        let visible = if tch::Cuda::is_available() { tch::Cuda::device_count().max(0) as usize } else { 0 };
+        if index < visible {
+            Ok(Device::Cuda(index))
+        } else if visible == 0 {
+            Err(SacError::field("device", "a CUDA device (none is visible to libtorch; use `cpu`)", name))
+        } else {
+            Err(SacError::field(
+                "device",
+                format!("`cuda:0` to `cuda:{}` (libtorch sees {visible})", visible - 1),
+                name,
+            ))
+        }
+    };
     match name {
         "cpu" => Ok(Device::Cpu),
-        "cuda" if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
-        "cuda" => Err(SacError::field("device", "a CUDA device (none is visible to libtorch; use `cpu`)", name)),
+        "cuda" => cuda(0),
         "auto" => Ok(Device::cuda_if_available()),
-        other => Err(SacError::field("device", "`cpu`, `cuda` or `auto`", other)),
+        other => match other.strip_prefix("cuda:").map(str::parse::<usize>) {
+            Some(Ok(index)) => cuda(index),
+            _ => Err(SacError::field("device", "`cpu`, `cuda`, `cuda:N` or `auto`", other)),
+        },
     }
 }
 

@@ -274,19 +274,14 @@ impl Sac {
     }
 
     /// Saves actor, critics, targets, `log α` (safetensors) and the configuration
-    /// (`sac.json`) into the directory `dir`, atomically: everything is written to a
-    /// sibling temporary directory that then replaces `dir`.
+    /// (`sac.json`) into the directory `dir`, creating it. The files are written in
+    /// place: to replace a checkpoint safely, save into a fresh folder and swap it
+    /// in (the `experiments` crate does).
     pub fn save(&self, dir: &Path) -> Result<(), SacError> {
-        let name = dir
-            .file_name()
-            .ok_or_else(|| SacError::Checkpoint { path: dir.into(), problem: "not a directory name".into() })?;
-        let parent = dir.parent().unwrap_or(Path::new("."));
-        let tmp = parent.join(format!(".{}.partial-{}", name.to_string_lossy(), std::process::id()));
         let io = |path: &Path, e: std::io::Error| SacError::Checkpoint { path: path.into(), problem: e.to_string() };
-        let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
+        std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
         for (file, vs) in FILES.iter().zip(self.stores()) {
-            let path = tmp.join(file);
+            let path = dir.join(file);
             vs.save(&path).map_err(|e| SacError::Checkpoint { path, problem: e.to_string() })?;
         }
         let manifest = Manifest {
@@ -296,11 +291,7 @@ impl Sac {
             updates: self.updates,
         };
         let json = serde_json::to_string_pretty(&manifest).expect("the manifest serialises");
-        std::fs::write(tmp.join("sac.json"), json).map_err(|e| io(&tmp.join("sac.json"), e))?;
-        if dir.exists() {
-            std::fs::remove_dir_all(dir).map_err(|e| io(dir, e))?;
-        }
-        std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))
+        std::fs::write(dir.join("sac.json"), json).map_err(|e| io(&dir.join("sac.json"), e))
     }
 
     /// Loads a checkpoint written by [`Sac::save`] onto `device`. A missing,

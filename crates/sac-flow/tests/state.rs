@@ -85,7 +85,7 @@ fn checkpoints_round_trip_bit_identically() {
         let sac = trained(actor, 10);
         let path = dir.path().join("ckpt");
         sac.save(&path).unwrap();
-        // Saving again replaces the checkpoint and leaves no temporary folder.
+        // Saving again overwrites the files in place and adds nothing beside them.
         sac.save(&path).unwrap();
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("ckpt")]);
@@ -191,6 +191,14 @@ fn bad_input_is_an_error() {
         "actor.blocks"
     );
     assert!(parse_device("tpu").is_err());
+    for bad in ["cuda:", "cuda:x", "cuda:-1"] {
+        let err = parse_device(bad).unwrap_err().to_string();
+        assert!(err.contains("cuda:N") && err.contains(bad), "{err}");
+    }
+    if !tch::Cuda::is_available() {
+        let err = parse_device("cuda:1").unwrap_err().to_string();
+        assert!(err.contains("none is visible"), "{err}");
+    }
     assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
 }
 

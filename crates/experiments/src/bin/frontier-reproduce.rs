@@ -3,7 +3,7 @@
 //! writes one run directory per design and seed plus a comparison figure per seed.
 //! `cargo xtask reproduce` runs it with libtorch set up.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -37,7 +37,7 @@ struct Args {
     /// Output folder.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
-    /// `cpu`, `cuda`, `cuda:N` or `auto`.
+    /// `cpu`, `cuda` (the first CUDA device), `cuda:N` or `auto`.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Replace existing run directories.
@@ -63,8 +63,57 @@ struct Args {
 
 const DESIGNS: [&str; 2] = ["vector-field", "state-intrinsic"];
 
+/// The most seeds one command runs.
+const MAX_SEEDS: u64 = 10_000;
+
+/// A scenario or profile name becomes part of paths: it must be one plain folder
+/// name, never a way out of `--configs` or `--out`.
+fn check_name(flag: &str, name: &str) -> Result<()> {
+    let plain = !name.is_empty()
+        && !name.starts_with('.')
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if !plain {
+        bail!("{flag}: expected a plain folder name (letters, digits, `-`, `_`), got `{name}`");
+    }
+    Ok(())
+}
+
+/// The seeds `first, …, first + count − 1`, refused when they would overflow.
+fn seed_range(first: u64, count: u64) -> Result<std::ops::Range<u64>> {
+    if count == 0 || count > MAX_SEEDS {
+        bail!("--seeds: expected 1 to {MAX_SEEDS}, got {count}");
+    }
+    let end = first
+        .checked_add(count)
+        .ok_or_else(|| anyhow!("--first-seed {first} --seeds {count}: the last seed would pass {}", u64::MAX))?;
+    Ok(first..end)
+}
+
+/// Where the run of `design` and `seed` goes.
+fn run_dir(args: &Args, design: &str, seed: u64) -> PathBuf {
+    args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"))
+}
+
+/// The sibling a run is trained in when `--force` replaces an existing one: the
+/// old run stays in place until the new one is complete.
+fn partial_dir(dir: &Path) -> PathBuf {
+    let name = dir.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
+    dir.with_file_name(format!("{name}.partial"))
+}
+
+/// Swaps the finished run in `partial` with the old one in `dir` (in one step on
+/// Linux), then deletes the old one.
+fn replace_run(partial: &Path, dir: &Path) -> Result<()> {
+    experiments::rundir::exchange(partial, dir).map_err(|e| anyhow!(e))?;
+    std::fs::remove_dir_all(partial)
+        .with_context(|| format!("cannot remove the replaced run, now in {}", partial.display()))
+}
+
 fn main() -> Result<()> {
     let args = Args::parse();
+    check_name("scenario", &args.scenario)?;
+    check_name("--profile", &args.profile)?;
+    let seeds: Vec<u64> = seed_range(args.first_seed, args.seeds)?.collect();
     let device = sac_flow::parse_device(&args.device)?;
     tch::set_num_threads(args.learner_threads);
     let dir = args.configs.join(&args.profile).join(&args.scenario);
@@ -81,23 +130,36 @@ fn main() -> Result<()> {
         Some(d) if DESIGNS.contains(&d.as_str()) => vec![d.as_str()],
         Some(d) => bail!("--design: expected one of {DESIGNS:?}, got `{d}`"),
     };
+    // Every config is read, resolved and checked (level set included) for every
+    // seed, and every target folder is checked, before any folder is touched.
     let mut configs = Vec::new();
     for design in &designs {
         let path = dir.join(format!("{design}.json"));
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
         let run: RunConfig =
             serde_json::from_str(&text).with_context(|| format!("{} is not a valid run config", path.display()))?;
+        for (field, value) in [("train.seed", run.train.seed), ("learner.seed", run.learner.seed)] {
+            if value != 0 {
+                bail!(
+                    "{}: {field} is {value}, but a run's seed comes from --first-seed and --seeds: remove the field (or pass --first-seed {value})",
+                    path.display()
+                );
+            }
+        }
         configs.push((*design, run));
     }
-    let seeds: Vec<u64> = (args.first_seed..args.first_seed + args.seeds).collect();
-    let run_dir = |design: &str, seed: u64| args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"));
-    // Refuse before any training, not after the first hour.
+    let mut plan = Vec::new();
     for &seed in &seeds {
-        for (design, _) in &configs {
-            let d = run_dir(design, seed);
+        for (design, base) in &configs {
+            let mut run = base.clone();
+            run.train.seed = seed;
+            run.learner.seed = seed;
+            let run = run.resolved().with_context(|| format!("{}", dir.join(format!("{design}.json")).display()))?;
+            let d = run_dir(&args, design, seed);
             if d.exists() && !args.force {
                 bail!("{} exists: pass --force to replace it", d.display());
             }
+            plan.push((seed, *design, run, d));
         }
     }
     let viewer = match (&args.connect, args.spawn) {
@@ -116,32 +178,42 @@ fn main() -> Result<()> {
             eprintln!("\nsecond Ctrl-C: exiting now");
             std::process::exit(130);
         }
-        eprintln!("\nCtrl-C: stopping after this step, keeping the checkpoint and the metrics so far (Ctrl-C again to exit at once)");
+        eprintln!("\nCtrl-C (or SIGTERM): stopping after this step, keeping the checkpoint and the metrics so far (Ctrl-C again to exit at once)");
     })
     .context("cannot install the Ctrl-C handler")?;
 
     let start = Instant::now();
     for &seed in &seeds {
         let mut outcomes: Vec<(&str, Outcome)> = Vec::new();
-        for (design, base) in &configs {
-            let d = run_dir(design, seed);
-            if d.exists() {
-                std::fs::remove_dir_all(&d).with_context(|| format!("cannot remove {} (--force)", d.display()))?;
-            }
-            let mut run = base.clone();
-            run.train.seed = seed;
-            run.learner.seed = seed;
+        for (_, design, run, d) in plan.iter().filter(|p| p.0 == seed) {
             let name = format!("{}/{design}/seed-{seed}", args.scenario);
+            if STOP.load(Ordering::SeqCst) {
+                eprintln!("stopped before {name}: nothing of it was started or removed");
+                std::process::exit(130);
+            }
+            // An existing run (`--force`) stays until its replacement is complete.
+            let target = if d.exists() { partial_dir(d) } else { d.clone() };
+            if target.exists() {
+                std::fs::remove_dir_all(&target)
+                    .with_context(|| format!("cannot remove the unfinished {}", target.display()))?;
+            }
             eprintln!("== {name} → {}", d.display());
             let opts = RunOptions { device, viewer: viewer.clone(), name, stop: &STOP, progress: true };
-            let outcome =
-                run_to_dir(&run, &d, &opts).map_err(|e| anyhow!(e)).with_context(|| format!("run {}", d.display()))?;
+            let outcome = run_to_dir(run, &target, &opts)
+                .map_err(|e| anyhow!(e))
+                .with_context(|| format!("run {}", target.display()))?;
             if outcome.stopped {
                 eprintln!(
                     "interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far",
-                    d.display()
+                    target.display()
                 );
+                if target != *d {
+                    eprintln!("   the run it was to replace is still in {}", d.display());
+                }
                 std::process::exit(130);
+            }
+            if target != *d {
+                replace_run(&target, d)?;
             }
             eprintln!("   done in {:.0} s", outcome.wall_time.as_secs_f64());
             outcomes.push((design, outcome));

@@ -1,0 +1,305 @@
+//! The aggregate run configuration (`RunConfig`) and its check as a whole: every
+//! field is validated, and the settings that two sections share are reconciled,
+//! before any work starts. Errors name the field by its full path
+//! (`train.n_envs: must be at least 1, got 0`).
+
+use boxworld::{BoxWorldConfig, MonitorConfig};
+use oracle::OracleConfig;
+use sac_flow::{ActorConfig, SacConfig};
+use serde::{Deserialize, Serialize};
+use shaping::{Shaping, ShapingConfig, SkewMatrix};
+
+use crate::error::ConfigError;
+use crate::metrics::{Metrics, MetricsConfig, MetricsError};
+
+/// The training schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Environments stepped together.
+    pub n_envs: usize,
+    /// Environment transitions in all (batch steps × `n_envs`).
+    pub env_steps: usize,
+    /// Transitions taken with uniform random actions before learning starts.
+    pub warmup_steps: usize,
+    /// Gradient updates after every batch step.
+    pub updates_per_step: usize,
+    /// Evaluate the frozen policy every this many updates (0: only at the end).
+    pub eval_every_updates: usize,
+    /// Evaluation episodes (run in parallel, deterministic policy).
+    pub eval_episodes: usize,
+    /// Seed of the environments and the warm-up actions.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            n_envs: 16,
+            env_steps: 45_000,
+            warmup_steps: 5_000,
+            updates_per_step: 8,
+            eval_every_updates: 5_000,
+            eval_episodes: 16,
+            seed: 0,
+        }
+    }
+}
+
+/// What the Rerun recording and the figures show.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    /// Cells per axis of the `U` heat map.
+    pub heat_resolution: usize,
+    /// Field arrows per axis (0: none).
+    pub arrows_per_axis: usize,
+    /// Record the mean training statistics (losses, α, entropy) every this many
+    /// updates (0: never).
+    pub log_every_updates: usize,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self { heat_resolution: 256, arrows_per_axis: 20, log_every_updates: 250 }
+    }
+}
+
+/// One aggregate run configuration, saved next to the results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The uncertainty oracle.
+    pub oracle: OracleConfig,
+    /// The shaping reward.
+    pub shaping: ShapingConfig,
+    /// The environment.
+    #[serde(default)]
+    pub env: BoxWorldConfig,
+    /// The learner.
+    #[serde(default)]
+    pub learner: SacConfig,
+    /// The schedule.
+    #[serde(default)]
+    pub train: TrainConfig,
+    /// Metric thresholds.
+    #[serde(default)]
+    pub metrics: MetricsConfig,
+    /// The recording and the figures.
+    #[serde(default)]
+    pub record: RecordConfig,
+}
+
+/// Upper bounds on sizes, far above any sensible run, so that a typo fails with a
+/// clear error instead of an allocation abort: environments or evaluation
+/// episodes in one batch, the learner's batch, the replay buffer, network widths,
+/// flow blocks and grid resolutions.
+pub mod limits {
+    /// Environments stepped together (`train.n_envs`, `train.eval_episodes`).
+    pub const ENVS: usize = 1 << 20;
+    /// Gradient updates per batch step.
+    pub const UPDATES_PER_STEP: usize = 1 << 12;
+    /// Transitions in one gradient update (`learner.batch_size`).
+    pub const BATCH: usize = 1 << 20;
+    /// Transitions the replay buffer holds (`learner.replay_capacity`).
+    pub const REPLAY: usize = 1 << 28;
+    /// Units of a hidden layer (`learner.critic_hidden`, `learner.actor.hidden`, `learner.actor.embed`).
+    pub const WIDTH: usize = 1 << 14;
+    /// Blocks of the flow actor.
+    pub const BLOCKS: usize = 1 << 10;
+    /// Cells per axis of a grid (`metrics.grid_resolution`, `record.heat_resolution`, `record.arrows_per_axis`).
+    pub const GRID: usize = 1 << 13;
+    /// Level-set sample points per component (`metrics.coverage_points`).
+    pub const POINTS: usize = 1 << 20;
+}
+
+fn at_least(field: &str, x: usize, lo: usize, hi: usize) -> Result<(), ConfigError> {
+    if x < lo || x > hi {
+        return Err(ConfigError::new(field, format!("at least {lo} and at most {hi}"), x));
+    }
+    Ok(())
+}
+
+fn positive(field: &str, x: f32) -> Result<(), ConfigError> {
+    if !(x.is_finite() && x > 0.0) {
+        return Err(ConfigError::new(field, "a finite number > 0", x));
+    }
+    Ok(())
+}
+
+fn non_negative(field: &str, x: f32) -> Result<(), ConfigError> {
+    if !(x.is_finite() && x >= 0.0) {
+        return Err(ConfigError::new(field, "a finite number ≥ 0", x));
+    }
+    Ok(())
+}
+
+impl RunConfig {
+    /// The target level `U_mid`: the shaping reward's, or the environment
+    /// monitor's when the run has no shaping.
+    pub fn u_mid(&self) -> f32 {
+        self.shaping.u_mid().unwrap_or(self.env.monitor.u_mid)
+    }
+
+    /// The matrix `W` the metrics measure speed along the level set with: the
+    /// vector field's own, or the default rotation for the other designs.
+    pub fn rotation(&self) -> Result<SkewMatrix, ConfigError> {
+        Ok(match self.shaping.build(2).map_err(ConfigError::shaping)? {
+            Shaping::VectorField(v) => v.w,
+            _ => SkewMatrix::planar(),
+        })
+    }
+
+    /// This configuration with the settings that two sections share made one:
+    /// the learner's `action_limit` and `bootstrap_at_horizon` are the
+    /// environment's, and the environment monitor's `u_mid`, `band` and
+    /// `unsafe_margin` are the shaping's and the metrics'. A copy that was set to
+    /// something else than its default and disagrees with the setting it copies is
+    /// an error that names both fields, never silently overwritten. The result is
+    /// validated
+    /// ([`RunConfig::validate`]); it is what a run saves as `config.json`, and
+    /// resolving it again changes nothing.
+    pub fn resolved(mut self) -> Result<Self, ConfigError> {
+        let default = SacConfig::default();
+        let env_limit = f64::from(self.env.action_limit);
+        let learner_limit = self.learner.action_limit;
+        if learner_limit != env_limit && learner_limit != default.action_limit {
+            return Err(ConfigError {
+                field: "learner.action_limit".into(),
+                problem: format!(
+                    "is {learner_limit} but env.action_limit is {env_limit}: the environment's limit is the one actions are clipped to; leave learner.action_limit out"
+                ),
+            });
+        }
+        self.learner.action_limit = env_limit;
+        let bootstrap = self.env.bootstraps_at_horizon();
+        if self.learner.bootstrap_at_horizon != bootstrap
+            && self.learner.bootstrap_at_horizon != default.bootstrap_at_horizon
+        {
+            return Err(ConfigError {
+                field: "learner.bootstrap_at_horizon".into(),
+                problem: format!(
+                    "is {} but env.bootstrap_at_horizon makes it {bootstrap}: set it in env.bootstrap_at_horizon only",
+                    self.learner.bootstrap_at_horizon
+                ),
+            });
+        }
+        self.learner.bootstrap_at_horizon = bootstrap;
+        // The environment's per-episode monitor counts with the shaping's level and
+        // the metrics' thresholds.
+        let default = MonitorConfig::default();
+        let u_mid = self.u_mid();
+        let monitor = &mut self.env.monitor;
+        for (field, ours, default, theirs, source) in [
+            ("env.monitor.u_mid", &mut monitor.u_mid, default.u_mid, u_mid, "shaping.u_mid"),
+            ("env.monitor.band", &mut monitor.band, default.band, self.metrics.band, "metrics.band"),
+            (
+                "env.monitor.unsafe_margin",
+                &mut monitor.unsafe_margin,
+                default.unsafe_margin,
+                self.metrics.unsafe_margin,
+                "metrics.unsafe_margin",
+            ),
+        ] {
+            if *ours != theirs && *ours != default {
+                return Err(ConfigError {
+                    field: field.into(),
+                    problem: format!("is {ours} but {source} is {theirs}: set {source} only"),
+                });
+            }
+            *ours = theirs;
+        }
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Checks every field and that the shared settings agree, and traces the level
+    /// set the metrics need: whatever would fail later fails here, before any
+    /// training.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let oracle = self.oracle.build().map_err(ConfigError::oracle)?;
+        let w = self.rotation()?;
+        let m = &self.metrics;
+        positive("metrics.band", m.band)?;
+        non_negative("metrics.unsafe_margin", m.unsafe_margin)?;
+        positive("metrics.coverage_radius", m.coverage_radius)?;
+        non_negative("metrics.parking_speed", m.parking_speed)?;
+        at_least("metrics.coverage_points", m.coverage_points, 1, limits::POINTS)?;
+        at_least("metrics.grid_resolution", m.grid_resolution, 2, limits::GRID)?;
+        self.env.validate().map_err(ConfigError::env)?;
+        self.learner.validate().map_err(ConfigError::learner)?;
+
+        let t = &self.train;
+        at_least("train.n_envs", t.n_envs, 1, limits::ENVS)?;
+        at_least("train.env_steps", t.env_steps, 1, usize::MAX / 2)?;
+        at_least("train.updates_per_step", t.updates_per_step, 0, limits::UPDATES_PER_STEP)?;
+        at_least("train.eval_episodes", t.eval_episodes, 1, limits::ENVS)?;
+        if t.warmup_steps >= t.env_steps {
+            return Err(ConfigError::new(
+                "train.warmup_steps",
+                format!("below train.env_steps ({}), or the learner never acts", t.env_steps),
+                t.warmup_steps,
+            ));
+        }
+
+        let l = &self.learner;
+        at_least("learner.batch_size", l.batch_size, 1, limits::BATCH)?;
+        at_least("learner.replay_capacity", l.replay_capacity, 1, limits::REPLAY)?;
+        at_least("learner.critic_hidden", l.critic_hidden, 1, limits::WIDTH)?;
+        match l.actor {
+            ActorConfig::Flow { blocks, hidden, embed, .. } => {
+                at_least("learner.actor.blocks", blocks, 1, limits::BLOCKS)?;
+                at_least("learner.actor.hidden", hidden, 1, limits::WIDTH)?;
+                at_least("learner.actor.embed", embed, 1, limits::WIDTH)?;
+            }
+            ActorConfig::Gaussian { hidden } => at_least("learner.actor.hidden", hidden, 1, limits::WIDTH)?,
+        }
+        if f64::from(self.env.action_limit) != l.action_limit {
+            return Err(ConfigError {
+                field: "learner.action_limit".into(),
+                problem: format!(
+                    "is {} but env.action_limit is {}: they must agree (RunConfig::resolved makes them one)",
+                    l.action_limit, self.env.action_limit
+                ),
+            });
+        }
+
+        let monitor = &self.env.monitor;
+        for (field, ours, theirs) in [
+            ("env.monitor.u_mid", monitor.u_mid, self.u_mid()),
+            ("env.monitor.band", monitor.band, m.band),
+            ("env.monitor.unsafe_margin", monitor.unsafe_margin, m.unsafe_margin),
+        ] {
+            if ours != theirs {
+                let other = match field {
+                    "env.monitor.u_mid" => "shaping.u_mid",
+                    "env.monitor.band" => "metrics.band",
+                    _ => "metrics.unsafe_margin",
+                };
+                return Err(ConfigError {
+                    field: field.into(),
+                    problem: format!(
+                        "is {ours} but {other} is {theirs}: they must agree (RunConfig::resolved makes them one)"
+                    ),
+                });
+            }
+        }
+
+        let r = &self.record;
+        at_least("record.heat_resolution", r.heat_resolution, 2, limits::GRID)?;
+        at_least("record.arrows_per_axis", r.arrows_per_axis, 0, limits::GRID)?;
+
+        Metrics::new(&oracle, self.u_mid(), &w, *m).map_err(|e| match e {
+            MetricsError::EmptyLevelSet(u) | MetricsError::Oracle(oracle::OracleError::EmptyLevelSet { u_mid: u }) => {
+                ConfigError {
+                    field: "shaping.u_mid".into(),
+                    problem: format!(
+                        "the level set U = {u} is empty in [0, 1]²: choose a level inside the range of the oracle"
+                    ),
+                }
+            }
+            other => ConfigError { field: "metrics".into(), problem: other.to_string() },
+        })?;
+        Ok(())
+    }
+}

@@ -1,0 +1,132 @@
+//! What can go wrong in a run: a bad configuration (named by its full field path),
+//! a file that cannot be written, a diverging learner, or an error of one of the
+//! crates the run wires together.
+
+use std::path::PathBuf;
+
+use boxworld::BoxWorldError;
+use oracle::OracleError;
+use sac_flow::SacError;
+use shaping::ShapingError;
+
+use crate::metrics::MetricsError;
+
+/// A run configuration that cannot run, found before any work starts.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {problem}")]
+pub struct ConfigError {
+    /// The full path of the field at fault, for example `train.n_envs`.
+    pub field: String,
+    /// What is wrong with it, and what was expected.
+    pub problem: String,
+}
+
+impl ConfigError {
+    /// `field` had `got` where `expected` was wanted.
+    pub fn new(field: impl Into<String>, expected: impl std::fmt::Display, got: impl std::fmt::Display) -> Self {
+        Self { field: field.into(), problem: format!("must be {expected}, got {got}") }
+    }
+
+    /// Prefixes the field path with `section` (`n_envs` → `train.n_envs`).
+    pub(crate) fn within(section: &str, field: &str, expected: &str, got: &str) -> Self {
+        let field = if field.is_empty() { section.to_string() } else { format!("{section}.{field}") };
+        Self { field, problem: format!("must be {expected}, got {got}") }
+    }
+
+    /// An error of the `oracle` section.
+    pub(crate) fn oracle(e: OracleError) -> Self {
+        match e {
+            OracleError::InvalidField { field, expected, got } => Self::within("oracle", &field, &expected, &got),
+            other => Self { field: "oracle".into(), problem: other.to_string() },
+        }
+    }
+
+    /// An error of the `shaping` section.
+    pub(crate) fn shaping(e: ShapingError) -> Self {
+        match e {
+            ShapingError::InvalidField { field, expected, got } => Self::within("shaping", &field, &expected, &got),
+            other => Self { field: "shaping".into(), problem: other.to_string() },
+        }
+    }
+
+    /// An error of the `env` section.
+    pub(crate) fn env(e: BoxWorldError) -> Self {
+        match e {
+            BoxWorldError::InvalidField { field, expected, got } => Self::within("env", &field, &expected, &got),
+            other => Self { field: "env".into(), problem: other.to_string() },
+        }
+    }
+
+    /// An error of the `learner` section.
+    pub(crate) fn learner(e: SacError) -> Self {
+        match e {
+            SacError::InvalidField { field, expected, got } => Self::within("learner", &field, &expected, &got),
+            other => Self { field: "learner".into(), problem: other.to_string() },
+        }
+    }
+}
+
+/// Anything that stopped a run, with its cause.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The configuration cannot run.
+    #[error("invalid run config: {0}")]
+    Config(#[from] ConfigError),
+    /// A file or folder could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The learner's losses stopped being finite numbers.
+    #[error(
+        "training diverged at update {updates}: the {quantity} is {value}. Lower the reward's scale (shaping.k_align, shaping.k_rot) or the learning rates"
+    )]
+    Diverged {
+        /// Updates done when it was noticed.
+        updates: u64,
+        /// Which statistic (`critic loss`, `actor loss`, …).
+        quantity: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The uncertainty oracle.
+    #[error(transparent)]
+    Oracle(#[from] OracleError),
+    /// The shaping reward.
+    #[error(transparent)]
+    Shaping(#[from] ShapingError),
+    /// The box world.
+    #[error(transparent)]
+    Env(#[from] BoxWorldError),
+    /// The learner.
+    #[error(transparent)]
+    Learner(#[from] SacError),
+    /// The metrics.
+    #[error(transparent)]
+    Metrics(#[from] MetricsError),
+    /// The Rerun recording or viewer.
+    #[error("Rerun: {0}")]
+    Record(String),
+    /// A PNG figure.
+    #[error("drawing a figure: {0}")]
+    Figure(String),
+    /// A JSON file.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+impl From<rerun::RecordingStreamError> for RunError {
+    fn from(e: rerun::RecordingStreamError) -> Self {
+        Self::Record(e.to_string())
+    }
+}
+
+impl RunError {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io { path: path.into(), source }
+    }
+}

@@ -1,0 +1,224 @@
+//! A run's directory: where each file goes, and the one way every file gets
+//! there. A file is written under a temporary name in its own folder, synced to
+//! disk, and renamed into place; a folder (a checkpoint) is filled under a
+//! temporary name and swapped with the old one in a single step. So a file that
+//! exists under its own name is complete, and a kill at any instant leaves the
+//! previous version or the new one, never neither.
+//!
+//! ```text
+//! <dir>/config.json            the resolved run config
+//! <dir>/train_metrics.csv      the frozen policy's metrics at every training evaluation
+//! <dir>/eval/trajectories.csv  every evaluation transition
+//! <dir>/summary.json           the final summaries
+//! <dir>/checkpoints/latest/    the learner at the last evaluation (while training, or after a stop)
+//! <dir>/checkpoints/final/     the learner at the end
+//! <dir>/recording.rrd          the Rerun recording
+//! <dir>/figures/*.png          the figures
+//! ```
+
+use std::fs::File;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::error::RunError;
+
+/// The layout of one run's directory.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    root: PathBuf,
+}
+
+impl RunDir {
+    /// Creates `root` and its sub-folders (existing ones are kept).
+    pub fn create(root: &Path) -> Result<Self, RunError> {
+        for sub in ["eval", "figures", "checkpoints"] {
+            let d = root.join(sub);
+            std::fs::create_dir_all(&d).map_err(|e| RunError::io(&d, e))?;
+        }
+        Ok(Self { root: root.to_path_buf() })
+    }
+
+    /// The directory itself.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// `config.json`.
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.json")
+    }
+
+    /// `train_metrics.csv`.
+    pub fn train_metrics(&self) -> PathBuf {
+        self.root.join("train_metrics.csv")
+    }
+
+    /// `eval/trajectories.csv`.
+    pub fn trajectories(&self) -> PathBuf {
+        self.root.join("eval").join("trajectories.csv")
+    }
+
+    /// `summary.json`.
+    pub fn summary(&self) -> PathBuf {
+        self.root.join("summary.json")
+    }
+
+    /// `checkpoints/<name>/`.
+    pub fn checkpoint(&self, name: &str) -> PathBuf {
+        self.root.join("checkpoints").join(name)
+    }
+
+    /// `recording.rrd`.
+    pub fn recording(&self) -> PathBuf {
+        self.root.join("recording.rrd")
+    }
+
+    /// `figures/<name>`.
+    pub fn figure(&self, name: &str) -> PathBuf {
+        self.root.join("figures").join(name)
+    }
+}
+
+fn parent(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned())
+}
+
+/// Syncs a folder, so that a rename inside it survives a power cut.
+fn sync_dir(dir: &Path) -> Result<(), RunError> {
+    File::open(dir).and_then(|f| f.sync_all()).map_err(|e| RunError::io(dir, e))
+}
+
+/// A temporary path next to `path`, with the same extension (the PNG encoder and
+/// the Rerun file sink go by it). It is removed when dropped unless persisted.
+pub fn temporary_next_to(path: &Path) -> Result<tempfile::TempPath, RunError> {
+    let suffix = path.extension().map_or_else(String::new, |e| format!(".{}", e.to_string_lossy()));
+    tempfile::Builder::new()
+        .prefix(&format!(".{}.", path.file_stem().map_or_else(|| "file".into(), |s| s.to_string_lossy())))
+        .suffix(&suffix)
+        .tempfile_in(parent(path))
+        .map(tempfile::NamedTempFile::into_temp_path)
+        .map_err(|e| RunError::io(parent(path), e))
+}
+
+/// Moves a finished temporary file to `path`: synced, renamed, folder synced.
+pub fn persist(tmp: tempfile::TempPath, path: &Path) -> Result<(), RunError> {
+    File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| RunError::io(&*tmp, e))?;
+    tmp.persist(path).map_err(|e| RunError::io(path, e.error))?;
+    sync_dir(parent(path))
+}
+
+/// Writes `contents` to `path` atomically.
+pub fn write_atomic(path: &Path, contents: impl AsRef<[u8]>) -> Result<(), RunError> {
+    let tmp = temporary_next_to(path)?;
+    let mut f = File::create(&tmp).map_err(|e| RunError::io(&*tmp, e))?;
+    f.write_all(contents.as_ref()).map_err(|e| RunError::io(&*tmp, e))?;
+    drop(f);
+    persist(tmp, path)
+}
+
+/// Makes `path` atomically with `make`, which writes the file at the temporary
+/// path it is given (for writers that want a path, such as the PNG encoder).
+pub fn write_with(path: &Path, make: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
+    let tmp = temporary_next_to(path)?;
+    make(&tmp)?;
+    persist(tmp, path)
+}
+
+/// Replaces the folder `path` with one that `make` fills (at the temporary path it
+/// is given). On Linux the new folder and the old one are exchanged in one
+/// `renameat2(RENAME_EXCHANGE)`, so `path` always holds a complete version;
+/// elsewhere the old folder is moved aside first.
+pub fn replace_dir(path: &Path, make: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
+    let dir = parent(path);
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!(".{}.", file_name(path)))
+        .tempdir_in(dir)
+        .map_err(|e| RunError::io(dir, e))?;
+    make(tmp.path())?;
+    for entry in std::fs::read_dir(tmp.path()).map_err(|e| RunError::io(tmp.path(), e))? {
+        let file = entry.map_err(|e| RunError::io(tmp.path(), e))?.path();
+        if file.is_file() {
+            File::open(&file).and_then(|f| f.sync_all()).map_err(|e| RunError::io(&file, e))?;
+        }
+    }
+    sync_dir(tmp.path())?;
+    if path.exists() {
+        exchange(tmp.path(), path)?;
+        // `tmp` now names the old version, which its drop deletes.
+    } else {
+        let new = tmp.keep();
+        std::fs::rename(&new, path).map_err(|e| RunError::io(path, e))?;
+    }
+    sync_dir(dir)
+}
+
+/// Swaps the folders `a` and `b`: in one step on Linux (`renameat2` with
+/// `RENAME_EXCHANGE`), through a third name elsewhere.
+#[cfg(target_os = "linux")]
+pub fn exchange(a: &Path, b: &Path) -> Result<(), RunError> {
+    use rustix::fs::{CWD, RenameFlags, renameat_with};
+    renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE).map_err(|e| RunError::io(b, e.into()))
+}
+
+/// Swaps the folders `a` and `b`: in one step on Linux (`renameat2` with
+/// `RENAME_EXCHANGE`), through a third name elsewhere.
+#[cfg(not(target_os = "linux"))]
+pub fn exchange(a: &Path, b: &Path) -> Result<(), RunError> {
+    let aside = parent(b).join(format!(".{}.old", file_name(b)));
+    std::fs::rename(b, &aside).map_err(|e| RunError::io(b, e))?;
+    std::fs::rename(a, b).map_err(|e| RunError::io(b, e))?;
+    std::fs::rename(&aside, a).map_err(|e| RunError::io(a, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_is_written_whole_and_leaves_no_temporary_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("summary.json");
+        write_atomic(&path, "one").unwrap();
+        write_atomic(&path, "two").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "two");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, ["summary.json"]);
+    }
+
+    #[test]
+    fn a_failed_writer_leaves_the_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("figure.png");
+        write_atomic(&path, "old").unwrap();
+        let r = write_with(&path, |tmp| {
+            std::fs::write(tmp, "half").unwrap();
+            Err(RunError::Figure("out of ink".into()))
+        });
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn a_folder_is_replaced_in_one_step() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("latest");
+        replace_dir(&path, |d| std::fs::write(d.join("a"), "1").map_err(|e| RunError::io(d, e))).unwrap();
+        replace_dir(&path, |d| std::fs::write(d.join("b"), "2").map_err(|e| RunError::io(d, e))).unwrap();
+        let names: Vec<_> = std::fs::read_dir(&path).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, ["b"]);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "the old version is gone");
+        // A failure while filling keeps the old folder as it was.
+        let r = replace_dir(&path, |_| Err(RunError::Figure("no".into())));
+        assert!(r.is_err());
+        assert!(path.join("b").is_file());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+}

@@ -1,0 +1,93 @@
+//! A run configuration is checked as a whole before any work: every bad value is
+//! an error that names the field by its full path, the settings two sections share
+//! are made one, and the resolved value is stable.
+
+use experiments::config::RunConfig;
+use experiments::error::ConfigError;
+use serde_json::{Value, json};
+
+fn shipped(scenario: &str, design: &str) -> Value {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default").join(scenario).join(design);
+    serde_json::from_str(&std::fs::read_to_string(path.with_extension("json")).unwrap()).unwrap()
+}
+
+/// The default goal-directed vector-field config with `pointer` set to `value`.
+fn with(scenario: &str, pointer: &str, value: Value) -> RunConfig {
+    let mut v = shipped(scenario, "vector-field");
+    let (parent, key) = pointer.rsplit_once('/').unwrap();
+    let obj = v.pointer_mut(parent).unwrap_or_else(|| panic!("{parent}")).as_object_mut().unwrap();
+    obj.insert(key.to_string(), value);
+    serde_json::from_value(v).unwrap()
+}
+
+fn error(run: RunConfig) -> ConfigError {
+    run.resolved().expect_err("must be refused")
+}
+
+#[test]
+fn every_bad_value_names_its_field() {
+    let huge = json!(1_u64 << 40);
+    for (scenario, pointer, value, field) in [
+        ("goal-directed", "/train/n_envs", json!(0), "train.n_envs"),
+        ("goal-directed", "/train/n_envs", huge.clone(), "train.n_envs"),
+        ("goal-directed", "/train/eval_episodes", json!(0), "train.eval_episodes"),
+        ("goal-directed", "/train/warmup_steps", json!(60_000), "train.warmup_steps"),
+        ("goal-directed", "/learner/batch_size", huge.clone(), "learner.batch_size"),
+        ("goal-directed", "/learner/critic_hidden", huge.clone(), "learner.critic_hidden"),
+        ("goal-directed", "/learner/replay_capacity", huge.clone(), "learner.replay_capacity"),
+        ("goal-directed", "/learner/actor_lr", json!(-1.0), "learner.actor_lr"),
+        ("goal-directed", "/learner/actor/hidden", huge.clone(), "learner.actor.hidden"),
+        ("goal-directed", "/learner/action_limit", json!(0.2), "learner.action_limit"),
+        // Pure exploration has no time feature, so the horizon is bootstrapped.
+        ("pure-exploration", "/learner/bootstrap_at_horizon", json!(false), "learner.bootstrap_at_horizon"),
+        ("goal-directed", "/metrics", json!({"coverage_radius": -1.0}), "metrics.coverage_radius"),
+        ("goal-directed", "/metrics", json!({"band": -1.0}), "metrics.band"),
+        ("goal-directed", "/metrics", json!({"grid_resolution": 1_u64 << 30}), "metrics.grid_resolution"),
+        ("goal-directed", "/metrics", json!({"coverage_points": 0}), "metrics.coverage_points"),
+        ("goal-directed", "/record", json!({"heat_resolution": 0}), "record.heat_resolution"),
+        ("goal-directed", "/env/horizon", json!(0), "env.horizon"),
+        ("goal-directed", "/env/monitor", json!({"band": 0.3}), "env.monitor.band"),
+        ("goal-directed", "/shaping/k_rot", json!(f64::MAX), "shaping.k_rot"),
+        ("goal-directed", "/oracle/bumps", json!([{"center": [0.5, 0.5], "sigma": -0.1}]), "oracle.bumps[0].sigma"),
+        // A level the oracle never reaches: found now, not at the first evaluation.
+        ("goal-directed", "/shaping/u_mid", json!(2.0), "shaping.u_mid"),
+    ] {
+        let e = error(with(scenario, pointer, value.clone()));
+        assert_eq!(e.field, field, "{pointer} = {value}: {e}");
+        assert!(e.to_string().starts_with(&format!("{field}: ")), "{e}");
+    }
+    let e = error(with("goal-directed", "/train/n_envs", json!(0)));
+    assert_eq!(e.to_string(), "train.n_envs: must be at least 1 and at most 1048576, got 0");
+}
+
+#[test]
+fn shared_settings_are_made_one_and_the_resolved_value_is_stable() {
+    let run: RunConfig = serde_json::from_value(shipped("goal-directed", "vector-field")).unwrap();
+    // The JSON leaves the learner's copies at their defaults; the environment decides.
+    assert!(run.learner.bootstrap_at_horizon, "the learner's default");
+    let resolved = run.clone().resolved().unwrap();
+    assert!(!resolved.learner.bootstrap_at_horizon, "a time feature makes the horizon a true end");
+    assert_eq!(resolved.learner.action_limit, f64::from(resolved.env.action_limit));
+    assert_eq!(resolved.env.monitor.u_mid, resolved.shaping.u_mid().unwrap());
+    assert_eq!(resolved.clone().resolved().unwrap(), resolved, "resolving twice changes nothing");
+    let saved = serde_json::to_string_pretty(&resolved).unwrap();
+    let reloaded: RunConfig = serde_json::from_str(&saved).unwrap();
+    assert_eq!(reloaded.resolved().unwrap(), resolved, "config.json reloads as the same run");
+    // A copy set to the same value as the setting it copies is fine.
+    assert!(with("goal-directed", "/learner/bootstrap_at_horizon", json!(false)).resolved().is_ok());
+}
+
+#[test]
+fn every_shipped_config_resolves() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    for profile in ["default", "flow", "paper"] {
+        for scenario in ["pure-exploration", "goal-directed"] {
+            for design in ["vector-field", "state-intrinsic"] {
+                let path = root.join(profile).join(scenario).join(format!("{design}.json"));
+                let run: RunConfig = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+                run.resolved().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            }
+        }
+    }
+}
