@@ -30,6 +30,21 @@ pub struct TrainConfig {
     pub eval_episodes: usize,
     /// Seed of the environments and the warm-up actions.
     pub seed: u64,
+    /// How the learning rates change over training (`constant`).
+    pub lr_schedule: LrSchedule,
+}
+
+/// How the learner's learning rates change over the updates of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// The configured rates throughout.
+    #[default]
+    Constant,
+    /// Every rate falls linearly from its configured value to zero over the run's
+    /// updates, so that the final policy is a settled one rather than a snapshot
+    /// of a moving target.
+    Linear,
 }
 
 impl Default for TrainConfig {
@@ -42,6 +57,7 @@ impl Default for TrainConfig {
             eval_every_updates: 5_000,
             eval_episodes: 16,
             seed: 0,
+            lr_schedule: LrSchedule::Constant,
         }
     }
 }
@@ -161,9 +177,11 @@ impl RunConfig {
     /// resolving it again changes nothing.
     pub fn resolved(mut self) -> Result<Self, ConfigError> {
         let default = SacConfig::default();
-        let env_limit = f64::from(self.env.action_limit);
+        // The environment's `f32` read back as the decimal it was written as
+        // (`0.1`, not `0.10000000149011612`), so `config.json` shows what the user wrote.
+        let env_limit: f64 = self.env.action_limit.to_string().parse().expect("a float's decimal parses");
         let learner_limit = self.learner.action_limit;
-        if learner_limit != env_limit && learner_limit != default.action_limit {
+        if learner_limit as f32 != self.env.action_limit && learner_limit != default.action_limit {
             return Err(ConfigError {
                 field: "learner.action_limit".into(),
                 problem: format!(
@@ -254,7 +272,7 @@ impl RunConfig {
             }
             ActorConfig::Gaussian { hidden } => at_least("learner.actor.hidden", hidden, 1, limits::WIDTH)?,
         }
-        if f64::from(self.env.action_limit) != l.action_limit {
+        if self.env.action_limit != l.action_limit as f32 {
             return Err(ConfigError {
                 field: "learner.action_limit".into(),
                 problem: format!(

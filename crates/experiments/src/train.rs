@@ -23,7 +23,7 @@ pub struct EvalPoint {
     pub summary: Summary,
 }
 
-pub use crate::config::{RecordConfig, RunConfig, TrainConfig};
+pub use crate::config::{LrSchedule, RecordConfig, RunConfig, TrainConfig};
 pub use crate::error::RunError;
 
 /// The result of a training run.
@@ -124,6 +124,9 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
     let mut curve = Vec::new();
     let mut obs = batch.obs().to_vec();
     let steps = t.env_steps.div_ceil(t.n_envs);
+    // Updates in the whole run: every batch step from the first one that starts
+    // at or after the warm-up does `updates_per_step`.
+    let total_updates = (steps.saturating_sub(t.warmup_steps.div_ceil(t.n_envs)) * t.updates_per_step) as u64;
     let mut next_eval = t.eval_every_updates as u64;
     let mut stats = StatsMean::default();
     let mut env_steps = 0;
@@ -143,6 +146,9 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
         env_steps = (step + 1) * t.n_envs;
         if learning {
             for _ in 0..t.updates_per_step {
+                if t.lr_schedule == LrSchedule::Linear {
+                    sac.set_learning_rate_scale(1.0 - sac.updates() as f64 / total_updates.max(1) as f64);
+                }
                 let b = replay.sample(learner.batch_size, device)?;
                 let s = sac.update(&b);
                 check_finite(sac.updates(), &s)?;

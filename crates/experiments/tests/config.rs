@@ -68,7 +68,7 @@ fn shared_settings_are_made_one_and_the_resolved_value_is_stable() {
     assert!(run.learner.bootstrap_at_horizon, "the learner's default");
     let resolved = run.clone().resolved().unwrap();
     assert!(!resolved.learner.bootstrap_at_horizon, "a time feature makes the horizon a true end");
-    assert_eq!(resolved.learner.action_limit, f64::from(resolved.env.action_limit));
+    assert_eq!(resolved.learner.action_limit, 0.1, "the decimal the config wrote, not the f32's widening");
     assert_eq!(resolved.env.monitor.u_mid, resolved.shaping.u_mid().unwrap());
     assert_eq!(resolved.clone().resolved().unwrap(), resolved, "resolving twice changes nothing");
     let saved = serde_json::to_string_pretty(&resolved).unwrap();

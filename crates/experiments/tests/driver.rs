@@ -4,6 +4,13 @@
 use boxworld::Dynamics;
 use experiments::train::{EvalPoint, EvalPolicy, RunConfig, TrainConfig, evaluate, train};
 
+/// libtorch's random generator is global to the process: tests that train take
+/// turns, so that each run draws from it alone.
+fn torch() -> std::sync::MutexGuard<'static, ()> {
+    static TORCH: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TORCH.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn tiny(shaping: &str) -> RunConfig {
     let mut run: RunConfig = serde_json::from_str(&format!(
         r#"{{"oracle": {{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.12}}, "shaping": {{"kind": "{shaping}"}},
@@ -18,12 +25,14 @@ fn tiny(shaping: &str) -> RunConfig {
         eval_every_updates: 60,
         eval_episodes: 3,
         seed: 1,
+        lr_schedule: Default::default(),
     };
     run
 }
 
 #[test]
 fn a_tiny_run_trains_and_evaluates() {
+    let _torch = torch();
     for shaping in ["vector_field", "state_intrinsic"] {
         let run = tiny(shaping);
         let mut seen = 0;
@@ -101,6 +110,7 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
 /// its cause, instead of training on infinities.
 #[test]
 fn a_diverging_run_stops_with_its_cause() {
+    let _torch = torch();
     let mut run = tiny("vector_field");
     if let shaping::ShapingConfig::VectorField { k_rot, .. } = &mut run.shaping {
         *k_rot = 1e38;
@@ -108,4 +118,21 @@ fn a_diverging_run_stops_with_its_cause() {
     let err = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).err().expect("must diverge");
     assert!(matches!(err, experiments::train::RunError::Diverged { updates: 1, .. }), "{err}");
     assert!(err.to_string().contains("shaping.k_rot"), "{err}");
+}
+
+/// The linear schedule changes the run (its learning rates fall to zero) and
+/// stays deterministic.
+#[test]
+fn a_linear_learning_rate_schedule_takes_effect_and_is_deterministic() {
+    let _torch = torch();
+    let mut run = tiny("vector_field");
+    let obs = [0.3_f32, 0.4, 0.6, 0.5];
+    let constant = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).unwrap().sac.act(&obs, true).unwrap();
+    run.train.lr_schedule = experiments::train::LrSchedule::Linear;
+    let a = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).unwrap();
+    let b = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).unwrap();
+    assert_eq!(a.sac.updates(), 60);
+    let (a, b) = (a.sac.act(&obs, true).unwrap(), b.sac.act(&obs, true).unwrap());
+    assert_eq!(a, b, "the same seed gives the same policy");
+    assert_ne!(a, constant, "the schedule changed the updates");
 }

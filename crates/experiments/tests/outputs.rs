@@ -35,6 +35,7 @@ fn tiny(shaping: &str, goal: bool) -> RunConfig {
         eval_every_updates: 30,
         eval_episodes: 3,
         seed: 3,
+        lr_schedule: Default::default(),
     };
     run.record.log_every_updates = 20;
     run

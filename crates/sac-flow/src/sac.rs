@@ -253,6 +253,15 @@ impl Sac {
         &self.config
     }
 
+    /// Sets every learning rate (actor, critics, temperature) to `scale` times its
+    /// configured value: one step of a learning-rate schedule. `1` restores the
+    /// configured rates.
+    pub fn set_learning_rate_scale(&mut self, scale: f64) {
+        self.actor_opt.set_lr(self.config.actor_lr * scale);
+        self.critic_opt.set_lr(self.config.critic_lr * scale);
+        self.alpha_opt.set_lr(self.config.alpha_lr * scale);
+    }
+
     /// Updates done so far.
     pub fn updates(&self) -> u64 {
         self.updates
