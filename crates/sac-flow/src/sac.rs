@@ -43,7 +43,7 @@ impl Policy {
 /// What one update measured.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct UpdateStats {
-    /// `½·Σ_i mean (Q_i − y)²` summed over both critics.
+    /// `Σ_i mean (Q_i − y)²` over both critics (SAC eq. 5 without its `½`, as in CleanRL).
     pub critic_loss: f64,
     /// `mean(α·log π − min Q)`.
     pub actor_loss: f64,
@@ -180,7 +180,9 @@ impl Sac {
         let c = &self.config;
         let a_max = c.action_limit;
 
-        // 1. Critics: J_Q = Σ_i ½·E[(Q_i(s, a) − y)²]  (SAC eq. 5), y from the targets.
+        // 1. Critics: J_Q = Σ_i E[(Q_i(s, a) − y)²], y from the targets: SAC eq. 5
+        //    without its ½, as in CleanRL (Adam's steps do not depend on the factor;
+        //    the logged loss and a gradient-norm clip do).
         let y = self.critic_target(b);
         let (q1, q2) = self.critic.both(&b.obs, &(&b.actions / a_max));
         let critic_loss = (&q1 - &y).square().mean(Kind::Float) + (&q2 - &y).square().mean(Kind::Float);
