@@ -4,9 +4,10 @@
 //! `$XDG_CACHE_HOME/frontier`, else `~/.cache/frontier`. Each environment is keyed
 //! by its name and pinned requirements, shared by every checkout, built in a
 //! temporary folder and renamed into place only when `pip` succeeded, so an
-//! interrupted install never leaves a half-made environment behind.
+//! interrupted install never leaves a half-made environment behind. The scripts'
+//! `#!` lines are rewritten to the final folder before the rename.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
@@ -51,6 +52,11 @@ pub fn ensure(name: &str, requirements: &[&str]) -> Result<Venv> {
     let root = cache_dir()?.join(format!("venv-{name}"));
     let wanted = requirements.join("\n");
     if std::fs::read_to_string(root.join(MARKER)).is_ok_and(|have| have == wanted) {
+        // Environments made by older versions of this code kept the temporary
+        // folder's name in their scripts: repair them where they are.
+        if let Some(old) = shebang_root(&root.join("bin").join("pip")).filter(|old| *old != root) {
+            relocate(&root, &old, &root)?;
+        }
         return Ok(Venv { root });
     }
     let python = find_python()?;
@@ -84,11 +90,66 @@ pub fn ensure(name: &str, requirements: &[&str]) -> Result<Venv> {
             parent.display()
         );
     }
+    // A venv names its own folder in its scripts' `#!` lines: point them at the
+    // folder the environment is moved to, before it moves.
+    relocate(&tmp, &tmp, &root)?;
     std::fs::write(tmp.join(MARKER), &wanted)?;
-    // venvs hard-code their path in scripts, but `bin/python -m …` works from any path.
     let _ = std::fs::remove_dir_all(&root);
     std::fs::rename(&tmp, &root).with_context(|| format!("cannot move {} to {}", tmp.display(), root.display()))?;
+    // The installed scripts must run where they now are.
+    let pip = root.join("bin").join("pip");
+    let ok = Command::new(&pip).arg("--version").output().is_ok_and(|o| o.status.success());
+    if !ok {
+        bail!("{} does not run after the install; remove {} and try again", pip.display(), root.display());
+    }
     Ok(Venv { root })
+}
+
+/// The environment folder a script's `#!…/bin/python…` line names, if it has one.
+fn shebang_root(script: &Path) -> Option<PathBuf> {
+    let text = std::fs::read(script).ok()?;
+    let line = text.split(|&b| b == b'\n').next()?;
+    let interpreter = std::str::from_utf8(line).ok()?.strip_prefix("#!")?;
+    let bin = Path::new(interpreter.trim()).parent()?;
+    (bin.file_name()? == "bin").then(|| bin.parent().map(Path::to_path_buf)).flatten()
+}
+
+/// Rewrites the text files in `dir/bin` that name the environment folder `from`
+/// (script `#!` lines, the activation scripts) to name `to` instead.
+fn relocate(dir: &Path, from: &Path, to: &Path) -> Result<()> {
+    let (from, to) = (from.to_string_lossy().into_owned(), to.to_string_lossy().into_owned());
+    let bin = dir.join("bin");
+    for entry in std::fs::read_dir(&bin).with_context(|| format!("cannot read {}", bin.display()))? {
+        let path = entry?.path();
+        if path.is_symlink() || !path.is_file() {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(&path) else { continue }; // a binary
+        if text.contains(&from) {
+            std::fs::write(&path, text.replace(&from, &to))
+                .with_context(|| format!("cannot rewrite {}", path.display()))?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scripts_are_pointed_at_the_folder_the_environment_ends_in() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (old, new) = (tmp.path().join(".venv-x.partial-1"), tmp.path().join("venv-x"));
+        std::fs::create_dir_all(old.join("bin")).unwrap();
+        let script = old.join("bin").join("pip");
+        std::fs::write(&script, format!("#!{}/bin/python3\nimport pip\n", old.display())).unwrap();
+        std::fs::write(old.join("bin").join("binary"), [0xff_u8, 0xfe, 0x00]).unwrap();
+        assert_eq!(shebang_root(&script), Some(old.clone()));
+        relocate(&old, &old, &new).unwrap();
+        assert_eq!(shebang_root(&script), Some(new.clone()));
+        assert_eq!(std::fs::read(old.join("bin").join("binary")).unwrap(), [0xff, 0xfe, 0x00]);
+    }
 }
 
 /// `python3` (or `python`) on the PATH, version 3.9 or newer.
