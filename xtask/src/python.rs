@@ -133,6 +133,23 @@ fn relocate(dir: &Path, from: &Path, to: &Path) -> Result<()> {
     Ok(())
 }
 
+/// `python3` (or `python`) on the PATH, version 3.9 or newer.
+fn find_python() -> Result<PathBuf> {
+    for candidate in ["python3", "python"] {
+        let Ok(out) = Command::new(candidate)
+            .args(["-c", "import sys; print(sys.version_info[0] * 100 + sys.version_info[1])"])
+            .output()
+        else {
+            continue;
+        };
+        let version: u32 = String::from_utf8_lossy(&out.stdout).trim().parse().unwrap_or(0);
+        if out.status.success() && version >= 309 {
+            return Ok(PathBuf::from(candidate));
+        }
+    }
+    bail!("no Python 3.9+ found on the PATH: install it (Debian/Ubuntu: `apt install python3 python3-venv`)")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,21 +167,4 @@ mod tests {
         assert_eq!(shebang_root(&script), Some(new.clone()));
         assert_eq!(std::fs::read(old.join("bin").join("binary")).unwrap(), [0xff, 0xfe, 0x00]);
     }
-}
-
-/// `python3` (or `python`) on the PATH, version 3.9 or newer.
-fn find_python() -> Result<PathBuf> {
-    for candidate in ["python3", "python"] {
-        let Ok(out) = Command::new(candidate)
-            .args(["-c", "import sys; print(sys.version_info[0] * 100 + sys.version_info[1])"])
-            .output()
-        else {
-            continue;
-        };
-        let version: u32 = String::from_utf8_lossy(&out.stdout).trim().parse().unwrap_or(0);
-        if out.status.success() && version >= 309 {
-            return Ok(PathBuf::from(candidate));
-        }
-    }
-    bail!("no Python 3.9+ found on the PATH: install it (Debian/Ubuntu: `apt install python3 python3-venv`)")
 }
