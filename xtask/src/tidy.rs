@@ -5,14 +5,15 @@ use std::path::{Path, PathBuf};
 
 use crate::root;
 
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+/// The files under `dir` (skipping `target/`) whose extension is one of `extensions`.
+fn files_with(dir: &Path, extensions: &[&str], out: &mut Vec<PathBuf>) {
     for entry in fs::read_dir(dir).unwrap().map(Result::unwrap) {
         let path = entry.path();
         if path.is_dir() {
             if path.file_name().is_some_and(|n| n != "target") {
-                rust_files(&path, out);
+                files_with(&path, extensions, out);
             }
-        } else if path.extension().is_some_and(|e| e == "rs") {
+        } else if path.extension().is_some_and(|e| extensions.iter().any(|x| e == *x)) {
             out.push(path);
         }
     }
@@ -23,7 +24,7 @@ fn sources() -> Vec<PathBuf> {
     for dir in ["crates", "xtask", "tests"] {
         let dir = root().join(dir);
         if dir.exists() {
-            rust_files(&dir, &mut files);
+            files_with(&dir, &["rs"], &mut files);
         }
     }
     assert!(!files.is_empty());
@@ -75,21 +76,9 @@ fn ci_runs_the_readme_test_command() {
 
 /// Files a user reads: sources, benchmark peers, docs, configs and the README.
 fn documents() -> Vec<PathBuf> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        for entry in fs::read_dir(dir).unwrap().map(Result::unwrap) {
-            let path = entry.path();
-            if path.is_dir() {
-                if path.file_name().is_some_and(|n| n != "target") {
-                    walk(&path, out);
-                }
-            } else if path.extension().is_some_and(|e| ["rs", "md", "py", "toml", "json"].iter().any(|x| e == *x)) {
-                out.push(path);
-            }
-        }
-    }
     let mut files = vec![root().join("README.md"), root().join("Cargo.toml")];
     for dir in ["crates", "xtask", "tests", "docs", "configs"] {
-        walk(&root().join(dir), &mut files);
+        files_with(&root().join(dir), &["rs", "md", "py", "toml", "json"], &mut files);
     }
     files
 }

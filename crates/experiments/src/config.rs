@@ -283,17 +283,12 @@ impl RunConfig {
         }
 
         let monitor = &self.env.monitor;
-        for (field, ours, theirs) in [
-            ("env.monitor.u_mid", monitor.u_mid, self.u_mid()),
-            ("env.monitor.band", monitor.band, m.band),
-            ("env.monitor.unsafe_margin", monitor.unsafe_margin, m.unsafe_margin),
+        for (field, ours, other, theirs) in [
+            ("env.monitor.u_mid", monitor.u_mid, "shaping.u_mid", self.u_mid()),
+            ("env.monitor.band", monitor.band, "metrics.band", m.band),
+            ("env.monitor.unsafe_margin", monitor.unsafe_margin, "metrics.unsafe_margin", m.unsafe_margin),
         ] {
             if ours != theirs {
-                let other = match field {
-                    "env.monitor.u_mid" => "shaping.u_mid",
-                    "env.monitor.band" => "metrics.band",
-                    _ => "metrics.unsafe_margin",
-                };
                 return Err(ConfigError {
                     field: field.into(),
                     problem: format!(

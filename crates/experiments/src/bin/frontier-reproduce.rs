@@ -146,6 +146,8 @@ fn main() -> Result<()> {
                 );
             }
         }
+        // The seed does not enter the checks, so one resolution serves every seed.
+        let run = run.resolved().with_context(|| format!("{}", path.display()))?;
         configs.push((*design, run));
     }
     let mut plan = Vec::new();
@@ -154,7 +156,6 @@ fn main() -> Result<()> {
             let mut run = base.clone();
             run.train.seed = seed;
             run.learner.seed = seed;
-            let run = run.resolved().with_context(|| format!("{}", dir.join(format!("{design}.json")).display()))?;
             let d = run_dir(&args, design, seed);
             if d.exists() && !args.force {
                 bail!("{} exists: pass --force to replace it", d.display());
