@@ -43,8 +43,10 @@ enum Task {
         args: Vec<String>,
     },
     /// Run the whole test suite: `cargo fmt --check`, every crate's unit, property,
-    /// integration and doc tests, each benchmark once in test mode, then clippy and
-    /// rustdoc with warnings denied. With a test filter, only the tests.
+    /// integration and doc tests, each benchmark once in test mode, the recordings
+    /// rendered in the Rerun viewer (skipped, with a message, without a Vulkan
+    /// driver), then clippy and rustdoc with warnings denied. With a test filter,
+    /// only the tests.
     Test {
         /// Extra arguments passed to `cargo test` (after `--`: a test-name filter, …).
         #[arg(last = true)]
@@ -171,6 +173,7 @@ fn test(args: &[String]) -> Result<()> {
         // A filtered run is for one test, not for the style gate.
         return Ok(());
     }
+    viewer_tests()?;
     // Lints and rustdoc, with every warning an error.
     let mut clippy = cargo_with_libtorch()?;
     clippy.args(["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"]);
@@ -179,6 +182,47 @@ fn test(args: &[String]) -> Result<()> {
     doc.args(["doc", "--workspace", "--no-deps", "--locked"]).env("RUSTDOCFLAGS", "-D warnings");
     run(doc).context("rustdoc found warnings")?;
     Ok(())
+}
+
+/// Debian's package of the software Vulkan renderer (llvmpipe) the viewer tests
+/// need on a machine without a GPU.
+const SOFTWARE_VULKAN: &str = "mesa-vulkan-drivers";
+
+/// The recordings rendered by the real viewer, headless
+/// (`crates/experiments/tests/viewer.rs`): run when a Vulkan driver is installed,
+/// otherwise skipped with a message that says how to install one, or refused
+/// when `FRONTIER_REQUIRE_VIEWER=1` (as in CI).
+fn viewer_tests() -> Result<()> {
+    if vulkan_drivers().is_empty() {
+        let hint = format!(
+            "no Vulkan driver is installed, so the viewer tests cannot render; install Debian's software renderer with \
+             `apt-get install -y {SOFTWARE_VULKAN}` and run `cargo xtask test` again"
+        );
+        if std::env::var_os("FRONTIER_REQUIRE_VIEWER").is_some_and(|v| v == "1") {
+            bail!("FRONTIER_REQUIRE_VIEWER=1: {hint}");
+        }
+        eprintln!("\nSKIPPED the viewer tests (crates/experiments/tests/viewer.rs): {hint}\n");
+        return Ok(());
+    }
+    let mut cmd = cargo_with_libtorch()?;
+    cmd.args(["test", "--workspace", "--locked", "--test", "viewer", "--", "--ignored"])
+        .env("FRONTIER_RERUN", viewer_venv()?.root().join("bin").join("rerun"));
+    run(cmd)
+}
+
+/// The Vulkan driver manifests (ICDs) the loader would find.
+fn vulkan_drivers() -> Vec<PathBuf> {
+    let listed = ["VK_DRIVER_FILES", "VK_ICD_FILENAMES"]
+        .iter()
+        .filter_map(std::env::var_os)
+        .flat_map(|v| std::env::split_paths(&v).collect::<Vec<_>>());
+    let standard = ["/usr/share/vulkan/icd.d", "/usr/local/share/vulkan/icd.d", "/etc/vulkan/icd.d"]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flatten()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"));
+    listed.chain(standard).filter(|p| p.is_file()).collect()
 }
 
 /// The Rerun viewer matching the `rerun` crate the recordings are written with.

@@ -1,7 +1,21 @@
-//! Rerun recordings of a run: the scene, training scalars on an `update`
-//! timeline, and the evaluation visitations on a `step` timeline.
+//! Rerun recordings of a run, with the layout they open in.
 //!
-//! Entities (all positions in the unit square of the box world):
+//! Every recording carries a blueprint, so that opening the file (or streaming
+//! with `--spawn` / `--connect`) shows, without a click and on the `update`
+//! timeline at its end:
+//!
+//! - **world**: the `U` heat map, the level set `U = U_mid` (white), the band
+//!   edges (grey), the shaping field (orange arrows, vector-field designs only),
+//!   the goal (green, goal-directed only) and the final evaluation episodes,
+//!   simulator in magenta and "real" dynamics in cyan;
+//! - **visitation**: the visited-state density of every evaluation during training
+//!   (simulator) and of the final one on each dynamics, on the `update` timeline:
+//!   scrubbing it shows where the frozen policy spends its time as training goes;
+//! - time series of the training scalars and of the scenario's own metrics.
+//!
+//! The 2-D views are in the paper's orientation, `y` up as in the PNG figures:
+//! the entity `world` carries the flip `y ↦ 1 − y`, so everything below it is
+//! logged in the box world's own coordinates (what hovering shows).
 //!
 //! | entity | archetype | timeline |
 //! |---|---|---|
@@ -9,29 +23,33 @@
 //! | `world/level_set`, `world/band` | `LineStrips2D` | static |
 //! | `world/field` | `Arrows2D`, the shaping field `F(s)` (vector-field designs only) | static |
 //! | `world/goal` | `LineStrips2D`, the goal disc (goal-directed only) | static |
-//! | `world/eval/<dynamics>/episode-<k>` | `Points2D`, the agent's state | `step` |
-//! | `world/eval/<dynamics>/episode-<k>/path` | `LineStrips2D`, the whole episode | static |
+//! | `world/eval/<dynamics>` | `LineStrips2D`, the final evaluation's episodes | `update` |
+//! | `world/eval/<dynamics>/agents` | `Points2D`, every episode's state at each step | `step` |
+//! | `visitation/<dynamics>` | `Image`, visited-state density (share of steps per cell) | `update` |
+//! | `visitation/box` | `LineStrips2D`, the edge of the box | static |
 //! | `train/<scalar>` | `Scalars`: `critic_loss`, `actor_loss`, `alpha`, `entropy`, `q_mean` | `update` |
-//! | `eval/<metric>` | `Scalars`: the metrics summary of each training evaluation | `update` |
-//!
-//! Rerun's 2-D views draw `y` downwards, as images are, so the viewer shows the
-//! PNG figures mirrored top to bottom.
+//! | `eval/<metric>` | `Scalars`: the scenario's metrics at each training evaluation | `update` |
 //!
 //! A recording always goes to a file, written under a temporary name next to it
 //! and moved into place when [`Recorder::finish`] has flushed it (an interrupted
 //! run leaves no file that looks complete); it can stream to a viewer at the same
-//! time. All logging happens
-//! on the caller's thread (`set_time` is per thread).
+//! time. A viewer that goes away mid-run costs only its own stream: training
+//! goes on and the file keeps everything. All logging happens on the caller's
+//! thread (`set_time` is per thread).
 
 use std::path::{Path, PathBuf};
-
-use tempfile::TempPath;
 
 use glam::Vec2;
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use rerun::RecordingStream;
+use rerun::blueprint::components::{PanelState, PlayState};
+use rerun::blueprint::{
+    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView, TimePanel, TimeSeriesView,
+    Vertical,
+};
 use rerun::sink::{FileSink, GrpcSink, LogSink};
 use sac_flow::UpdateStats;
+use tempfile::TempPath;
 
 use crate::metrics::Summary;
 use crate::scene::{Scene, drawn_points};
@@ -56,6 +74,19 @@ pub const DEFAULT_VIEWER_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
 /// The application id of every frontier recording.
 pub const APPLICATION_ID: &str = "frontier";
 
+/// The colour of the evaluation episodes on the simulator (magenta).
+pub const SIMULATOR_COLOR: [u8; 3] = [235, 60, 200];
+/// The colour of the evaluation episodes on the "real" dynamics (cyan).
+pub const REAL_COLOR: [u8; 3] = [60, 210, 255];
+/// The colour of the level set (white).
+pub const LEVEL_SET_COLOR: [u8; 3] = [255, 255, 255];
+
+/// Cells per axis of the visitation images.
+pub const VISITATION_CELLS: usize = 64;
+
+/// The dynamics an evaluation ran on, as named in entity paths.
+const DYNAMICS: [&str; 2] = ["simulator", "real"];
+
 /// Starts a Rerun viewer for [`Viewer::Spawn`] (once per process is enough: later
 /// recordings connect to the same viewer).
 pub fn spawn_viewer() -> Result<(), RunError> {
@@ -76,13 +107,16 @@ pub struct Recorder {
     file: Option<(TempPath, PathBuf)>,
     /// Whether a viewer receives the stream too.
     streaming: bool,
+    /// Whether the scene has a goal: which metrics are the scenario's own.
+    goal_directed: bool,
 }
 
 impl Recorder {
-    /// A recording named `name` saved to `path` (through a temporary file next to
-    /// it) and streamed to `viewer`. With [`Viewer::Spawn`], call [`spawn_viewer`]
-    /// first.
-    pub fn create(name: &str, path: &Path, viewer: &Viewer) -> Result<Self, RunError> {
+    /// A recording named `name` of a run whose static picture is `scene`, saved to
+    /// `path` (through a temporary file next to it) and streamed to `viewer`. It
+    /// starts with the blueprint and the scene. With [`Viewer::Spawn`], call
+    /// [`spawn_viewer`] first.
+    pub fn create(name: &str, path: &Path, viewer: &Viewer, scene: &Scene) -> Result<Self, RunError> {
         let tmp = crate::rundir::temporary_next_to(path)?;
         let file: Box<dyn LogSink> = Box::new(
             FileSink::new(&*tmp)
@@ -104,12 +138,14 @@ impl Recorder {
         }
         let streaming = sinks.len() > 1;
         let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).set_sinks(sinks)?;
-        Ok(Self { rec, file: Some((tmp, path.to_path_buf())), streaming })
+        let recorder = Self { rec, file: Some((tmp, path.to_path_buf())), streaming, goal_directed: false };
+        recorder.start(scene)
     }
 
-    /// A recorder over any stream (for example `RecordingStreamBuilder::memory`).
-    pub fn from_stream(rec: RecordingStream) -> Self {
-        Self { rec, file: None, streaming: false }
+    /// A recorder over any stream (for example `RecordingStreamBuilder::memory`),
+    /// started like [`Recorder::create`]'s.
+    pub fn from_stream(rec: RecordingStream, scene: &Scene) -> Result<Self, RunError> {
+        Self { rec, file: None, streaming: false, goal_directed: false }.start(scene)
     }
 
     /// The underlying stream.
@@ -117,45 +153,67 @@ impl Recorder {
         &self.rec
     }
 
+    /// Sends the blueprint and logs the static scene.
+    fn start(mut self, scene: &Scene) -> Result<Self, RunError> {
+        self.goal_directed = scene.goal.is_some();
+        blueprint(self.goal_directed).send(&self.rec, rerun::blueprint::BlueprintActivation::default())?;
+        self.scene(scene)?;
+        Ok(self)
+    }
+
     /// Logs the static scene: heat map, level set, band, field arrows and goal.
-    pub fn scene(&self, scene: &Scene) -> Result<(), RunError> {
-        let n = scene.resolution;
-        let top = scene.heat_max.max(f32::MIN_POSITIVE);
-        let mut rgb = Vec::with_capacity(3 * n * n);
-        for &u in &scene.heat {
-            let c = ViridisRGB.get_color_normalized(u, 0.0, top);
-            rgb.extend_from_slice(&[c.0, c.1, c.2]);
-        }
+    fn scene(&self, scene: &Scene) -> Result<(), RunError> {
         let r = &self.rec;
-        let res = u32::try_from(n).map_err(|_| RunError::Record("heat map resolution overflows u32".into()))?;
-        r.log_static("world/u", &rerun::Image::from_rgb24(rgb, [res, res]))?;
-        r.log_static("world/u", &rerun::Transform3D::from_scale([1.0 / n as f32, 1.0 / n as f32, 1.0]))?;
-        let strips = |p: &[oracle::Polyline]| {
-            p.iter().map(|c| drawn_points(c).into_iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()).collect::<Vec<_>>()
-        };
+        // The paper's orientation: `y` up.
+        for root in ["world", "visitation"] {
+            r.log_static(root, &rerun::Transform3D::from_translation_scale([0.0, 1.0, 0.0], [1.0, -1.0, 1.0]))?;
+        }
+        let top = scene.heat_max.max(f32::MIN_POSITIVE);
+        let rgb: Vec<u8> = scene
+            .heat
+            .iter()
+            .flat_map(|&u| {
+                let c = ViridisRGB.get_color_normalized(u, 0.0, top);
+                [c.0, c.1, c.2]
+            })
+            .collect();
+        log_unit_image(r, "world/u", scene.resolution, rerun::Image::from_rgb24(rgb, side(scene.resolution)?), false)?;
+        let strips = |p: &[oracle::Polyline]| p.iter().map(|c| to_points(&drawn_points(c))).collect::<Vec<_>>();
         r.log_static(
             "world/level_set",
             &rerun::LineStrips2D::new(strips(&scene.level_set))
-                .with_colors([rerun::Color::from_rgb(255, 255, 255)])
-                .with_radii([0.003]),
+                .with_colors([color(LEVEL_SET_COLOR)])
+                .with_radii([0.003])
+                .with_draw_order(30.0),
         )?;
         r.log_static(
             "world/band",
             &rerun::LineStrips2D::new(strips(&scene.band_edges))
-                .with_colors([rerun::Color::from_rgb(200, 200, 200)])
-                .with_radii([0.0015]),
+                .with_colors([rerun::Color::from_rgb(170, 170, 170)])
+                .with_radii([0.0015])
+                .with_draw_order(29.0),
         )?;
         if !scene.arrows.is_empty() {
             let arrows = rerun::Arrows2D::from_vectors(scene.arrows.iter().map(|(_, f)| [f.x, f.y]))
                 .with_origins(scene.arrows.iter().map(|(s, _)| [s.x, s.y]))
-                .with_colors([rerun::Color::from_rgb(255, 160, 60)]);
+                .with_colors([rerun::Color::from_rgb(255, 160, 60)])
+                .with_draw_order(20.0);
             r.log_static("world/field", &arrows)?;
         }
+        // The box's edge, for the visitation views (which have no heat map).
+        r.log_static(
+            "visitation/box",
+            &rerun::LineStrips2D::new([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]])
+                .with_colors([rerun::Color::from_rgb(90, 90, 90)])
+                .with_radii([0.002]),
+        )?;
         if let Some(goal) = scene.goal_outline(64) {
             r.log_static(
                 "world/goal",
-                &rerun::LineStrips2D::new([goal.into_iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()])
-                    .with_colors([rerun::Color::from_rgb(60, 220, 60)]),
+                &rerun::LineStrips2D::new([to_points(&goal)])
+                    .with_colors([rerun::Color::from_rgb(60, 220, 60)])
+                    .with_radii([0.003])
+                    .with_draw_order(31.0),
             )?;
         }
         Ok(())
@@ -176,34 +234,72 @@ impl Recorder {
         Ok(())
     }
 
-    /// Logs a training evaluation's summary at its update count.
-    pub fn eval_point(&self, p: &EvalPoint) -> Result<(), RunError> {
+    /// Logs a training evaluation at its update count: the scenario's metrics and
+    /// the simulator visitation of `states` (each episode's visited states).
+    pub fn eval_point(&self, p: &EvalPoint, states: &[Vec<Vec2>]) -> Result<(), RunError> {
         self.rec.set_time_sequence("update", p.updates as i64);
-        for (name, x) in summary_scalars(&p.summary) {
+        for (name, x) in summary_scalars(&p.summary, self.goal_directed) {
             self.rec.log(format!("eval/{name}"), &rerun::Scalars::single(x))?;
         }
+        self.visitation("simulator", states)
+    }
+
+    /// Logs the final evaluation on `dynamics` (`simulator` or `real`) after
+    /// `updates` updates: the episodes' paths and visitation on the `update`
+    /// timeline, and every episode's state step by step on the `step` timeline.
+    pub fn evaluation(&self, updates: u64, dynamics: &str, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+        // The simulator's episodes, the ones the policy was trained on, are drawn
+        // over the real dynamics' ones.
+        let (c, order) = match dynamics {
+            "simulator" => (SIMULATOR_COLOR, 41.0),
+            "real" => (REAL_COLOR, 40.0),
+            other => return Err(RunError::Record(format!("unknown dynamics `{other}`: expected one of {DYNAMICS:?}"))),
+        };
+        self.rec.reset_time();
+        self.rec.set_time_sequence("update", updates as i64);
+        let path = format!("world/eval/{dynamics}");
+        self.rec.log(
+            path.as_str(),
+            &rerun::LineStrips2D::new(states.iter().map(|e| to_points(e)))
+                .with_colors([color(c)])
+                .with_radii([0.0015])
+                .with_draw_order(order),
+        )?;
+        self.visitation(dynamics, states)?;
+        // Only the `step` timeline for the agents: not the update of the last scalar.
+        self.rec.reset_time();
+        let longest = states.iter().map(Vec::len).max().unwrap_or(0);
+        for t in 0..longest {
+            self.rec.set_time_sequence("step", t as i64);
+            let here: Vec<[f32; 2]> = states.iter().filter_map(|e| e.get(t)).map(|s| [s.x, s.y]).collect();
+            self.rec.log(
+                format!("{path}/agents"),
+                &rerun::Points2D::new(here).with_colors([color(c)]).with_radii([0.008]).with_draw_order(order + 10.0),
+            )?;
+        }
+        self.rec.reset_time();
         Ok(())
     }
 
-    /// Logs the visited states of each evaluation episode on `dynamics`
-    /// (`simulator` or `real`): one point per step on the `step` timeline, and the
-    /// whole path statically.
-    pub fn evaluation(&self, dynamics: &str, states: &[Vec<Vec2>]) -> Result<(), RunError> {
-        // Only the `step` timeline: not the `update` of the last training scalar.
-        self.rec.reset_time();
-        for (k, episode) in states.iter().enumerate() {
-            let path = format!("world/eval/{dynamics}/episode-{k}");
-            self.rec.log_static(
-                format!("{path}/path"),
-                &rerun::LineStrips2D::new([episode.iter().map(|v| [v.x, v.y]).collect::<Vec<_>>()]).with_radii([0.002]),
-            )?;
-            for (t, s) in episode.iter().enumerate() {
-                self.rec.set_time_sequence("step", t as i64);
-                self.rec.log(path.as_str(), &rerun::Points2D::new([[s.x, s.y]]).with_radii([0.008]))?;
-            }
-        }
-        self.rec.reset_time();
-        Ok(())
+    /// Logs the visited-state density of `states` on `dynamics` at the current time.
+    fn visitation(&self, dynamics: &str, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+        let n = VISITATION_CELLS;
+        let density = visit_density(states, n);
+        let top = density.iter().copied().fold(0.0_f32, f32::max);
+        let rgba: Vec<u8> = density
+            .iter()
+            .flat_map(|&d| {
+                if d <= 0.0 {
+                    return [0, 0, 0, 0];
+                }
+                // Square-root scale from a visible floor, so that a state visited
+                // once still shows next to a parking point.
+                let c = ViridisRGB.get_color_normalized(0.2 + 0.8 * (d / top).sqrt(), 0.0, 1.0);
+                [c.0, c.1, c.2, 255]
+            })
+            .collect();
+        let image = rerun::Image::from_rgba32(rgba, side(n)?);
+        log_unit_image(&self.rec, &format!("visitation/{dynamics}"), n, image, true)
     }
 
     /// Flushes the recording and, for a file, moves it into place. A failed flush
@@ -229,6 +325,104 @@ impl Recorder {
     }
 }
 
+/// The layout a recording opens in (see the module documentation).
+pub fn blueprint(goal_directed: bool) -> Blueprint {
+    let world = Spatial2DView::new("world").with_origin("/").with_contents([
+        "+ /world/**",
+        "- /world/eval/real/agents",
+        "- /world/eval/simulator/agents",
+    ]);
+    let visitation = |dynamics: &str, title: &str| {
+        Spatial2DView::new(title).with_origin("/").with_contents([
+            format!("+ /visitation/{dynamics}"),
+            "+ /visitation/box".into(),
+            "+ /world/level_set".into(),
+            "+ /world/goal".into(),
+        ])
+    };
+    let series = |title: &str, entities: &[&str]| {
+        ContainerLike::from(
+            TimeSeriesView::new(title).with_origin("/").with_contents(entities.iter().map(|e| format!("+ {e}"))),
+        )
+    };
+    let metrics: Vec<String> = scenario_metrics(goal_directed)
+        .iter()
+        .filter(|m| **m != "steps_to_goal")
+        .map(|m| format!("/eval/{m}"))
+        .collect();
+    let metrics: Vec<&str> = metrics.iter().map(String::as_str).collect();
+    let mut charts = vec![series("evaluation (simulator)", &metrics)];
+    if goal_directed {
+        charts.push(series("steps to goal", &["/eval/steps_to_goal"]));
+    }
+    charts.push(series("losses", &["/train/critic_loss", "/train/actor_loss"]));
+    charts.push(series("mean Q", &["/train/q_mean"]));
+    charts.push(series("temperature α, entropy", &["/train/alpha", "/train/entropy"]));
+    let maps = Vertical::new([
+        visitation("simulator", "visitation, simulator").into(),
+        visitation("real", "visitation, real dynamics").into(),
+    ]);
+    let root =
+        Horizontal::new([world.into(), maps.into(), Vertical::new(charts).into()]).with_column_shares([2.0, 1.0, 1.4]);
+    Blueprint::new(root)
+        .with_auto_views(false)
+        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+        .with_time_panel(
+            TimePanel::new()
+                .with_state(PanelState::Collapsed)
+                .with_timeline("update")
+                .with_play_state(PlayState::Following),
+        )
+}
+
+/// An image of `cells`² pixels with the scale that makes it cover the unit
+/// square: static, or at the current time.
+fn log_unit_image(
+    rec: &RecordingStream,
+    path: &str,
+    cells: usize,
+    image: rerun::Image,
+    at_time: bool,
+) -> Result<(), RunError> {
+    let s = 1.0 / cells as f32;
+    if at_time {
+        rec.log(path, &image)?
+    } else {
+        rec.log_static(path, &image)?
+    };
+    rec.log_static(path, &rerun::Transform3D::from_scale([s, s, 1.0]))?;
+    Ok(())
+}
+
+fn side(cells: usize) -> Result<[u32; 2], RunError> {
+    let n = u32::try_from(cells).map_err(|_| RunError::Record(format!("image size {cells} overflows u32")))?;
+    Ok([n, n])
+}
+
+fn color([r, g, b]: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(r, g, b)
+}
+
+fn to_points(p: &[Vec2]) -> Vec<[f32; 2]> {
+    p.iter().map(|v| [v.x, v.y]).collect()
+}
+
+/// The share of all visited states (every state of every episode) in each of
+/// `cells`² cells of the unit square, row `j` at `y ∈ [j/cells, (j+1)/cells)`
+/// (row-major, `y` increasing); states on the upper edges count in the last cell.
+/// It sums to 1 (or is all zero without states).
+pub fn visit_density(states: &[Vec<Vec2>], cells: usize) -> Vec<f32> {
+    let mut counts = vec![0_u32; cells * cells];
+    let cell = |x: f32| ((x * cells as f32) as usize).min(cells - 1);
+    let mut total = 0_u32;
+    for s in states.iter().flatten() {
+        counts[cell(s.y.clamp(0.0, 1.0)) * cells + cell(s.x.clamp(0.0, 1.0))] += 1;
+        total += 1;
+    }
+    counts.into_iter().map(|c| if total > 0 { c as f32 / total as f32 } else { 0.0 }).collect()
+}
+
 /// Checks that a viewer listens at a `rerun+http://host:port/…` URL (for
 /// `--connect`), so that a missing viewer is an error before training, not a
 /// stalled stream after it.
@@ -251,23 +445,56 @@ pub fn check_viewer(url: &str) -> Result<(), RunError> {
     }
 }
 
-/// The scalar metrics of a summary worth plotting over training, by name;
-/// undefined ones (`None`) are left out.
-pub fn summary_scalars(s: &Summary) -> Vec<(&'static str, f64)> {
-    let mut v = vec![
-        ("coverage", s.coverage),
-        ("unsafe_rate", s.unsafe_rate),
-        ("success_rate", s.success_rate),
-        ("in_band_before_goal", s.in_band_before_goal),
-    ];
-    for (name, x) in [
-        ("tangential_speed_abs", s.tangential_speed_abs),
-        ("parking_index", s.parking_index),
-        ("steps_to_goal", s.steps_to_goal),
-    ] {
-        if let Some(x) = x {
-            v.push((name, x));
-        }
+/// The metrics a scenario is judged by, by name: coverage, parking and speed
+/// along the level set for pure exploration; success, time in the band before
+/// the goal and steps to it for the goal-directed task; the unsafe rate for both.
+pub fn scenario_metrics(goal_directed: bool) -> &'static [&'static str] {
+    if goal_directed {
+        &["success_rate", "in_band_before_goal", "unsafe_rate", "steps_to_goal"]
+    } else {
+        &["coverage", "parking_index", "unsafe_rate", "tangential_speed_abs"]
     }
-    v
+}
+
+/// The scenario's metrics of a summary ([`scenario_metrics`]), by name;
+/// undefined ones (`None`) are left out.
+pub fn summary_scalars(s: &Summary, goal_directed: bool) -> Vec<(&'static str, f64)> {
+    let all = [
+        ("coverage", Some(s.coverage)),
+        ("parking_index", s.parking_index),
+        ("unsafe_rate", Some(s.unsafe_rate)),
+        ("tangential_speed_abs", s.tangential_speed_abs),
+        ("success_rate", Some(s.success_rate)),
+        ("in_band_before_goal", Some(s.in_band_before_goal)),
+        ("steps_to_goal", s.steps_to_goal),
+    ];
+    let wanted = scenario_metrics(goal_directed);
+    all.into_iter().filter(|(name, _)| wanted.contains(name)).filter_map(|(name, x)| Some((name, x?))).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_visitation_density_is_the_share_of_states_per_cell() {
+        let states = vec![
+            vec![Vec2::new(0.1, 0.1), Vec2::new(0.9, 0.9)],
+            // An upper edge counts in the last cell; outside the box is clamped in.
+            vec![Vec2::new(1.0, 1.0), Vec2::new(0.9, 0.2), Vec2::new(-0.5, 0.7)],
+        ];
+        let d = visit_density(&states, 2);
+        // Row-major, `y` increasing: (x < ½, y < ½), (x ≥ ½, y < ½), (x < ½, y ≥ ½), (x ≥ ½, y ≥ ½).
+        assert_eq!(d, vec![0.2, 0.2, 0.2, 0.4]);
+        assert_eq!(visit_density(&[], 3), vec![0.0; 9]);
+    }
+
+    #[test]
+    fn only_the_scenarios_own_metrics_are_plotted() {
+        let s = crate::metrics::summarize(&[]);
+        let names = |gd| summary_scalars(&s, gd).into_iter().map(|(n, _)| n).collect::<Vec<_>>();
+        assert!(names(true).iter().all(|n| scenario_metrics(true).contains(n)));
+        assert!(names(false).iter().all(|n| scenario_metrics(false).contains(n)));
+        assert!(!names(false).contains(&"success_rate") && !names(true).contains(&"coverage"));
+    }
 }

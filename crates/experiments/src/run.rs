@@ -131,8 +131,8 @@ impl Observer for DirObserver<'_> {
         self.recorder.training(updates, stats)
     }
 
-    fn eval(&mut self, sac: &Sac, point: &EvalPoint) -> Result<(), RunError> {
-        self.recorder.eval_point(point)?;
+    fn eval(&mut self, sac: &Sac, point: &EvalPoint, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+        self.recorder.eval_point(point, states)?;
         self.curve.push(*point);
         write_atomic(&self.dir.train_metrics(), curve_csv(&self.curve))?;
         checkpoint(sac, &self.dir.checkpoint("latest"))?;
@@ -163,8 +163,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     let dir = &RunDir::create(dir)?;
     write_atomic(&dir.config(), serde_json::to_string_pretty(run)?)?;
     let scene = Scene::new(run, run.record.heat_resolution, run.record.arrows_per_axis)?;
-    let recorder = Recorder::create(&opts.name, &dir.recording(), &opts.viewer)?;
-    recorder.scene(&scene)?;
+    let recorder = Recorder::create(&opts.name, &dir.recording(), &opts.viewer, &scene)?;
 
     let bar = if opts.progress { ProgressBar::new(run.train.env_steps as u64) } else { ProgressBar::hidden() };
     bar.set_style(
@@ -237,7 +236,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
             eprintln!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, goal_directed));
             match policy {
                 EvalPolicy::Deterministic => {
-                    recorder.evaluation(name, &evaluation.states)?;
+                    recorder.evaluation(trained.sac.updates(), name, &evaluation.states)?;
                     summaries.insert(name.into(), serde_json::to_value(evaluation.summary)?);
                     evaluations.push((name, evaluation));
                 }

@@ -47,8 +47,9 @@ pub trait Observer {
     fn stats(&mut self, _updates: u64, _stats: &UpdateStats) -> Result<(), RunError> {
         Ok(())
     }
-    /// After every periodic evaluation (a good moment for a checkpoint).
-    fn eval(&mut self, _sac: &Sac, _point: &EvalPoint) -> Result<(), RunError> {
+    /// After every periodic evaluation (a good moment for a checkpoint), with
+    /// each evaluation episode's visited states.
+    fn eval(&mut self, _sac: &Sac, _point: &EvalPoint, _states: &[Vec<Vec2>]) -> Result<(), RunError> {
         Ok(())
     }
     /// Checked after every batch step: `true` ends the run early (for `Ctrl-C`).
@@ -59,7 +60,7 @@ pub trait Observer {
 
 /// An [`Observer`] that only sees the evaluations.
 impl<F: FnMut(&EvalPoint)> Observer for F {
-    fn eval(&mut self, _sac: &Sac, point: &EvalPoint) -> Result<(), RunError> {
+    fn eval(&mut self, _sac: &Sac, point: &EvalPoint, _states: &[Vec<Vec2>]) -> Result<(), RunError> {
         self(point);
         Ok(())
     }
@@ -162,12 +163,9 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
         observer.step(env_steps, sac.updates());
         if t.eval_every_updates > 0 && sac.updates() >= next_eval {
             next_eval += t.eval_every_updates as u64;
-            let point = EvalPoint {
-                updates: sac.updates(),
-                env_steps,
-                summary: evaluate(run, &sac, Dynamics::Simulator, EvalPolicy::Deterministic)?.summary,
-            };
-            observer.eval(&sac, &point)?;
+            let evaluation = evaluate(run, &sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
+            let point = EvalPoint { updates: sac.updates(), env_steps, summary: evaluation.summary };
+            observer.eval(&sac, &point, &evaluation.states)?;
             curve.push(point);
         }
     }

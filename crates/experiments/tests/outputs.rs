@@ -66,9 +66,8 @@ fn entities_and_timelines(msgs: &[LogMsg]) -> (Vec<String>, Vec<String>) {
 fn the_recording_holds_the_scene_training_scalars_and_visitations() {
     let run = tiny("vector_field", true);
     let (rec, storage) = rerun::RecordingStreamBuilder::new("frontier-test").memory().unwrap();
-    let recorder = Recorder::from_stream(rec);
     let scene = Scene::new(&run, 64, 8).unwrap();
-    recorder.scene(&scene).unwrap();
+    let recorder = Recorder::from_stream(rec, &scene).unwrap();
     struct Log<'a>(&'a Recorder);
     impl experiments::train::Observer for Log<'_> {
         fn stats(&mut self, updates: u64, stats: &sac_flow::UpdateStats) -> Result<(), experiments::train::RunError> {
@@ -78,15 +77,16 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
             &mut self,
             _: &sac_flow::Sac,
             p: &experiments::train::EvalPoint,
+            states: &[Vec<glam::Vec2>],
         ) -> Result<(), experiments::train::RunError> {
-            self.0.eval_point(p)
+            self.0.eval_point(p, states)
         }
     }
     let trained = train(&run, tch::Device::Cpu, &mut Log(&recorder)).unwrap();
     let evaluation =
         evaluate(&run, &trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic)
             .unwrap();
-    recorder.evaluation("simulator", &evaluation.states).unwrap();
+    recorder.evaluation(trained.sac.updates(), "simulator", &evaluation.states).unwrap();
     recorder.finish().unwrap();
     let (entities, timelines) = entities_and_timelines(&storage.take());
     let expected = [
@@ -95,18 +95,23 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
         "/world/band",
         "/world/field",
         "/world/goal",
-        "/world/eval/simulator/episode-0",
-        "/world/eval/simulator/episode-2/path",
+        "/world/eval/simulator",
+        "/world/eval/simulator/agents",
+        "/visitation/simulator",
         "/train/critic_loss",
         "/train/alpha",
         "/train/entropy",
         "/eval/unsafe_rate",
         "/eval/success_rate",
+        "/eval/in_band_before_goal",
     ];
     for e in expected {
         assert!(entities.iter().any(|x| x == e), "{e} missing from {entities:?}");
     }
-    assert!(!entities.iter().any(|x| x == "/world/eval/simulator/episode-3"), "3 evaluation episodes only");
+    // Only the goal-directed scenario's own metrics.
+    for e in ["/eval/coverage", "/eval/parking_index", "/world/eval/real"] {
+        assert!(!entities.iter().any(|x| x == e), "{e} is not in this recording: {entities:?}");
+    }
     for t in ["update", "step"] {
         assert!(timelines.iter().any(|x| x == t), "timeline {t} missing from {timelines:?}");
     }

@@ -1,0 +1,237 @@
+//! Recordings as a person sees them: each test writes a recording, has the Rerun
+//! viewer (`rerun-sdk==0.36.3`) render it headless, and checks the screenshot's
+//! pixels.
+//!
+//! These tests need the viewer and a Vulkan renderer (on a machine without a GPU,
+//! Debian's software one: `apt-get install -y mesa-vulkan-drivers`), so they are
+//! ignored by a plain `cargo test`. `cargo xtask test` runs them with
+//! `FRONTIER_RERUN` set to its viewer, or says that it skipped them and why.
+
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use experiments::config::RunConfig;
+use experiments::record::{LEVEL_SET_COLOR, Recorder, SIMULATOR_COLOR, Viewer};
+use experiments::run::{RunOptions, run_to_dir};
+use experiments::scene::{Scene, drawn_points};
+use experiments::train::TrainConfig;
+use glam::Vec2;
+
+/// The red of the viewer's error marker (a view that cannot show its data).
+const ERROR_MARKER: [u8; 3] = [236, 0, 79];
+/// The lowest colour of the heat map's scale (viridis at 0): the box's far corners.
+const HEAT_FLOOR: [u8; 3] = [68, 1, 84];
+
+/// A screenshot: `width × height` RGB pixels, row-major from the top.
+struct Shot {
+    width: usize,
+    height: usize,
+    rgb: Vec<u8>,
+}
+
+impl Shot {
+    fn pixel(&self, x: usize, y: usize) -> [u8; 3] {
+        let k = 3 * (y * self.width + x);
+        [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
+    }
+
+    /// Pixels within `tol` (Euclidean, in RGB) of `c`, in the columns `x0..x1`.
+    fn matching(&self, c: [u8; 3], tol: f32, x0: usize, x1: usize) -> Vec<(usize, usize)> {
+        let mut v = Vec::new();
+        for y in 0..self.height {
+            for x in x0..x1.min(self.width) {
+                if close(self.pixel(x, y), c, tol) {
+                    v.push((x, y));
+                }
+            }
+        }
+        v
+    }
+
+    /// Whether some pixel within `r` of `(x, y)` is within `tol` of `c`.
+    fn near(&self, (x, y): (usize, usize), r: usize, c: [u8; 3], tol: f32) -> bool {
+        let ys = y.saturating_sub(r)..(y + r + 1).min(self.height);
+        ys.into_iter()
+            .any(|y| (x.saturating_sub(r)..(x + r + 1).min(self.width)).any(|x| close(self.pixel(x, y), c, tol)))
+    }
+}
+
+fn close(a: [u8; 3], b: [u8; 3], tol: f32) -> bool {
+    let d: f32 = a.iter().zip(b).map(|(&a, b)| (f32::from(a) - f32::from(b)).powi(2)).sum();
+    d.sqrt() <= tol
+}
+
+/// The viewer binary that `cargo xtask test` passes in.
+fn viewer() -> PathBuf {
+    std::env::var_os("FRONTIER_RERUN").map(PathBuf::from).expect(
+        "FRONTIER_RERUN must name the `rerun` binary of rerun-sdk==0.36.3: run these tests with `cargo xtask test`",
+    )
+}
+
+/// Renders `rrd` headless at 1600×1000 points, as `cargo xtask viewer` would show it.
+fn screenshot(rrd: &Path) -> Shot {
+    let png = rrd.with_extension("png");
+    let mut child = Command::new(viewer())
+        .args(["--headless", "--renderer", "vulkan", "--window-size", "1600x1000", "--screenshot-to"])
+        .arg(&png)
+        .arg(rrd)
+        // Without the notifications that would cover the top right of the window.
+        .env("RUST_LOG", "error")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start the viewer {}: {e}", viewer().display()));
+    let deadline = Instant::now() + Duration::from_secs(180);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("the viewer took more than 180 s to render {}", rrd.display());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert!(
+        status.success() && png.is_file(),
+        "the viewer could not render {} ({status}); with no GPU it needs Debian's software Vulkan \
+         (`apt-get install -y mesa-vulkan-drivers`):\n{stderr}",
+        rrd.display()
+    );
+    let bytes = std::fs::read(&png).unwrap();
+    let mut reader = png::Decoder::new(Cursor::new(bytes)).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = match info.color_type {
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        other => panic!("unexpected screenshot colour type {other:?}"),
+    };
+    let rgb = buf[..info.buffer_size()].chunks(channels).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    Shot { width: info.width as usize, height: info.height as usize, rgb }
+}
+
+/// Where the world view draws the unit square: the bounding box of the heat map's
+/// floor colour in the left half of the window, `(left, top, width, height)`.
+fn world_square(shot: &Shot) -> (f32, f32, f32, f32) {
+    let floor = shot.matching(HEAT_FLOOR, 30.0, 0, shot.width / 2);
+    assert!(floor.len() > 10_000, "no heat map in the world view ({} pixels of its colour)", floor.len());
+    let (x0, x1) = (floor.iter().map(|p| p.0).min().unwrap(), floor.iter().map(|p| p.0).max().unwrap());
+    let (y0, y1) = (floor.iter().map(|p| p.1).min().unwrap(), floor.iter().map(|p| p.1).max().unwrap());
+    let (w, h) = ((x1 - x0 + 1) as f32, (y1 - y0 + 1) as f32);
+    assert!((w / h - 1.0).abs() < 0.05, "the box is drawn {w}×{h} pixels: not square");
+    (x0 as f32, y0 as f32, w, h)
+}
+
+/// The pixel at which the world view shows the state `s`, `y` up.
+fn to_pixel((left, top, w, h): (f32, f32, f32, f32), s: Vec2) -> (usize, usize) {
+    ((left + s.x * w) as usize, (top + (1.0 - s.y) * h) as usize)
+}
+
+/// Asserts that no view shows the viewer's error marker.
+fn assert_no_error_marker(shot: &Shot, what: &str) {
+    let red = shot.matching(ERROR_MARKER, 40.0, 0, shot.width);
+    assert!(red.len() < 30, "{what}: {} pixels of the error marker's red, near {:?}", red.len(), red.first());
+}
+
+fn shipped(scenario: &str, design: &str) -> RunConfig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default").join(scenario).join(design);
+    let run: RunConfig = serde_json::from_str(&std::fs::read_to_string(path.with_extension("json")).unwrap()).unwrap();
+    run.resolved().unwrap()
+}
+
+/// Writes a recording of `scene` with `episodes` as the final simulator evaluation.
+fn record(dir: &Path, name: &str, scene: &Scene, episodes: &[Vec<Vec2>]) -> PathBuf {
+    let path = dir.join(format!("{name}.rrd"));
+    let recorder = Recorder::create(name, &path, &Viewer::None, scene).unwrap();
+    recorder.evaluation(1000, "simulator", episodes).unwrap();
+    recorder.finish().unwrap();
+    path
+}
+
+/// States spread along the level set, every component, to be looked up on screen.
+fn level_set_samples(scene: &Scene) -> Vec<Vec2> {
+    let points: Vec<Vec2> = scene.level_set.iter().flat_map(drawn_points).collect();
+    let every = (points.len() / 150).max(1);
+    points.into_iter().step_by(every).collect()
+}
+
+#[test]
+#[ignore = "needs the Rerun viewer and a Vulkan renderer: run by `cargo xtask test`"]
+fn the_world_view_shows_the_orbit_on_the_level_set_and_not_a_parked_agent() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The goal-directed scene: its level set is not symmetric top to bottom, so a
+    // view drawn `y` down would put it elsewhere.
+    let run = shipped("goal-directed", "vector-field");
+    let scene = Scene::new(&run, run.record.heat_resolution, run.record.arrows_per_axis).unwrap();
+    let start = Vec2::new(0.1, 0.1);
+    // Orbiting: every level-set component traced once, from the start.
+    let orbit: Vec<Vec<Vec2>> =
+        scene.level_set.iter().map(|c| std::iter::once(start).chain(drawn_points(c)).collect()).collect();
+    // Parked: straight to one point of the level set, then stay.
+    let spot = scene.level_set[0].points[0];
+    let parked: Vec<Vec<Vec2>> =
+        (0..8).map(|_| (0..=40).map(|k| start.lerp(spot, (k as f32 / 20.0).min(1.0))).collect()).collect();
+    let samples = level_set_samples(&scene);
+    let share = |shot: &Shot, c: [u8; 3], tol: f32| {
+        let square = world_square(shot);
+        let hits = samples.iter().filter(|&&s| shot.near(to_pixel(square, s), 5, c, tol)).count();
+        hits as f32 / samples.len() as f32
+    };
+
+    let shot = screenshot(&record(tmp.path(), "orbit", &scene, &orbit));
+    assert_no_error_marker(&shot, "orbit");
+    let on_orbit = share(&shot, SIMULATOR_COLOR, 60.0);
+    assert!(on_orbit > 0.9, "the orbit's colour on only {on_orbit:.2} of the level set");
+
+    let shot = screenshot(&record(tmp.path(), "parked", &scene, &parked));
+    assert_no_error_marker(&shot, "parked");
+    let on_parked = share(&shot, SIMULATOR_COLOR, 60.0);
+    assert!(on_parked < 0.1, "a parked agent's colour on {on_parked:.2} of the level set");
+    // Where no trajectory covers it, the level set itself is on screen, `y` up.
+    let white = share(&shot, LEVEL_SET_COLOR, 40.0);
+    assert!(white > 0.85, "the level set drawn at only {white:.2} of its places (`y` up)");
+}
+
+#[test]
+#[ignore = "needs the Rerun viewer and a Vulkan renderer: run by `cargo xtask test`"]
+fn a_short_run_opens_on_views_that_all_have_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (scenario, design) in [("goal-directed", "vector-field"), ("pure-exploration", "state-intrinsic")] {
+        let mut run = shipped(scenario, design);
+        run.learner.actor = serde_json::from_str(r#"{"kind": "gaussian", "hidden": 32}"#).unwrap();
+        run.train = TrainConfig {
+            n_envs: 4,
+            env_steps: 480,
+            warmup_steps: 240,
+            updates_per_step: 1,
+            eval_every_updates: 20,
+            eval_episodes: 4,
+            seed: 0,
+            lr_schedule: Default::default(),
+        };
+        run.record.log_every_updates = 10;
+        let dir = tmp.path().join(scenario);
+        let stop = AtomicBool::new(false);
+        let opts = RunOptions {
+            device: tch::Device::Cpu,
+            viewer: Viewer::None,
+            name: format!("{scenario}/{design}"),
+            stop: &stop,
+            progress: false,
+        };
+        run_to_dir(&run, &dir, &opts).unwrap();
+        let shot = screenshot(&dir.join("recording.rrd"));
+        assert_no_error_marker(&shot, scenario);
+        let square = world_square(&shot);
+        let (left, top, w, h) = square;
+        let inside = shot.matching(SIMULATOR_COLOR, 60.0, left as usize, (left + w) as usize);
+        let inside = inside.iter().filter(|p| (p.1 as f32) >= top && (p.1 as f32) < top + h).count();
+        assert!(inside > 100, "{scenario}: the final evaluation's episodes are not in the world view");
+    }
+}
