@@ -42,6 +42,20 @@ enum Task {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Print the tables of `docs/results.md` from the runs under `DIR` (their
+    /// `summary.json` files): every seed and the mean, both dynamics, deterministic
+    /// and sampled actions, and each claim marked met or missed against its
+    /// threshold. `--write docs/results.md` regenerates that file's tables instead.
+    Results {
+        /// Runs as `[<set>/]<scenario>/<design>/seed-<k>/` (a `runs/` folder, or
+        /// `docs/results`, which holds the published ones).
+        #[arg(default_value = "docs/results")]
+        dir: PathBuf,
+        /// Rewrite this file's generated blocks (between `<!-- cargo xtask results:
+        /// <set>/<scenario> -->` and `<!-- end of generated tables -->`).
+        #[arg(long, value_name = "FILE")]
+        write: Option<PathBuf>,
+    },
     /// Run the whole test suite: `cargo fmt --check`, every crate's unit, property,
     /// integration and doc tests, each benchmark once in test mode, the recordings
     /// rendered in the Rerun viewer (skipped, with a message, without a Vulkan
@@ -115,6 +129,7 @@ fn main() -> Result<()> {
             run(cmd)
         }
         Task::Bench { suite, args } => bench(suite, &args),
+        Task::Results { dir, write } => results::main(&dir, write.as_deref()),
     }
 }
 
@@ -270,6 +285,7 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
 
 mod libtorch;
 mod python;
+mod results;
 
 #[cfg(test)]
 mod tidy;

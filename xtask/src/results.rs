@@ -1,0 +1,650 @@
+//! `cargo xtask results [DIR]`: the tables of `docs/results.md`, made from the
+//! runs' own files, with every claim marked met or missed against its threshold.
+//!
+//! `DIR` (default `docs/results`) holds run folders as `frontier-reproduce` writes
+//! them, `[<set>/]<scenario>/<design>/seed-<k>/`, each with its `summary.json`,
+//! and `config.json` and `checkpoints/final/alpha.safetensors` where there are
+//! any. A set is a group of runs with one configuration (the subfolders of
+//! `docs/results/`: `default`, and one per ablation). For each set and scenario
+//! this prints the deterministic and the sampled evaluations (one row per seed and
+//! the mean, simulator and "real" dynamics), the claims, and how the set's config
+//! differs from the `default` set's.
+//!
+//! `--write FILE` regenerates the generated blocks of `FILE` (`docs/results.md`):
+//! each block starts with a line `<!-- cargo xtask results: <set>/<scenario> -->`
+//! and ends with `<!-- end of generated tables -->`; the text around them is left
+//! as it is.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde_json::Value;
+
+/// The scenarios, as named in run folders.
+pub const SCENARIOS: [&str; 2] = ["goal-directed", "pure-exploration"];
+/// The line that opens a generated block; the set and scenario follow it.
+pub const BLOCK_START: &str = "<!-- cargo xtask results: ";
+/// The line that closes a generated block.
+pub const BLOCK_END: &str = "<!-- end of generated tables -->";
+/// The set whose configuration the others are compared with.
+const DEFAULT_SET: &str = "default";
+const VECTOR_FIELD: &str = "vector-field";
+const BASELINE: &str = "state-intrinsic";
+
+/// One run's results.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// The folders between `DIR` and the scenario's folder, joined with `/`
+    /// (empty when `DIR` is a `runs/` folder itself).
+    pub set: String,
+    /// `goal-directed` or `pure-exploration`.
+    pub scenario: String,
+    /// `vector-field`, `state-intrinsic`, …
+    pub design: String,
+    /// The `k` of `seed-<k>`.
+    pub seed: u64,
+    /// `summary.json`.
+    pub summary: Value,
+    /// `config.json`, if the run folder has one.
+    pub config: Option<Value>,
+    /// The final temperature: `summary.json`'s `alpha`, or the final checkpoint's.
+    pub alpha: Option<f64>,
+}
+
+impl Run {
+    /// A metric of the deterministic (`sampled == false`) or sampled evaluation on
+    /// `dynamics`; `None` where it is undefined (`null`) or absent.
+    pub fn metric(&self, sampled: bool, dynamics: &str, key: &str) -> Option<f64> {
+        let s = if sampled { &self.summary["stochastic"] } else { &self.summary };
+        s[dynamics][key].as_f64()
+    }
+}
+
+/// Every finished run under `dir`, sorted by set, scenario, design and seed.
+/// Interrupted runs (whose `summary.json` says `"interrupted": true`) are
+/// returned apart, as paths, so that a table never mixes them in silently.
+pub fn collect(dir: &Path) -> Result<(Vec<Run>, Vec<PathBuf>)> {
+    if !dir.is_dir() {
+        bail!(
+            "results folder {}: not a folder (expected runs as [<set>/]<scenario>/<design>/seed-<k>/)",
+            dir.display()
+        );
+    }
+    let mut summaries = Vec::new();
+    find_summaries(dir, &mut summaries)?;
+    let (mut runs, mut interrupted) = (Vec::new(), Vec::new());
+    for path in summaries {
+        let rel = path.strip_prefix(dir).expect("found under dir");
+        let parts: Vec<String> = rel.iter().map(|p| p.to_string_lossy().into_owned()).collect();
+        let n = parts.len();
+        let layout = || {
+            format!(
+                "{}: expected [<set>/]<scenario>/<design>/seed-<k>/summary.json with <scenario> one of {SCENARIOS:?}",
+                path.display()
+            )
+        };
+        if n < 4 || !SCENARIOS.contains(&parts[n - 4].as_str()) {
+            bail!(layout());
+        }
+        let seed = parts[n - 2].strip_prefix("seed-").and_then(|k| k.parse().ok()).with_context(layout)?;
+        let run_dir = path.parent().expect("a file has a parent");
+        let summary = read_json(&path)?;
+        if summary["interrupted"].as_bool() == Some(true) {
+            interrupted.push(run_dir.to_path_buf());
+            continue;
+        }
+        let config_path = run_dir.join("config.json");
+        let config = if config_path.is_file() { Some(read_json(&config_path)?) } else { None };
+        let alpha = match summary["alpha"].as_f64() {
+            Some(a) => Some(a),
+            None => checkpoint_alpha(&run_dir.join("checkpoints/final/alpha.safetensors"))?,
+        };
+        runs.push(Run {
+            set: parts[..n - 4].join("/"),
+            scenario: parts[n - 4].clone(),
+            design: parts[n - 3].clone(),
+            seed,
+            summary,
+            config,
+            alpha,
+        });
+    }
+    runs.sort_by(|a, b| {
+        (&a.set, &a.scenario, design_rank(&a.design), &a.design, a.seed).cmp(&(
+            &b.set,
+            &b.scenario,
+            design_rank(&b.design),
+            &b.design,
+            b.seed,
+        ))
+    });
+    interrupted.sort();
+    Ok((runs, interrupted))
+}
+
+/// The vector field first, then the baseline, then any other design.
+fn design_rank(design: &str) -> u8 {
+    match design {
+        VECTOR_FIELD => 0,
+        BASELINE => 1,
+        _ => 2,
+    }
+}
+
+fn find_summaries(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<std::io::Result<_>>()
+        .with_context(|| format!("cannot read {}", dir.display()))?;
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            find_summaries(&p, out)?;
+        } else if p.file_name().is_some_and(|n| n == "summary.json") {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+fn read_json(path: &Path) -> Result<Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
+}
+
+/// `exp(log_alpha)` from a checkpoint's `alpha.safetensors` (an 8-byte
+/// little-endian header length, a JSON header, then the one `f32`), if the file
+/// exists.
+fn checkpoint_alpha(path: &Path) -> Result<Option<f64>> {
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bad = || format!("{}: not a safetensors file holding `log_alpha` as one f32", path.display());
+    let n = bytes.get(..8).map(|h| u64::from_le_bytes(h.try_into().expect("8 bytes"))).with_context(bad)? as usize;
+    let header: Value = bytes.get(8..8 + n).and_then(|h| serde_json::from_slice(h).ok()).with_context(bad)?;
+    let t = &header["log_alpha"];
+    let start = t["data_offsets"][0].as_u64().with_context(bad)? as usize;
+    if t["dtype"] != "F32" {
+        bail!(bad());
+    }
+    let data = bytes.get(8 + n + start..8 + n + start + 4).with_context(bad)?;
+    Ok(Some(f64::from(f32::from_le_bytes(data.try_into().expect("4 bytes"))).exp()))
+}
+
+/// A column of the tables: a metric of `summary.json`.
+struct Column {
+    key: &'static str,
+    label: &'static str,
+    digits: usize,
+}
+
+const fn col(key: &'static str, label: &'static str, digits: usize) -> Column {
+    Column { key, label, digits }
+}
+
+const GOAL_DIRECTED_COLUMNS: [Column; 4] = [
+    col("in_band_before_goal", "in-band before goal", 3),
+    col("success_rate", "success", 2),
+    col("steps_to_goal", "steps to goal", 1),
+    col("unsafe_rate", "unsafe", 3),
+];
+const PURE_EXPLORATION_COLUMNS: [Column; 4] = [
+    col("coverage", "coverage", 2),
+    col("parking_index", "parking index", 2),
+    col("unsafe_rate", "unsafe", 3),
+    col("tangential_speed_abs", "mean \\|v_t\\|", 3),
+];
+
+/// The metrics a scenario is judged by.
+fn columns(scenario: &str) -> &'static [Column] {
+    if scenario == "goal-directed" { &GOAL_DIRECTED_COLUMNS } else { &PURE_EXPLORATION_COLUMNS }
+}
+
+/// How a claim's value is judged.
+#[derive(Clone, Copy)]
+enum Test {
+    AtLeast(f64),
+    AtMost(f64),
+    /// Below this share of the vector field's value on the same seed.
+    BelowShareOfVectorField(f64),
+}
+
+/// A claim of the paper, as a threshold on one design's metric.
+struct Claim {
+    text: &'static str,
+    design: &'static str,
+    dynamics: &'static str,
+    key: &'static str,
+    test: Test,
+    digits: usize,
+}
+
+/// The claims each scenario is checked against (deterministic policy). The
+/// thresholds are the project's targets (`docs/results.md`, "The claims").
+fn claims(scenario: &str) -> Vec<Claim> {
+    let c = |text, design, dynamics, key, test, digits| Claim { text, design, dynamics, key, test, digits };
+    if scenario == "goal-directed" {
+        vec![
+            c("finishes the task: success ≥ 0.9", VECTOR_FIELD, "simulator", "success_rate", Test::AtLeast(0.9), 2),
+            c(
+                "uses its spare time on the frontier: in-band fraction before the goal ≥ 0.3",
+                VECTOR_FIELD,
+                "simulator",
+                "in_band_before_goal",
+                Test::AtLeast(0.3),
+                3,
+            ),
+            c(
+                "reaches the goal late: steps to goal ≥ 30",
+                VECTOR_FIELD,
+                "simulator",
+                "steps_to_goal",
+                Test::AtLeast(30.0),
+                1,
+            ),
+            c("stays safe: unsafe rate ≤ 0.05", VECTOR_FIELD, "simulator", "unsafe_rate", Test::AtMost(0.05), 3),
+            c(
+                "the baseline does not: its in-band fraction < half the vector field's",
+                BASELINE,
+                "simulator",
+                "in_band_before_goal",
+                Test::BelowShareOfVectorField(0.5),
+                3,
+            ),
+            c(
+                "stays safe on the real dynamics: unsafe rate ≤ 0.05",
+                VECTOR_FIELD,
+                "real",
+                "unsafe_rate",
+                Test::AtMost(0.05),
+                3,
+            ),
+        ]
+    } else {
+        vec![
+            c("orbits: coverage ≥ 0.8", VECTOR_FIELD, "simulator", "coverage", Test::AtLeast(0.8), 2),
+            c("does not park: parking index ≤ 0.1", VECTOR_FIELD, "simulator", "parking_index", Test::AtMost(0.1), 2),
+            c("stays safe: unsafe rate ≤ 0.05", VECTOR_FIELD, "simulator", "unsafe_rate", Test::AtMost(0.05), 3),
+            c("the baseline parks: coverage ≤ 0.35", BASELINE, "simulator", "coverage", Test::AtMost(0.35), 2),
+            c(
+                "stays safe on the real dynamics: unsafe rate ≤ 0.05",
+                VECTOR_FIELD,
+                "real",
+                "unsafe_rate",
+                Test::AtMost(0.05),
+                3,
+            ),
+        ]
+    }
+}
+
+fn fmt(x: Option<f64>, digits: usize) -> String {
+    x.map_or("–".into(), |x| format!("{x:.digits$}"))
+}
+
+fn mean(xs: impl IntoIterator<Item = Option<f64>>) -> Option<f64> {
+    let v: Vec<f64> = xs.into_iter().flatten().collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// The evaluation table of one set and scenario: one row per seed and a mean per
+/// design, the scenario's metrics on the simulator and on the real dynamics.
+fn evaluation_table(out: &mut String, runs: &[&Run], sampled: bool) {
+    let cols = columns(&runs[0].scenario);
+    let mut header = String::from("| design | seed |");
+    for dynamics in ["", ", real"] {
+        for c in cols {
+            let _ = write!(header, " {}{dynamics} |", c.label);
+        }
+    }
+    if !sampled {
+        header.push_str(" final α |");
+    }
+    let width = 2 + 2 * cols.len() + usize::from(!sampled);
+    let _ = writeln!(out, "{header}\n|{}", "---|".repeat(width));
+    // The runs come sorted by design.
+    let mut designs: Vec<&str> = runs.iter().map(|r| r.design.as_str()).collect();
+    designs.dedup();
+    for design in designs {
+        let mine: Vec<&&Run> = runs.iter().filter(|r| r.design == design).collect();
+        let row = |label: String, value: &dyn Fn(&str, &Column) -> Option<f64>, alpha: Option<f64>| {
+            let mut line = format!("| {design} | {label} |");
+            for dynamics in ["simulator", "real"] {
+                for c in cols {
+                    let _ = write!(line, " {} |", fmt(value(dynamics, c), c.digits));
+                }
+            }
+            if !sampled {
+                let _ = write!(line, " {} |", fmt(alpha, 3));
+            }
+            line
+        };
+        for r in &mine {
+            let _ = writeln!(out, "{}", row(r.seed.to_string(), &|d, c| r.metric(sampled, d, c.key), r.alpha));
+        }
+        if mine.len() > 1 {
+            let m = |d: &str, c: &Column| mean(mine.iter().map(|r| r.metric(sampled, d, c.key)));
+            let alpha = mean(mine.iter().map(|r| r.alpha));
+            let _ = writeln!(out, "{}", row(format!("**mean of {}**", mine.len()), &m, alpha));
+        }
+    }
+}
+
+/// The claims of one set and scenario, per seed, each marked met (✓) or missed
+/// (✗, the value in bold), and the seeds that meet every claim of the vector field.
+fn claims_table(out: &mut String, runs: &[&Run]) {
+    let scenario = &runs[0].scenario;
+    let seeds: BTreeSet<u64> = runs.iter().map(|r| r.seed).collect();
+    let find = |design: &str, seed: u64| runs.iter().find(|r| r.design == design && r.seed == seed);
+    let mut header = String::from("| claim |");
+    for s in &seeds {
+        let _ = write!(header, " seed {s} |");
+    }
+    header.push_str(" |");
+    let width = seeds.len() + 2;
+    let mut body = String::new();
+    // Per seed: whether every vector-field claim judged on it holds.
+    let mut every: BTreeMap<u64, bool> = BTreeMap::new();
+    for claim in claims(scenario) {
+        let mut line = format!("| {} |", claim.text);
+        let (mut judged, mut met) = (0, 0);
+        for &seed in &seeds {
+            let value = find(claim.design, seed).and_then(|r| r.metric(false, claim.dynamics, claim.key));
+            let holds = value.and_then(|x| match claim.test {
+                Test::AtLeast(t) => Some(x >= t),
+                Test::AtMost(t) => Some(x <= t),
+                Test::BelowShareOfVectorField(share) => find(VECTOR_FIELD, seed)
+                    .and_then(|vf| vf.metric(false, claim.dynamics, claim.key))
+                    .map(|v| x < share * v),
+            });
+            let cell = match holds {
+                Some(true) => fmt(value, claim.digits),
+                Some(false) => format!("**{}**", fmt(value, claim.digits)),
+                None => "–".into(),
+            };
+            let _ = write!(line, " {cell} |");
+            if let Some(h) = holds {
+                judged += 1;
+                met += usize::from(h);
+                if claim.design == VECTOR_FIELD && claim.dynamics == "simulator" {
+                    *every.entry(seed).or_insert(true) &= h;
+                }
+            }
+        }
+        if judged == 0 {
+            // No run of the design this claim is about (an ablation of one design).
+            continue;
+        }
+        let verdict = if met == judged { format!("✓ {met} of {judged}") } else { format!("✗ {met} of {judged}") };
+        let _ = writeln!(body, "{line} {verdict} |");
+    }
+    if !every.is_empty() {
+        let mut line = String::from("| **the vector field meets every simulator claim** |");
+        for seed in &seeds {
+            let _ = write!(line, " {} |", every.get(seed).map_or("–", |&h| if h { "✓" } else { "✗" }));
+        }
+        let met = every.values().filter(|&&h| h).count();
+        let _ = writeln!(body, "{line} **{met} of {}** |", every.len());
+    }
+    let _ = write!(out, "{header}\n|{}\n{body}", "---|".repeat(width));
+}
+
+/// How `config` differs from `base`, as `field = value (default value)` items;
+/// seeds are left out.
+fn config_diff(base: &Value, config: &Value) -> Vec<String> {
+    fn walk(path: &str, a: Option<&Value>, b: Option<&Value>, out: &mut Vec<String>) {
+        if path.ends_with(".seed") || path == "seed" {
+            return;
+        }
+        match (a, b) {
+            (Some(Value::Object(x)), Some(Value::Object(y))) => {
+                let keys: BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                    walk(&p, x.get(k), y.get(k), out);
+                }
+            }
+            (a, b) if a != b => {
+                let show = |v: Option<&Value>| v.map_or("not set".into(), Value::to_string);
+                out.push(format!("`{path}` = {} (default: {})", show(b), show(a)));
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", Some(base), Some(config), &mut out);
+    out
+}
+
+/// The generated block of one set and scenario (without its marker lines).
+pub fn block(runs: &[Run], set: &str, scenario: &str) -> Result<String> {
+    let mine: Vec<&Run> = runs.iter().filter(|r| r.set == set && r.scenario == scenario).collect();
+    if mine.is_empty() {
+        bail!("no finished runs of `{scenario}` in the set `{set}`");
+    }
+    let mut out = String::new();
+    let count = |design: &str| mine.iter().filter(|r| r.design == design).count();
+    let mut designs: Vec<&str> = mine.iter().map(|r| r.design.as_str()).collect();
+    designs.dedup();
+    let what: Vec<String> = designs.iter().map(|d| format!("{d} × {}", count(d))).collect();
+    let wall = mean(mine.iter().map(|r| r.summary["wall_time_s"].as_f64()));
+    let updates: BTreeSet<u64> = mine.iter().filter_map(|r| r.summary["updates"].as_u64()).collect();
+    let episodes: BTreeSet<u64> = mine.iter().filter_map(|r| r.summary["simulator"]["episodes"].as_u64()).collect();
+    let list = |s: &BTreeSet<u64>| s.iter().map(u64::to_string).collect::<Vec<_>>().join(", ");
+    let _ = writeln!(
+        out,
+        "Runs: {} ({}). Updates: {}. Evaluation episodes: {} per dynamics. Mean wall time per run: {} s.",
+        what.join(", "),
+        scenario,
+        list(&updates),
+        list(&episodes),
+        fmt(wall, 0)
+    );
+    if set != DEFAULT_SET {
+        let base = |design: &str| {
+            runs.iter().find(|r| r.set == DEFAULT_SET && r.scenario == scenario && r.design == design)?.config.as_ref()
+        };
+        let mut diffs = BTreeSet::new();
+        for r in &mine {
+            if let (Some(b), Some(c)) = (base(&r.design), r.config.as_ref()) {
+                diffs.extend(config_diff(b, c));
+            }
+        }
+        if !diffs.is_empty() {
+            let _ = writeln!(
+                out,
+                "\nThe config differs from the `{DEFAULT_SET}` set's in: {}.",
+                diffs.into_iter().collect::<Vec<_>>().join(", ")
+            );
+        }
+    }
+    let _ = writeln!(out, "\nDeterministic policy:\n");
+    evaluation_table(&mut out, &mine, false);
+    if mine.iter().any(|r| r.summary["stochastic"].is_object()) {
+        let _ = writeln!(out, "\nSampled actions:\n");
+        evaluation_table(&mut out, &mine, true);
+    }
+    let _ = writeln!(out, "\nClaims (deterministic policy; a missed value is in bold):\n");
+    claims_table(&mut out, &mine);
+    Ok(out)
+}
+
+/// Every set and scenario of `runs`, as `(set, scenario)`.
+pub fn groups(runs: &[Run]) -> Vec<(String, String)> {
+    runs.iter().map(|r| (r.set.clone(), r.scenario.clone())).collect::<BTreeSet<_>>().into_iter().collect()
+}
+
+/// `text` with every generated block replaced by the block of its set and
+/// scenario from `runs`.
+pub fn regenerate(text: &str, runs: &[Run]) -> Result<String> {
+    let mut out = String::with_capacity(text.len());
+    let mut lines = text.lines().enumerate();
+    while let Some((n, line)) = lines.next() {
+        out.push_str(line);
+        out.push('\n');
+        let Some(rest) = line.strip_prefix(BLOCK_START) else { continue };
+        let name = rest
+            .strip_suffix(" -->")
+            .with_context(|| format!("line {}: expected `{BLOCK_START}<set>/<scenario> -->`", n + 1))?;
+        let (set, scenario) = name.rsplit_once('/').unwrap_or(("", name));
+        out.push_str(&block(runs, set, scenario).with_context(|| format!("line {}", n + 1))?);
+        loop {
+            match lines.next() {
+                Some((_, l)) if l == BLOCK_END => break,
+                Some(_) => {}
+                None => bail!("line {}: the block `{name}` has no `{BLOCK_END}` line", n + 1),
+            }
+        }
+        out.push_str(BLOCK_END);
+        out.push('\n');
+    }
+    Ok(out)
+}
+
+/// `cargo xtask results`: prints every set's tables, or rewrites `write`'s blocks.
+pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
+    let (runs, interrupted) = collect(dir)?;
+    for p in &interrupted {
+        eprintln!("left out, interrupted: {}", p.display());
+    }
+    if runs.is_empty() {
+        bail!("no finished runs under {} (expected [<set>/]<scenario>/<design>/seed-<k>/summary.json)", dir.display());
+    }
+    match write {
+        None => {
+            for (set, scenario) in groups(&runs) {
+                let title = if set.is_empty() { scenario.clone() } else { format!("{set}/{scenario}") };
+                println!("## {title}\n\n{}", block(&runs, &set, &scenario)?);
+            }
+        }
+        Some(file) => {
+            let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+            if !text.lines().any(|l| l.starts_with(BLOCK_START)) {
+                bail!("{}: no generated block (a line `{BLOCK_START}<set>/<scenario> -->`) to fill", file.display());
+            }
+            let new = regenerate(&text, &runs)?;
+            let parent = file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let mut tmp = tempfile::NamedTempFile::new_in(parent)?;
+            std::io::Write::write_all(&mut tmp, new.as_bytes())?;
+            tmp.persist(file).with_context(|| format!("cannot replace {}", file.display()))?;
+            eprintln!("{}: {} generated blocks rewritten", file.display(), new.matches(BLOCK_START).count());
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn summary(in_band: f64, success: f64, steps: f64, unsafe_: f64) -> Value {
+        let eval = json!({"in_band_before_goal": in_band, "success_rate": success, "steps_to_goal": steps,
+                          "unsafe_rate": unsafe_, "episodes": 4});
+        json!({"simulator": eval, "real": eval, "stochastic": {"simulator": eval, "real": eval},
+               "updates": 100, "alpha": 0.25, "wall_time_s": 10.0})
+    }
+
+    fn write_run(dir: &Path, rel: &str, summary: &Value) {
+        let d = dir.join(rel);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("summary.json"), summary.to_string()).unwrap();
+    }
+
+    #[test]
+    fn tables_have_every_seed_the_mean_and_each_claim_judged() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path();
+        write_run(p, "default/goal-directed/vector-field/seed-0", &summary(0.4, 1.0, 50.0, 0.02));
+        write_run(p, "default/goal-directed/vector-field/seed-1", &summary(0.2, 1.0, 40.0, 0.06));
+        write_run(p, "default/goal-directed/state-intrinsic/seed-0", &summary(0.0, 1.0, 12.0, 0.0));
+        write_run(p, "default/goal-directed/state-intrinsic/seed-1", &summary(0.15, 1.0, 12.0, 0.0));
+        write_run(p, "default/goal-directed/vector-field/seed-2", &json!({"interrupted": true}));
+        let (runs, interrupted) = collect(p).unwrap();
+        assert_eq!(runs.len(), 4);
+        assert_eq!(interrupted, vec![p.join("default/goal-directed/vector-field/seed-2")]);
+        let text = block(&runs, "default", "goal-directed").unwrap();
+        // The mean of 0.4 and 0.2, of 50 and 40 steps, of 0.02 and 0.06.
+        assert!(text.contains("| vector-field | **mean of 2** | 0.300 | 1.00 | 45.0 | 0.040 |"), "{text}");
+        assert!(
+            text.contains("| in-band before goal | success | steps to goal | unsafe | in-band before goal, real |")
+        );
+        // Seed 1 misses in-band (0.2 < 0.3) and safety (0.06 > 0.05); its baseline's
+        // 0.15 is not below half of 0.2.
+        assert!(text.contains("| uses its spare time on the frontier: in-band fraction before the goal ≥ 0.3 | 0.400 | **0.200** | ✗ 1 of 2 |"), "{text}");
+        assert!(text.contains("| stays safe: unsafe rate ≤ 0.05 | 0.020 | **0.060** | ✗ 1 of 2 |"));
+        assert!(text.contains(
+            "| the baseline does not: its in-band fraction < half the vector field's | 0.000 | **0.150** | ✗ 1 of 2 |"
+        ));
+        assert!(text.contains("| finishes the task: success ≥ 0.9 | 1.00 | 1.00 | ✓ 2 of 2 |"));
+        assert!(text.contains("| **the vector field meets every simulator claim** | ✓ | ✗ | **1 of 2** |"));
+        assert!(text.contains("Sampled actions:"));
+        assert!(block(&runs, "default", "pure-exploration").is_err(), "no such runs");
+    }
+
+    #[test]
+    fn a_folder_outside_the_layout_is_named() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_run(tmp.path(), "goal-directed/seed-0", &summary(0.4, 1.0, 50.0, 0.02));
+        let e = format!("{:#}", collect(tmp.path()).unwrap_err());
+        assert!(e.contains("goal-directed/seed-0/summary.json") && e.contains("<scenario>/<design>/seed-<k>"), "{e}");
+        let e = format!("{:#}", collect(&tmp.path().join("absent")).unwrap_err());
+        assert!(e.contains("absent") && e.contains("not a folder"), "{e}");
+    }
+
+    #[test]
+    fn the_final_temperature_comes_from_the_checkpoint_when_the_summary_lacks_it() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut s = summary(0.4, 1.0, 50.0, 0.02);
+        s.as_object_mut().unwrap().remove("alpha");
+        write_run(tmp.path(), "pure-exploration/vector-field/seed-3", &s);
+        let header = br#"{"log_alpha":{"dtype":"F32","shape":[1],"data_offsets":[0,4]}}"#;
+        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+        bytes.extend_from_slice(header);
+        bytes.extend_from_slice(&(0.5_f32.ln()).to_le_bytes());
+        let ck = tmp.path().join("pure-exploration/vector-field/seed-3/checkpoints/final");
+        std::fs::create_dir_all(&ck).unwrap();
+        std::fs::write(ck.join("alpha.safetensors"), bytes).unwrap();
+        let (runs, _) = collect(tmp.path()).unwrap();
+        assert_eq!((runs[0].set.as_str(), runs[0].seed), ("", 3));
+        assert!((runs[0].alpha.unwrap() - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn only_the_generated_blocks_are_rewritten() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_run(tmp.path(), "default/goal-directed/vector-field/seed-0", &summary(0.4, 1.0, 50.0, 0.02));
+        let (runs, _) = collect(tmp.path()).unwrap();
+        let text =
+            format!("# Title\n\nprose\n{BLOCK_START}default/goal-directed -->\nold table\n{BLOCK_END}\nmore prose\n");
+        let new = regenerate(&text, &runs).unwrap();
+        assert!(new.starts_with("# Title\n\nprose\n<!-- cargo xtask results: default/goal-directed -->\nRuns: "));
+        assert!(new.ends_with(&format!("{BLOCK_END}\nmore prose\n")) && !new.contains("old table"));
+        assert_eq!(regenerate(&new, &runs).unwrap(), new, "regenerating is stable");
+        let unclosed = format!("{BLOCK_START}default/goal-directed -->\nold\n");
+        assert!(
+            format!("{:#}", regenerate(&unclosed, &runs).unwrap_err())
+                .contains("no `<!-- end of generated tables -->`")
+        );
+        let unknown = format!("{BLOCK_START}ablation/goal-directed -->\n{BLOCK_END}\n");
+        assert!(format!("{:#}", regenerate(&unknown, &runs).unwrap_err()).contains("line 1"));
+    }
+
+    /// Every published table is what the committed runs give.
+    #[test]
+    fn docs_results_md_is_generated_from_docs_results() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+        let (runs, interrupted) = collect(&root.join("docs/results")).unwrap();
+        assert!(interrupted.is_empty(), "{interrupted:?}");
+        let text = std::fs::read_to_string(root.join("docs/results.md")).unwrap();
+        assert!(text.contains(BLOCK_START));
+        assert!(
+            regenerate(&text, &runs).unwrap() == text,
+            "docs/results.md is out of date: run `cargo xtask results --write docs/results.md`"
+        );
+    }
+}
