@@ -4,7 +4,7 @@
 //! with `--spawn` / `--connect`) shows, without a click and on the `update`
 //! timeline at its end:
 //!
-//! - **world**: the `U` heat map, the level set `U = U_mid` (white), the band
+//! - **world**: the `U` heat map, the level set `U = U_mid` (white, on top), the band
 //!   edges (grey), the shaping field (orange arrows, vector-field designs only),
 //!   the goal (green, goal-directed only) and the final evaluation episodes,
 //!   simulator in magenta and "real" dynamics in cyan;
@@ -156,7 +156,7 @@ impl Recorder {
     /// Sends the blueprint and logs the static scene.
     fn start(mut self, scene: &Scene) -> Result<Self, RunError> {
         self.goal_directed = scene.goal.is_some();
-        blueprint(self.goal_directed).send(&self.rec, rerun::blueprint::BlueprintActivation::default())?;
+        send_blueprint(&self.rec, self.goal_directed)?;
         self.scene(scene)?;
         Ok(self)
     }
@@ -183,8 +183,8 @@ impl Recorder {
             "world/level_set",
             &rerun::LineStrips2D::new(strips(&scene.level_set))
                 .with_colors([color(LEVEL_SET_COLOR)])
-                .with_radii([0.003])
-                .with_draw_order(30.0),
+                .with_radii([0.0012])
+                .with_draw_order(50.0),
         )?;
         r.log_static(
             "world/band",
@@ -262,7 +262,7 @@ impl Recorder {
             path.as_str(),
             &rerun::LineStrips2D::new(states.iter().map(|e| to_points(e)))
                 .with_colors([color(c)])
-                .with_radii([0.0015])
+                .with_radii([0.002])
                 .with_draw_order(order),
         )?;
         self.visitation(dynamics, states)?;
@@ -325,13 +325,48 @@ impl Recorder {
     }
 }
 
-/// The layout a recording opens in (see the module documentation).
-pub fn blueprint(goal_directed: bool) -> Blueprint {
-    let world = Spatial2DView::new("world").with_origin("/").with_contents([
-        "+ /world/**",
-        "- /world/eval/real/agents",
-        "- /world/eval/simulator/agents",
-    ]);
+/// Sends [`blueprint`] to `rec`, activated, with every chart's time axis set to
+/// the whole timeline. The viewer opens a recording at its end, and a chart
+/// without that setting would show only the last stretch of its curve; the Rust
+/// blueprint builder has no setter for it yet, so the setting is logged into the
+/// same blueprint store before the activation.
+pub fn send_blueprint(rec: &RecordingStream, goal_directed: bool) -> Result<(), RunError> {
+    use rerun::external::re_log_types::LogMsg;
+    use rerun::external::re_sdk_types::blueprint::archetypes::TimeAxis;
+    use rerun::external::re_sdk_types::blueprint::components::TimeRange;
+
+    let (layout, charts) = blueprint(goal_directed);
+    let (staging, storage) = rerun::RecordingStreamBuilder::new(APPLICATION_ID).memory()?;
+    layout.send(&staging, rerun::blueprint::BlueprintActivation::default())?;
+    let mut msgs = storage.take();
+    let activation =
+        msgs.iter().position(|m| matches!(m, LogMsg::BlueprintActivationCommand(_))).map(|k| msgs.remove(k));
+    let Some(LogMsg::BlueprintActivationCommand(activation)) = activation else {
+        return Err(RunError::Record("the blueprint came without its activation command".into()));
+    };
+    let id = activation.blueprint_id.clone();
+    msgs.retain(|m| m.store_id() == &id);
+    let (axes, axes_storage) = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
+        .recording_id(id.recording_id().clone())
+        .blueprint()
+        .memory()?;
+    axes.set_time_sequence("blueprint", 0);
+    let everything = rerun::datatypes::TimeRange {
+        start: rerun::datatypes::TimeRangeBoundary::Infinite,
+        end: rerun::datatypes::TimeRangeBoundary::Infinite,
+    };
+    for chart in &charts {
+        axes.log(format!("{chart}/TimeAxis"), &TimeAxis::new().with_view_range(TimeRange(everything)))?;
+    }
+    msgs.extend(axes_storage.take().into_iter().filter(|m| matches!(m, LogMsg::ArrowMsg(..)) && m.store_id() == &id));
+    rec.send_blueprint(msgs, activation);
+    Ok(())
+}
+
+/// The layout a recording opens in (see the module documentation), and the
+/// blueprint paths of its time-series views.
+pub fn blueprint(goal_directed: bool) -> (Blueprint, Vec<String>) {
+    let world = Spatial2DView::new("world").with_origin("/").with_contents(["+ /world/**"]);
     let visitation = |dynamics: &str, title: &str| {
         Spatial2DView::new(title).with_origin("/").with_contents([
             format!("+ /visitation/{dynamics}"),
@@ -340,10 +375,15 @@ pub fn blueprint(goal_directed: bool) -> Blueprint {
             "+ /world/goal".into(),
         ])
     };
-    let series = |title: &str, entities: &[&str]| {
-        ContainerLike::from(
+    let mut charts = Vec::new();
+    let mut series = |title: &str, entities: &[&str]| {
+        let view = ContainerLike::from(
             TimeSeriesView::new(title).with_origin("/").with_contents(entities.iter().map(|e| format!("+ {e}"))),
-        )
+        );
+        if let ContainerLike::View(v) = &view {
+            charts.push(v.blueprint_path().to_string());
+        }
+        view
     };
     let metrics: Vec<String> = scenario_metrics(goal_directed)
         .iter()
@@ -351,20 +391,20 @@ pub fn blueprint(goal_directed: bool) -> Blueprint {
         .map(|m| format!("/eval/{m}"))
         .collect();
     let metrics: Vec<&str> = metrics.iter().map(String::as_str).collect();
-    let mut charts = vec![series("evaluation (simulator)", &metrics)];
+    let mut views = vec![series("evaluation (simulator)", &metrics)];
     if goal_directed {
-        charts.push(series("steps to goal", &["/eval/steps_to_goal"]));
+        views.push(series("steps to goal", &["/eval/steps_to_goal"]));
     }
-    charts.push(series("losses", &["/train/critic_loss", "/train/actor_loss"]));
-    charts.push(series("mean Q", &["/train/q_mean"]));
-    charts.push(series("temperature α, entropy", &["/train/alpha", "/train/entropy"]));
+    views.push(series("losses", &["/train/critic_loss", "/train/actor_loss"]));
+    views.push(series("mean Q", &["/train/q_mean"]));
+    views.push(series("temperature α, entropy", &["/train/alpha", "/train/entropy"]));
     let maps = Vertical::new([
         visitation("simulator", "visitation, simulator").into(),
         visitation("real", "visitation, real dynamics").into(),
     ]);
     let root =
-        Horizontal::new([world.into(), maps.into(), Vertical::new(charts).into()]).with_column_shares([2.0, 1.0, 1.4]);
-    Blueprint::new(root)
+        Horizontal::new([world.into(), maps.into(), Vertical::new(views).into()]).with_column_shares([2.0, 1.0, 1.4]);
+    let layout = Blueprint::new(root)
         .with_auto_views(false)
         .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
         .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
@@ -372,8 +412,10 @@ pub fn blueprint(goal_directed: bool) -> Blueprint {
             TimePanel::new()
                 .with_state(PanelState::Collapsed)
                 .with_timeline("update")
+                // At the end: the final policy, and the whole training curve.
                 .with_play_state(PlayState::Following),
-        )
+        );
+    (layout, charts)
 }
 
 /// An image of `cells`² pixels with the scale that makes it cover the unit

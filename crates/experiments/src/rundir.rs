@@ -99,9 +99,14 @@ fn sync_dir(dir: &Path) -> Result<(), RunError> {
 /// the Rerun file sink go by it). It is removed when dropped unless persisted.
 pub fn temporary_next_to(path: &Path) -> Result<tempfile::TempPath, RunError> {
     let suffix = path.extension().map_or_else(String::new, |e| format!(".{}", e.to_string_lossy()));
-    tempfile::Builder::new()
-        .prefix(&format!(".{}.", path.file_stem().map_or_else(|| "file".into(), |s| s.to_string_lossy())))
-        .suffix(&suffix)
+    let prefix = format!(".{}.", path.file_stem().map_or_else(|| "file".into(), |s| s.to_string_lossy()));
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(&suffix);
+    // The mode `File::create` would give (0666 less the umask), not a temporary
+    // file's private 0600: the file is a result, for whoever may read the folder.
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    builder
         .tempfile_in(parent(path))
         .map(tempfile::NamedTempFile::into_temp_path)
         .map_err(|e| RunError::io(parent(path), e))
@@ -220,5 +225,16 @@ mod tests {
         assert!(r.is_err());
         assert!(path.join("b").is_file());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn results_get_the_mode_of_an_ordinary_new_file() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        File::create(dir.path().join("plain")).unwrap();
+        write_atomic(&dir.path().join("summary.json"), "{}").unwrap();
+        assert_eq!(mode(&dir.path().join("summary.json")), mode(&dir.path().join("plain")));
     }
 }

@@ -75,7 +75,10 @@ fn viewer() -> PathBuf {
 fn screenshot(rrd: &Path) -> Shot {
     let png = rrd.with_extension("png");
     let mut child = Command::new(viewer())
-        .args(["--headless", "--renderer", "vulkan", "--window-size", "1600x1000", "--screenshot-to"])
+        // A port of its own: a viewer already listening (the user's, or another
+        // test's) must not take the recording.
+        .args(["--headless", "--port", "auto", "--bind", "127.0.0.1", "--renderer", "vulkan"])
+        .args(["--window-size", "1600x1000", "--screenshot-to"])
         .arg(&png)
         .arg(rrd)
         // Without the notifications that would cover the top right of the window.
@@ -170,9 +173,17 @@ fn the_world_view_shows_the_orbit_on_the_level_set_and_not_a_parked_agent() {
     let run = shipped("goal-directed", "vector-field");
     let scene = Scene::new(&run, run.record.heat_resolution, run.record.arrows_per_axis).unwrap();
     let start = Vec2::new(0.1, 0.1);
-    // Orbiting: every level-set component traced once, from the start.
-    let orbit: Vec<Vec<Vec2>> =
-        scene.level_set.iter().map(|c| std::iter::once(start).chain(drawn_points(c)).collect()).collect();
+    // Orbiting: every level-set component traced once from the start, weaving
+    // across it by ±0.003 as an agent in the band does.
+    let weave = |(k, s): (usize, Vec2)| {
+        let (_, g) = oracle::Oracle::value_grad_2d(&scene.oracle, s);
+        s + g.normalize_or_zero() * 0.003 * if k % 2 == 0 { 1.0 } else { -1.0 }
+    };
+    let orbit: Vec<Vec<Vec2>> = scene
+        .level_set
+        .iter()
+        .map(|c| std::iter::once(start).chain(drawn_points(c).into_iter().enumerate().map(weave)).collect())
+        .collect();
     // Parked: straight to one point of the level set, then stay.
     let spot = scene.level_set[0].points[0];
     let parked: Vec<Vec<Vec2>> =
@@ -180,7 +191,9 @@ fn the_world_view_shows_the_orbit_on_the_level_set_and_not_a_parked_agent() {
     let samples = level_set_samples(&scene);
     let share = |shot: &Shot, c: [u8; 3], tol: f32| {
         let square = world_square(shot);
-        let hits = samples.iter().filter(|&&s| shot.near(to_pixel(square, s), 5, c, tol)).count();
+        // The level set is drawn over the trajectories, 2 × 0.0012 of the box wide
+        // (≈ 3 pixels here): look just beyond it.
+        let hits = samples.iter().filter(|&&s| shot.near(to_pixel(square, s), 8, c, tol)).count();
         hits as f32 / samples.len() as f32
     };
 
