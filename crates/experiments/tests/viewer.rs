@@ -218,6 +218,7 @@ fn a_short_run_opens_on_views_that_all_have_data() {
     for (scenario, design) in [("goal-directed", "vector-field"), ("pure-exploration", "state-intrinsic")] {
         let mut run = shipped(scenario, design);
         run.learner.actor = serde_json::from_str(r#"{"kind": "gaussian", "hidden": 32}"#).unwrap();
+        (run.learner.critic_hidden, run.learner.batch_size) = (32, 32);
         run.train = TrainConfig {
             n_envs: 4,
             env_steps: 480,
@@ -247,4 +248,68 @@ fn a_short_run_opens_on_views_that_all_have_data() {
         let inside = inside.iter().filter(|p| (p.1 as f32) >= top && (p.1 as f32) < top + h).count();
         assert!(inside > 100, "{scenario}: the final evaluation's episodes are not in the world view");
     }
+}
+
+#[test]
+#[ignore = "needs the Rerun viewer: run by `cargo xtask test`"]
+fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
+    // A free port for the viewer's gRPC server (`rerun --serve-grpc`: the
+    // viewer's receiving end, without a window).
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let mut server = Command::new(viewer())
+        .args(["--serve-grpc", "--bind", "127.0.0.1", "--port", &port.to_string()])
+        .env("RUST_LOG", "error")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while experiments::record::check_viewer(&url).is_err() {
+        assert!(Instant::now() < deadline, "the gRPC server did not start");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let mut run = shipped("pure-exploration", "vector-field");
+    run.learner.actor = serde_json::from_str(r#"{"kind": "gaussian", "hidden": 32}"#).unwrap();
+    (run.learner.critic_hidden, run.learner.batch_size) = (32, 32);
+    run.train = TrainConfig {
+        n_envs: 4,
+        env_steps: 4000,
+        warmup_steps: 200,
+        updates_per_step: 1,
+        eval_every_updates: 200,
+        eval_episodes: 4,
+        seed: 0,
+        lr_schedule: Default::default(),
+    };
+    run.record.log_every_updates = 10;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("seed-0");
+    let stop = AtomicBool::new(false);
+    let opts = RunOptions {
+        device: tch::Device::Cpu,
+        viewer: Viewer::Connect(url),
+        name: "pure-exploration/vector-field/seed-0".into(),
+        stop: &stop,
+        progress: false,
+    };
+    // The viewer goes away while the run trains.
+    let killer = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_secs(2));
+        server.kill().unwrap();
+        server.wait().unwrap();
+        Instant::now()
+    });
+    let outcome = run_to_dir(&run, &dir, &opts).expect("the run goes on without its viewer");
+    let (ended, killed) = (Instant::now(), killer.join().unwrap());
+    assert!(killed < ended, "the run ended before its viewer went away: make it longer");
+    assert!(!outcome.stopped);
+    assert_eq!(outcome.curve.len(), (4000 - 200) / 4 / 200, "every evaluation took place");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["updates"], (4000 - 200) / 4);
+    // The file has everything: the viewer renders its end, error-free.
+    let shot = screenshot(&dir.join("recording.rrd"));
+    assert_no_error_marker(&shot, "after the viewer went away");
+    world_square(&shot);
 }
