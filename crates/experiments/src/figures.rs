@@ -160,7 +160,9 @@ fn draw_curve(
 ) -> Result<(), RunError> {
     let x_max = panels.iter().flat_map(|p| p.curve.iter().map(|e| e.updates)).max().unwrap_or(1).max(1) as f64;
     let y_max = panels.iter().flat_map(|p| p.curve.iter().filter_map(metric.get)).fold(0.0_f64, f64::max);
-    let y_top = if y_max > 0.0 { y_max * 1.1 } else { 1.0 };
+    // Headroom above the highest point for the legend, one line per panel, so
+    // that it never covers a curve.
+    let y_top = if y_max > 0.0 { y_max * (1.15 + 0.12 * panels.len() as f64) } else { 1.0 };
     let mut chart = ChartBuilder::on(area)
         .caption(metric.title, ("sans-serif", 18))
         .margin(8)
@@ -190,6 +192,7 @@ fn draw_curve(
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
