@@ -148,6 +148,34 @@ fn shipped(scenario: &str, design: &str) -> RunConfig {
     run.resolved().unwrap()
 }
 
+/// The shipped config of `scenario` and `design` with small networks and a short
+/// schedule: `env_steps` on 4 environments, updates from `warmup_steps` on, one
+/// per batch step, an evaluation of 4 episodes every `eval_every_updates`.
+fn small(scenario: &str, design: &str, env_steps: usize, warmup_steps: usize, eval_every_updates: usize) -> RunConfig {
+    let mut run = shipped(scenario, design);
+    run.learner.actor = serde_json::from_str(r#"{"kind": "gaussian", "hidden": 32}"#).unwrap();
+    (run.learner.critic_hidden, run.learner.batch_size) = (32, 32);
+    run.train = TrainConfig {
+        n_envs: 4,
+        env_steps,
+        warmup_steps,
+        updates_per_step: 1,
+        eval_every_updates,
+        eval_episodes: 4,
+        seed: 0,
+        lr_schedule: Default::default(),
+    };
+    run.record.log_every_updates = 10;
+    run
+}
+
+/// Runs `run` on the CPU into `dir`, streaming to `viewer`, without a progress bar.
+fn run_into(run: &RunConfig, dir: &Path, viewer: Viewer, name: &str) -> experiments::run::Outcome {
+    let stop = AtomicBool::new(false);
+    let opts = RunOptions { device: tch::Device::Cpu, viewer, name: name.into(), stop: &stop, progress: false };
+    run_to_dir(run, dir, &opts).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
 /// Writes a recording of `scene` with `episodes` as the final simulator evaluation.
 fn record(dir: &Path, name: &str, scene: &Scene, episodes: &[Vec<Vec2>]) -> PathBuf {
     let path = dir.join(format!("{name}.rrd"));
@@ -216,30 +244,9 @@ fn the_world_view_shows_the_orbit_on_the_level_set_and_not_a_parked_agent() {
 fn a_short_run_opens_on_views_that_all_have_data() {
     let tmp = tempfile::tempdir().unwrap();
     for (scenario, design) in [("goal-directed", "vector-field"), ("pure-exploration", "state-intrinsic")] {
-        let mut run = shipped(scenario, design);
-        run.learner.actor = serde_json::from_str(r#"{"kind": "gaussian", "hidden": 32}"#).unwrap();
-        (run.learner.critic_hidden, run.learner.batch_size) = (32, 32);
-        run.train = TrainConfig {
-            n_envs: 4,
-            env_steps: 480,
-            warmup_steps: 240,
-            updates_per_step: 1,
-            eval_every_updates: 20,
-            eval_episodes: 4,
-            seed: 0,
-            lr_schedule: Default::default(),
-        };
-        run.record.log_every_updates = 10;
+        let run = small(scenario, design, 480, 240, 20);
         let dir = tmp.path().join(scenario);
-        let stop = AtomicBool::new(false);
-        let opts = RunOptions {
-            device: tch::Device::Cpu,
-            viewer: Viewer::None,
-            name: format!("{scenario}/{design}"),
-            stop: &stop,
-            progress: false,
-        };
-        run_to_dir(&run, &dir, &opts).unwrap();
+        run_into(&run, &dir, Viewer::None, &format!("{scenario}/{design}"));
         let shot = screenshot(&dir.join("recording.rrd"));
         assert_no_error_marker(&shot, scenario);
         let square = world_square(&shot);
@@ -269,30 +276,9 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
         assert!(Instant::now() < deadline, "the gRPC server did not start");
         std::thread::sleep(Duration::from_millis(200));
     }
-    let mut run = shipped("pure-exploration", "vector-field");
-    run.learner.actor = serde_json::from_str(r#"{"kind": "gaussian", "hidden": 32}"#).unwrap();
-    (run.learner.critic_hidden, run.learner.batch_size) = (32, 32);
-    run.train = TrainConfig {
-        n_envs: 4,
-        env_steps: 4000,
-        warmup_steps: 200,
-        updates_per_step: 1,
-        eval_every_updates: 200,
-        eval_episodes: 4,
-        seed: 0,
-        lr_schedule: Default::default(),
-    };
-    run.record.log_every_updates = 10;
+    let run = small("pure-exploration", "vector-field", 4000, 200, 200);
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("seed-0");
-    let stop = AtomicBool::new(false);
-    let opts = RunOptions {
-        device: tch::Device::Cpu,
-        viewer: Viewer::Connect(url),
-        name: "pure-exploration/vector-field/seed-0".into(),
-        stop: &stop,
-        progress: false,
-    };
     // The viewer goes away while the run trains.
     let killer = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_secs(2));
@@ -300,7 +286,8 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
         server.wait().unwrap();
         Instant::now()
     });
-    let outcome = run_to_dir(&run, &dir, &opts).expect("the run goes on without its viewer");
+    // It panics, naming the error, if the run does not go on without its viewer.
+    let outcome = run_into(&run, &dir, Viewer::Connect(url), "pure-exploration/vector-field/seed-0");
     let (ended, killed) = (Instant::now(), killer.join().unwrap());
     assert!(killed < ended, "the run ended before its viewer went away: make it longer");
     assert!(!outcome.stopped);
