@@ -13,6 +13,7 @@ use oracle::{AnyOracle, Oracle};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use shaping::{Alignment, Shaping};
 
 use crate::error::check_len;
@@ -24,7 +25,7 @@ use crate::{BoxWorldConfig, BoxWorldError, Dynamics, TaskConfig};
 pub const ENV_CHUNK: usize = 1024;
 
 /// Statistics of one finished episode.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeStats {
     /// Sum of base (task) rewards.
     pub base_return: f32,
@@ -45,6 +46,31 @@ pub struct EpisodeStats {
 /// `seed_from_u64` expands the 64 bits with SplitMix64.
 fn env_rng(seed: u64, index: usize) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// Everything a batch carries from one step to the next: positions, the oracle
+/// at them, time steps, every environment's RNG stream, the running episode
+/// statistics and the observations. [`Batch::restore`] of a [`Batch::state`]
+/// continues exactly where the batch was (a checkpoint holds one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchState {
+    /// `N × 2` positions.
+    pub pos: Vec<f32>,
+    /// `U` at each position.
+    pub u: Vec<f32>,
+    /// `∂U/∂x` at each position.
+    pub gx: Vec<f32>,
+    /// `∂U/∂y` at each position.
+    pub gy: Vec<f32>,
+    /// Steps into the current episode.
+    pub t: Vec<u32>,
+    /// Each environment's random stream.
+    pub rng: Vec<Xoshiro256PlusPlus>,
+    /// The running episode statistics.
+    pub episode: Vec<EpisodeStats>,
+    /// `N × obs_dim` observations.
+    pub obs: Vec<f32>,
 }
 
 /// The per-environment state and outputs of a contiguous run of environments (the
@@ -389,6 +415,51 @@ impl Batch {
         }
         self.after_reset();
         Ok(&self.obs)
+    }
+
+    /// The state between steps, for a checkpoint.
+    pub fn state(&self) -> BatchState {
+        BatchState {
+            pos: self.pos.clone(),
+            u: self.u.clone(),
+            gx: self.gx.clone(),
+            gy: self.gy.clone(),
+            t: self.t.clone(),
+            rng: self.rng.clone(),
+            episode: self.episode.clone(),
+            obs: self.obs.clone(),
+        }
+    }
+
+    /// Continues from `state` (written by [`Batch::state`] of a batch with this
+    /// configuration and size). The last step's outputs are cleared, as after a
+    /// reset. Every length is checked before anything changes.
+    pub fn restore(&mut self, state: BatchState) -> Result<(), BoxWorldError> {
+        let n = self.len();
+        check_len("state.pos", state.pos.len(), 2 * n)?;
+        for (name, len) in [
+            ("state.u", state.u.len()),
+            ("state.gx", state.gx.len()),
+            ("state.gy", state.gy.len()),
+            ("state.t", state.t.len()),
+            ("state.rng", state.rng.len()),
+            ("state.episode", state.episode.len()),
+        ] {
+            check_len(name, len, n)?;
+        }
+        check_len("state.obs", state.obs.len(), n * self.obs_dim())?;
+        BatchState {
+            pos: self.pos,
+            u: self.u,
+            gx: self.gx,
+            gy: self.gy,
+            t: self.t,
+            rng: self.rng,
+            episode: self.episode,
+            obs: self.obs,
+        } = state;
+        self.after_reset();
+        Ok(())
     }
 
     fn after_reset(&mut self) {

@@ -32,7 +32,7 @@ mod config;
 mod error;
 mod noise;
 
-pub use batch::{Batch, ENV_CHUNK, EpisodeStats};
+pub use batch::{Batch, BatchState, ENV_CHUNK, EpisodeStats};
 pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MonitorConfig, TaskConfig, TimeEmbedding};
 pub use error::BoxWorldError;
 

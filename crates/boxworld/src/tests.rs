@@ -329,3 +329,33 @@ fn fourier_time_embedding() {
         assert!((o - e).abs() < 1e-6, "{out:?}");
     }
 }
+
+/// A batch restored from a saved state, here in a fresh batch with another seed
+/// and after a JSON round trip (what a checkpoint does), steps exactly like the
+/// batch that was saved: positions, rewards, flags and finished episodes.
+#[test]
+fn a_restored_batch_continues_exactly() {
+    let config = BoxWorldConfig { dynamics: Dynamics::Real, ..BoxWorldConfig::default() };
+    let mut a = batch(config.clone(), ShapingConfig::default(), 5);
+    let actions = |k: usize| -> Vec<f32> { (0..10).map(|i| ((i * 7 + k * 3) % 11) as f32 / 50.0 - 0.1).collect() };
+    for k in 0..37 {
+        a.step(&actions(k)).unwrap();
+    }
+    let json = serde_json::to_string(&a.state()).unwrap();
+    let mut b = Batch::new(config, bump(), ShapingConfig::default().build(2).unwrap(), 5, 99).unwrap();
+    b.restore(serde_json::from_str(&json).unwrap()).unwrap();
+    assert_eq!(a.obs(), b.obs());
+    for k in 37..150 {
+        a.step(&actions(k)).unwrap();
+        b.step(&actions(k)).unwrap();
+        assert_eq!(
+            (a.obs(), a.rewards(), a.terminated(), a.truncated()),
+            (b.obs(), b.rewards(), b.terminated(), b.truncated())
+        );
+        assert_eq!(a.episodes(), b.episodes());
+    }
+    // A state of another size is refused, naming the field.
+    let small = batch(BoxWorldConfig::default(), ShapingConfig::default(), 2).state();
+    let err = b.restore(small).unwrap_err().to_string();
+    assert!(err.contains("state.pos"), "{err}");
+}

@@ -9,7 +9,7 @@ use sac_flow::{ActorConfig, SacConfig};
 use serde::{Deserialize, Serialize};
 use shaping::{Shaping, ShapingConfig, SkewMatrix};
 
-use crate::error::ConfigError;
+use crate::error::{ConfigError, RunError};
 use crate::metrics::{Metrics, MetricsConfig, MetricsError};
 
 /// The training schedule.
@@ -32,6 +32,10 @@ pub struct TrainConfig {
     pub seed: u64,
     /// How the learning rates change over training (`constant`).
     pub lr_schedule: LrSchedule,
+    /// Write a checkpoint every this many updates (0: only when stopped and at the
+    /// end). A checkpoint holds everything a run needs to continue exactly
+    /// (`--resume`); the replay buffer dominates its size.
+    pub checkpoint_every_updates: usize,
 }
 
 /// How the learner's learning rates change over the updates of a run.
@@ -58,6 +62,7 @@ impl Default for TrainConfig {
             eval_episodes: 16,
             seed: 0,
             lr_schedule: LrSchedule::Constant,
+            checkpoint_every_updates: 5_000,
         }
     }
 }
@@ -129,6 +134,33 @@ pub mod limits {
     pub const POINTS: usize = 1 << 20;
 }
 
+/// Merges `overlay` into `base`: objects key by key, recursively; any other value
+/// of the overlay (a number, a list, a string) replaces the base's.
+pub fn merge(base: &mut serde_json::Value, overlay: serde_json::Value) {
+    match (base, overlay) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}
+
+/// The file name of what a profile's designs share in one scenario folder.
+pub const SCENARIO_FILE: &str = "scenario.json";
+
+fn read_json(path: &std::path::Path) -> Result<serde_json::Value, RunError> {
+    let text = std::fs::read_to_string(path).map_err(|e| RunError::io(path, e))?;
+    serde_json::from_str(&text)
+        .map_err(|e| RunError::ConfigFile { path: path.into(), problem: format!("not JSON: {e}") })
+}
+
 fn at_least(field: &str, x: usize, lo: usize, hi: usize) -> Result<(), ConfigError> {
     if x < lo || x > hi {
         return Err(ConfigError::new(field, format!("at least {lo} and at most {hi}"), x));
@@ -151,6 +183,33 @@ fn non_negative(field: &str, x: f32) -> Result<(), ConfigError> {
 }
 
 impl RunConfig {
+    /// The run config of `design` in a profile's scenario folder `dir`
+    /// (`configs/<profile>/<scenario>/`): [`RunConfig::profile_json`], read.
+    pub fn from_profile(dir: &std::path::Path, design: &str) -> Result<Self, RunError> {
+        let (value, source) = Self::profile_json(dir, design)?;
+        serde_json::from_value(value).map_err(|e| RunError::ConfigFile {
+            path: dir.join(format!("{design}.json")),
+            problem: format!("{source} is not a valid run config: {e}"),
+        })
+    }
+
+    /// The JSON of `design`'s run config in a profile's scenario folder `dir`:
+    /// `scenario.json`, what the designs share, with `<design>.json` merged onto
+    /// it ([`merge`]); without a `scenario.json`, `<design>.json` is the whole
+    /// config. Also says which files it came from.
+    pub fn profile_json(dir: &std::path::Path, design: &str) -> Result<(serde_json::Value, String), RunError> {
+        let path = dir.join(format!("{design}.json"));
+        let overlay = read_json(&path)?;
+        Ok(match dir.join(SCENARIO_FILE) {
+            scenario if scenario.is_file() => {
+                let mut base = read_json(&scenario)?;
+                merge(&mut base, overlay);
+                (base, format!("{} with {} merged onto it", scenario.display(), path.display()))
+            }
+            _ => (overlay, path.display().to_string()),
+        })
+    }
+
     /// The target level `U_mid`: the shaping reward's, or the environment
     /// monitor's when the run has no shaping.
     pub fn u_mid(&self) -> f32 {

@@ -92,6 +92,22 @@ pub enum RunError {
         /// Its value.
         value: f64,
     },
+    /// A config file could not be read or is not a run config.
+    #[error("{}: {problem}", path.display())]
+    ConfigFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// A run could not be continued from its checkpoint.
+    #[error("--resume {}: {problem}", dir.display())]
+    Resume {
+        /// The run's directory.
+        dir: PathBuf,
+        /// Why not.
+        problem: String,
+    },
     /// The uncertainty oracle.
     #[error(transparent)]
     Oracle(#[from] OracleError),

@@ -27,6 +27,7 @@
 //! assert!(e.coverage > 0.99 && e.parking_index == Some(0.0) && e.unsafe_rate == 0.0);
 //! ```
 
+pub mod checkpoint;
 pub mod config;
 pub mod error;
 pub mod figures;

@@ -49,6 +49,7 @@ use rerun::blueprint::{
 };
 use rerun::sink::{FileSink, GrpcSink, LogSink};
 use sac_flow::UpdateStats;
+use serde::{Deserialize, Serialize};
 use tempfile::TempPath;
 
 use crate::metrics::Summary;
@@ -98,6 +99,19 @@ pub fn spawn_viewer() -> Result<(), RunError> {
              and open the recording later with `cargo xtask viewer <run>/recording.rrd`"
         ))),
     }
+}
+
+/// What a recording logged during training, kept so that a run continued from a
+/// checkpoint can write a recording that holds all of it: the mean training
+/// statistics and, for each training evaluation, its metrics and the
+/// simulator's visited-state density ([`visit_density`], [`VISITATION_CELLS`]²).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordHistory {
+    /// `(updates, statistics)`.
+    pub stats: Vec<(u64, UpdateStats)>,
+    /// `(evaluation, density)`.
+    pub evals: Vec<(EvalPoint, Vec<f32>)>,
 }
 
 /// Writes a run's recording.
@@ -237,11 +251,28 @@ impl Recorder {
     /// Logs a training evaluation at its update count: the scenario's metrics and
     /// the simulator visitation of `states` (each episode's visited states).
     pub fn eval_point(&self, p: &EvalPoint, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+        self.eval_density(p, &visit_density(states, VISITATION_CELLS))
+    }
+
+    /// [`Recorder::eval_point`] with the visitation already counted.
+    pub fn eval_density(&self, p: &EvalPoint, density: &[f32]) -> Result<(), RunError> {
         self.rec.set_time_sequence("update", p.updates as i64);
         for (name, x) in summary_scalars(&p.summary, self.goal_directed) {
             self.rec.log(format!("eval/{name}"), &rerun::Scalars::single(x))?;
         }
-        self.visitation("simulator", states)
+        self.visitation_image("simulator", density)
+    }
+
+    /// Logs again everything of `history`: how a continued run's recording gets
+    /// the part of training before its checkpoint.
+    pub fn replay(&self, history: &RecordHistory) -> Result<(), RunError> {
+        for (updates, stats) in &history.stats {
+            self.training(*updates, stats)?;
+        }
+        for (point, density) in &history.evals {
+            self.eval_density(point, density)?;
+        }
+        Ok(())
     }
 
     /// Logs the final evaluation on `dynamics` (`simulator` or `real`) after
@@ -283,8 +314,19 @@ impl Recorder {
 
     /// Logs the visited-state density of `states` on `dynamics` at the current time.
     fn visitation(&self, dynamics: &str, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+        self.visitation_image(dynamics, &visit_density(states, VISITATION_CELLS))
+    }
+
+    /// Logs a visited-state density ([`VISITATION_CELLS`]² cells) on `dynamics`.
+    fn visitation_image(&self, dynamics: &str, density: &[f32]) -> Result<(), RunError> {
         let n = VISITATION_CELLS;
-        let density = visit_density(states, n);
+        if density.len() != n * n {
+            return Err(RunError::Record(format!(
+                "a visitation density has {} cells, expected {}",
+                density.len(),
+                n * n
+            )));
+        }
         let top = density.iter().copied().fold(0.0_f32, f32::max);
         let rgba: Vec<u8> = density
             .iter()

@@ -1,8 +1,10 @@
 //! One run end to end, written to its directory ([`crate::rundir`] has the
-//! layout): train with a progress bar, checkpoint at every evaluation, evaluate
-//! the frozen policy on both dynamics, deterministically and with sampled actions,
-//! and write the metrics, trajectories, figures and Rerun recording. Every file
-//! goes through the atomic writer of [`crate::rundir`].
+//! layout): train with a progress bar, checkpoint on the configured cadence,
+//! evaluate the frozen policy on both dynamics, deterministically and with
+//! sampled actions, and write the metrics, trajectories, figures and Rerun
+//! recording. Every file goes through the atomic writer of [`crate::rundir`].
+//! A run can be continued from its latest checkpoint ([`RunOptions::resume`]),
+//! and then writes the files the uninterrupted run would have written.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -14,12 +16,15 @@ use glam::Vec2;
 use indicatif::{ProgressBar, ProgressStyle};
 use sac_flow::{Sac, UpdateStats};
 
+use crate::checkpoint;
 use crate::figures::{self, Panel};
 use crate::metrics::Summary;
-use crate::record::{Recorder, Viewer};
-use crate::rundir::{RunDir, replace_dir, write_atomic};
+use crate::record::{RecordHistory, Recorder, VISITATION_CELLS, Viewer, visit_density};
+use crate::rundir::{RunDir, write_atomic};
 use crate::scene::Scene;
-use crate::train::{EvalPoint, EvalPolicy, Evaluation, Observer, RunConfig, RunError, evaluate, train};
+use crate::train::{
+    EvalPoint, EvalPolicy, Evaluation, Evaluator, Observer, RunConfig, RunError, Snapshot, Trained, train,
+};
 
 /// How to run.
 pub struct RunOptions<'a> {
@@ -33,6 +38,13 @@ pub struct RunOptions<'a> {
     pub stop: &'a AtomicBool,
     /// Draw a progress bar (hidden anyway when stderr is not a terminal).
     pub progress: bool,
+    /// Receives the run's report lines (one per training evaluation, one per final
+    /// evaluation, warnings): the library prints nothing itself.
+    pub say: &'a dyn Fn(&str),
+    /// Continue the run in the directory from its latest checkpoint, if it has
+    /// one (else start it). Refused when the directory's `config.json` differs
+    /// from the run's config.
+    pub resume: bool,
 }
 
 /// What a finished (or stopped) run produced, for comparison figures.
@@ -48,12 +60,6 @@ pub struct Outcome {
     pub stopped: bool,
     /// Wall time of the run.
     pub wall_time: Duration,
-}
-
-/// Saves the learner as the checkpoint folder `dir`, replacing the previous one
-/// in a single step.
-pub fn checkpoint(sac: &Sac, dir: &Path) -> Result<(), RunError> {
-    replace_dir(dir, |tmp| Ok(sac.save(tmp)?))
 }
 
 /// The training curve as CSV.
@@ -105,11 +111,13 @@ pub fn describe(s: &Summary, goal_directed: bool) -> String {
 }
 
 struct DirObserver<'a> {
+    say: &'a dyn Fn(&str),
     dir: &'a RunDir,
     recorder: &'a Recorder,
     bar: ProgressBar,
     stop: &'a AtomicBool,
     curve: Vec<EvalPoint>,
+    history: RecordHistory,
     learning_since: Option<(Instant, u64)>,
     goal_directed: bool,
 }
@@ -128,14 +136,16 @@ impl Observer for DirObserver<'_> {
     }
 
     fn stats(&mut self, updates: u64, stats: &UpdateStats) -> Result<(), RunError> {
+        self.history.stats.push((updates, *stats));
         self.recorder.training(updates, stats)
     }
 
-    fn eval(&mut self, sac: &Sac, point: &EvalPoint, states: &[Vec<Vec2>]) -> Result<(), RunError> {
-        self.recorder.eval_point(point, states)?;
+    fn eval(&mut self, _sac: &Sac, point: &EvalPoint, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+        let density = visit_density(states, VISITATION_CELLS);
+        self.recorder.eval_density(point, &density)?;
+        self.history.evals.push((*point, density));
         self.curve.push(*point);
         write_atomic(&self.dir.train_metrics(), curve_csv(&self.curve))?;
-        checkpoint(sac, &self.dir.checkpoint("latest"))?;
         let line = format!(
             "   updates {:>6}  env steps {:>7}  {}  ({:.0} s, ETA {:.0} s)",
             point.updates,
@@ -144,8 +154,12 @@ impl Observer for DirObserver<'_> {
             self.bar.elapsed().as_secs_f64(),
             self.bar.eta().as_secs_f64()
         );
-        self.bar.suspend(|| eprintln!("{line}"));
+        self.bar.suspend(|| (self.say)(&line));
         Ok(())
+    }
+
+    fn checkpoint(&mut self, snapshot: &Snapshot<'_>) -> Result<(), RunError> {
+        checkpoint::save(&self.dir.checkpoint("latest"), snapshot, &self.history)
     }
 
     fn stop(&self) -> bool {
@@ -153,53 +167,140 @@ impl Observer for DirObserver<'_> {
     }
 }
 
-/// Runs `run` into `dir` (which must not hold another run: the caller decides
-/// about `--force`). The configuration is resolved and checked before anything
-/// is written; `config.json` holds the resolved value.
+/// The leaves of a JSON value by dotted path (`train.env_steps`).
+fn leaves(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) {
+    match v {
+        serde_json::Value::Object(map) => {
+            for (k, x) in map {
+                leaves(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, x, out);
+            }
+        }
+        other => out.push((prefix.to_string(), other.to_string())),
+    }
+}
+
+/// The fields in which two configs differ, as `field: A there, B here`.
+fn config_differences(saved: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    leaves("", saved, &mut a);
+    leaves("", now, &mut b);
+    let a: std::collections::BTreeMap<_, _> = a.into_iter().collect();
+    let b: std::collections::BTreeMap<_, _> = b.into_iter().collect();
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    let missing = "(not set)".to_string();
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| format!("{k}: {} in the run, {} now", a.get(k).unwrap_or(&missing), b.get(k).unwrap_or(&missing)))
+        .collect()
+}
+
+/// Where a run in `dir` continues from: its final checkpoint when training had
+/// ended, else its latest one, else nowhere (a fresh start). A continued run
+/// must have been made with `run`'s config; the differing fields are named.
+fn find_resume(
+    dir: &RunDir,
+    run: &RunConfig,
+    device: tch::Device,
+) -> Result<Option<(crate::train::Resume, RecordHistory, bool)>, RunError> {
+    let (final_, latest) = (dir.checkpoint("final"), dir.checkpoint("latest"));
+    let (from, finished) = if checkpoint::is_resumable(&final_) {
+        (final_, true)
+    } else if checkpoint::is_resumable(&latest) {
+        (latest, false)
+    } else {
+        return Ok(None);
+    };
+    let refuse = |problem: String| RunError::Resume { dir: dir.root().to_path_buf(), problem };
+    let path = dir.config();
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| refuse(format!("its config.json cannot be read ({e}), so the checkpoint cannot be checked")))?;
+    let saved: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| refuse(format!("its config.json is not JSON ({e})")))?;
+    // Through the text, as `config.json` was written: `f32` fields keep their decimals.
+    let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(run)?)?;
+    let differences = config_differences(&saved, &now);
+    if !differences.is_empty() {
+        return Err(refuse(format!(
+            "it was made with another config; a resumed run must be the same run. Differences:\n  {}",
+            differences.join("\n  ")
+        )));
+    }
+    let (resume, history) = checkpoint::load(&from, device)?;
+    Ok(Some((resume, history, finished)))
+}
+
+/// Runs `run` into `dir` (which must not hold another run, unless
+/// [`RunOptions::resume`] continues it: the caller decides about `--force`). The
+/// configuration is resolved and checked before anything is written;
+/// `config.json` holds the resolved value.
 pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<Outcome, RunError> {
     let start = Instant::now();
     let run = &run.clone().resolved()?;
     let goal_directed = matches!(run.env.task, TaskConfig::GoalDirected { .. });
     let dir = &RunDir::create(dir)?;
+    // What a killed process left under temporary names is incomplete by definition.
+    dir.remove_temporaries()?;
+    let resume = if opts.resume { find_resume(dir, run, opts.device)? } else { None };
     write_atomic(&dir.config(), serde_json::to_string_pretty(run)?)?;
     let scene = Scene::new(run, run.record.heat_resolution, run.record.arrows_per_axis)?;
     let recorder = Recorder::create(&opts.name, &dir.recording(), &opts.viewer, &scene)?;
-
-    let bar = if opts.progress { ProgressBar::new(run.train.env_steps as u64) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{elapsed_precise}] {wide_bar:.cyan/blue} {human_pos}/{human_len} env steps ({per_sec}, ETA {eta}) {msg}")
-            .expect("the progress template is valid"),
-    );
-    bar.set_prefix(opts.name.clone());
-    let mut observer = DirObserver {
-        dir,
-        recorder: &recorder,
-        bar,
-        stop: opts.stop,
-        curve: Vec::new(),
-        learning_since: None,
-        goal_directed,
+    let (resume, history, finished) = match resume {
+        Some((r, history, finished)) => (Some(r), history, finished),
+        None => (None, RecordHistory::default(), false),
     };
-    let trained = train(run, opts.device, &mut observer)?;
-    let DirObserver { bar, curve, .. } = observer;
-    bar.finish_and_clear();
-    write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
+    recorder.replay(&history)?;
 
-    if trained.stopped {
-        checkpoint(&trained.sac, &dir.checkpoint("latest"))?;
-        let note = serde_json::json!({ "interrupted": true, "updates": trained.sac.updates(), "env_steps": trained.env_steps, "wall_time_s": start.elapsed().as_secs_f64() });
-        write_atomic(&dir.summary(), serde_json::to_string_pretty(&note)?)?;
-        finish(recorder)?;
-        return Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time: start.elapsed() });
-    }
-
-    checkpoint(&trained.sac, &dir.checkpoint("final"))?;
-    let latest = dir.checkpoint("latest");
-    if latest.exists() {
-        std::fs::remove_dir_all(&latest).map_err(|e| RunError::io(&latest, e))?;
-    }
+    let trained = if finished {
+        let r = resume.expect("a finished run resumes from its final checkpoint");
+        Trained { sac: r.sac, curve: r.state.curve, env_steps: r.state.env_steps, stopped: false }
+    } else {
+        let bar = if opts.progress { ProgressBar::new(run.train.env_steps as u64) } else { ProgressBar::hidden() };
+        bar.set_style(
+            ProgressStyle::with_template("{prefix} [{elapsed_precise}] {wide_bar:.cyan/blue} {human_pos}/{human_len} env steps ({per_sec}, ETA {eta}) {msg}")
+                .expect("the progress template is valid"),
+        );
+        bar.set_prefix(opts.name.clone());
+        let curve = resume.as_ref().map(|r| r.state.curve.clone()).unwrap_or_default();
+        if let Some(r) = &resume {
+            bar.set_position(r.state.env_steps as u64);
+            bar.reset_eta();
+            write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
+        }
+        let mut observer = DirObserver {
+            say: opts.say,
+            dir,
+            recorder: &recorder,
+            bar,
+            stop: opts.stop,
+            curve,
+            history,
+            learning_since: None,
+            goal_directed,
+        };
+        let trained = train(run, opts.device, &mut observer, resume)?;
+        let DirObserver { bar, curve, .. } = observer;
+        bar.finish_and_clear();
+        write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
+        if trained.stopped {
+            let note = serde_json::json!({ "interrupted": true, "updates": trained.sac.updates(), "env_steps": trained.env_steps, "wall_time_s": start.elapsed().as_secs_f64() });
+            write_atomic(&dir.summary(), serde_json::to_string_pretty(&note)?)?;
+            finish(recorder, opts.say)?;
+            return Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time: start.elapsed() });
+        }
+        // The end-of-training checkpoint becomes the final one, in one rename.
+        let (latest, final_) = (dir.checkpoint("latest"), dir.checkpoint("final"));
+        if final_.exists() {
+            std::fs::remove_dir_all(&final_).map_err(|e| RunError::io(&final_, e))?;
+        }
+        std::fs::rename(&latest, &final_).map_err(|e| RunError::io(&final_, e))?;
+        trained
+    };
+    let mut sac = trained.sac;
+    let curve = trained.curve;
     let oracle = run.oracle.build()?;
-    let shaping = run.shaping.build(2)?;
+    let evaluator = Evaluator::new(run, &oracle)?;
     let mut csv = String::from(
         "policy,dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n",
     );
@@ -210,33 +311,28 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     for policy in [EvalPolicy::Deterministic, EvalPolicy::Stochastic] {
         let p = policy.name();
         for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
-            let evaluation = evaluate(run, &trained.sac, dynamics, policy)?;
-            for (ep, (traj, metrics)) in evaluation.states.iter().zip(&evaluation.episodes).enumerate() {
-                for (k, w) in traj.windows(2).enumerate() {
+            let evaluation = evaluator.evaluate(&mut sac, dynamics, policy)?;
+            for (ep, (traj, steps)) in evaluation.states.iter().zip(&evaluation.steps).enumerate() {
+                for (k, (w, st)) in traj.windows(2).zip(steps).enumerate() {
                     let (s, sn): (Vec2, Vec2) = (w[0], w[1]);
-                    let (base, _) = run.env.task.base_reward(s, sn);
-                    let last = k + 2 == traj.len();
-                    let (term, trunc) = (
-                        last && metrics.reached_goal,
-                        last && !metrics.reached_goal && traj.len() > run.env.horizon as usize,
-                    );
                     let _ = writeln!(
                         csv,
-                        "{p},{name},{ep},{k},{},{},{},{},{base},{},{},{}",
+                        "{p},{name},{ep},{k},{},{},{},{},{},{},{},{}",
                         s.x,
                         s.y,
                         sn.x,
                         sn.y,
-                        shaping.reward_2d(&oracle, s, sn),
-                        term as u8,
-                        trunc as u8
+                        st.base,
+                        st.shaping,
+                        u8::from(st.terminated),
+                        u8::from(st.truncated)
                     );
                 }
             }
-            eprintln!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, goal_directed));
+            (opts.say)(&format!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, goal_directed)));
             match policy {
                 EvalPolicy::Deterministic => {
-                    recorder.evaluation(trained.sac.updates(), name, &evaluation.states)?;
+                    recorder.evaluation(sac.updates(), name, &evaluation.states)?;
                     summaries.insert(name.into(), serde_json::to_value(evaluation.summary)?);
                     evaluations.push((name, evaluation));
                 }
@@ -255,19 +351,19 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     let panel = Panel { label, scene: &scene, states: &evaluations[0].1.states, curve: &curve };
     figures::training_curves(&dir.figure("training.png"), &[panel], goal_directed)?;
 
-    summaries.insert("updates".into(), trained.sac.updates().into());
-    summaries.insert("alpha".into(), trained.sac.alpha().into());
+    summaries.insert("updates".into(), sac.updates().into());
+    summaries.insert("alpha".into(), sac.alpha().into());
     summaries.insert("env_steps".into(), trained.env_steps.into());
     summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
     write_atomic(&dir.summary(), serde_json::to_string_pretty(&summaries)?)?;
-    finish(recorder)?;
+    finish(recorder, opts.say)?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
 }
 
 /// Finishes the recording, showing a viewer's warning if there is one.
-fn finish(recorder: Recorder) -> Result<(), RunError> {
+fn finish(recorder: Recorder, say: &dyn Fn(&str)) -> Result<(), RunError> {
     if let Some(warning) = recorder.finish()? {
-        eprintln!("warning: {warning}; the .rrd file has all of it");
+        say(&format!("warning: {warning}; the .rrd file has all of it"));
     }
     Ok(())
 }

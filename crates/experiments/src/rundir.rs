@@ -38,6 +38,24 @@ impl RunDir {
         Ok(Self { root: root.to_path_buf() })
     }
 
+    /// Removes what a killed process left under temporary names (a file or a
+    /// checkpoint folder being written: names that start with `.`), which is
+    /// incomplete by definition.
+    pub fn remove_temporaries(&self) -> Result<(), RunError> {
+        for sub in ["", "eval", "figures", "checkpoints"] {
+            let d = self.root.join(sub);
+            for entry in std::fs::read_dir(&d).map_err(|e| RunError::io(&d, e))? {
+                let path = entry.map_err(|e| RunError::io(&d, e))?.path();
+                if !path.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')) {
+                    continue;
+                }
+                let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+                removed.map_err(|e| RunError::io(&path, e))?;
+            }
+        }
+        Ok(())
+    }
+
     /// The directory itself.
     pub fn root(&self) -> &Path {
         &self.root

@@ -2,18 +2,19 @@
 //! random warm-up, several gradient updates per batch step and periodic
 //! frozen-policy evaluation (`docs/design.md`, "The metrics").
 
-use boxworld::{Batch, BoxWorldConfig, Dynamics};
+use boxworld::{Batch, BatchState, BoxWorldConfig, Dynamics};
 use glam::Vec2;
+use oracle::AnyOracle;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use sac_flow::{ReplayBuffer, Sac, UpdateStats};
-use serde::Serialize;
+use sac_flow::{ReplayBuffer, Sac, UpdateStats, stream_seed};
+use serde::{Deserialize, Serialize};
 use shaping::Shaping;
 
 use crate::metrics::{EpisodeMetrics, Metrics, Summary, summarize};
 
 /// A point of the training curve.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EvalPoint {
     /// Gradient updates so far.
     pub updates: u64,
@@ -52,10 +53,61 @@ pub trait Observer {
     fn eval(&mut self, _sac: &Sac, _point: &EvalPoint, _states: &[Vec<Vec2>]) -> Result<(), RunError> {
         Ok(())
     }
+    /// Whenever the run reaches a checkpoint (every `train.checkpoint_every_updates`
+    /// updates, when stopped, and at the end): everything needed to continue it.
+    fn checkpoint(&mut self, _snapshot: &Snapshot<'_>) -> Result<(), RunError> {
+        Ok(())
+    }
     /// Checked after every batch step: `true` ends the run early (for `Ctrl-C`).
     fn stop(&self) -> bool {
         false
     }
+}
+
+/// The driver's own state between two batch steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopState {
+    /// The next batch step.
+    pub step: usize,
+    /// Environment transitions so far.
+    pub env_steps: usize,
+    /// The update count of the next periodic evaluation.
+    pub next_eval: u64,
+    /// The update count of the next periodic checkpoint.
+    pub next_checkpoint: u64,
+    /// The training statistics since they were last reported.
+    pub stats: StatsMean,
+    /// The training curve so far.
+    pub curve: Vec<EvalPoint>,
+    /// The stream of the warm-up's random actions.
+    pub warmup: Xoshiro256PlusPlus,
+}
+
+/// A run at a checkpoint, borrowed: the learner (networks, optimisers,
+/// temperature, counters), the replay buffer with its sampling stream, the
+/// environments with theirs, and the driver's state.
+pub struct Snapshot<'a> {
+    /// The learner.
+    pub sac: &'a Sac,
+    /// The replay buffer.
+    pub replay: &'a ReplayBuffer,
+    /// The training environments.
+    pub envs: BatchState,
+    /// The driver.
+    pub state: &'a LoopState,
+}
+
+/// A run at a checkpoint, owned: what [`train`] continues from.
+pub struct Resume {
+    /// The learner.
+    pub sac: Sac,
+    /// The replay buffer.
+    pub replay: ReplayBuffer,
+    /// The training environments.
+    pub envs: BatchState,
+    /// The driver.
+    pub state: LoopState,
 }
 
 /// An [`Observer`] that only sees the evaluations.
@@ -67,8 +119,8 @@ impl<F: FnMut(&EvalPoint)> Observer for F {
 }
 
 /// Running sums of [`UpdateStats`].
-#[derive(Default)]
-struct StatsMean {
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StatsMean {
     sum: [f64; 6],
     n: u32,
 }
@@ -108,43 +160,72 @@ fn check_finite(updates: u64, s: &UpdateStats) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Trains one run, reporting to `observer` as it goes. The configuration is
+/// Trains one run, reporting to `observer` as it goes, from the start or from a
+/// checkpoint (`resume`, of this same configuration). The configuration is
 /// resolved and checked first ([`RunConfig::resolved`]).
-pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer) -> Result<Trained, RunError> {
+///
+/// Every random stream is named and derived from `train.seed` and
+/// `learner.seed` with [`stream_seed`]: `envs` (the training environments),
+/// `replay` (minibatch sampling), `warmup` (the random actions before learning),
+/// `eval` (the evaluation environments), and the learner's own (see [`Sac::new`]).
+/// A run continued from a checkpoint therefore takes exactly the steps, and
+/// writes exactly the numbers, of the uninterrupted run.
+pub fn train(
+    run: &RunConfig,
+    device: tch::Device,
+    observer: &mut impl Observer,
+    resume: Option<Resume>,
+) -> Result<Trained, RunError> {
     let run = &run.clone().resolved()?;
     let t = &run.train;
     let oracle = run.oracle.build()?;
     let shaping = run.shaping.build(2)?;
     let learner = run.learner.clone();
-    let mut batch = Batch::new(run.env.clone(), oracle.clone(), shaping, t.n_envs, t.seed)?;
+    let mut batch = Batch::new(run.env.clone(), oracle.clone(), shaping, t.n_envs, stream_seed(t.seed, "envs", 0))?;
     let od = batch.obs_dim();
-    let mut sac = Sac::new(learner.clone(), od, 2, device)?;
-    let mut replay = ReplayBuffer::new(learner.replay_capacity, od, 2, learner.seed ^ 0x5EED)?;
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(t.seed ^ 0xA11CE);
+    let (mut sac, mut replay, mut state) = match resume {
+        Some(r) => {
+            batch.restore(r.envs)?;
+            (r.sac, r.replay, r.state)
+        }
+        None => (
+            Sac::new(learner.clone(), od, 2, device)?,
+            ReplayBuffer::new(learner.replay_capacity, od, 2, stream_seed(learner.seed, "replay", 0))?,
+            LoopState {
+                step: 0,
+                env_steps: 0,
+                next_eval: t.eval_every_updates as u64,
+                next_checkpoint: t.checkpoint_every_updates as u64,
+                stats: StatsMean::default(),
+                curve: Vec::new(),
+                warmup: Xoshiro256PlusPlus::seed_from_u64(stream_seed(t.seed, "warmup", 0)),
+            },
+        ),
+    };
+    let evaluator = Evaluator::new(run, &oracle)?;
     let lim = run.env.action_limit;
-    let mut curve = Vec::new();
     let mut obs = batch.obs().to_vec();
     let steps = t.env_steps.div_ceil(t.n_envs);
     // Updates in the whole run: every batch step from the first one that starts
     // at or after the warm-up does `updates_per_step`.
     let total_updates = (steps.saturating_sub(t.warmup_steps.div_ceil(t.n_envs)) * t.updates_per_step) as u64;
-    let mut next_eval = t.eval_every_updates as u64;
-    let mut stats = StatsMean::default();
-    let mut env_steps = 0;
-    for step in 0..steps {
+    while state.step < steps {
         if observer.stop() {
-            return Ok(Trained { sac, curve, env_steps, stopped: true });
+            let snapshot = Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state };
+            observer.checkpoint(&snapshot)?;
+            return Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped: true });
         }
-        let actions: Vec<f32> = if env_steps < t.warmup_steps {
-            (0..2 * t.n_envs).map(|_| rng.random_range(-lim..=lim)).collect()
+        let actions: Vec<f32> = if state.env_steps < t.warmup_steps {
+            (0..2 * t.n_envs).map(|_| state.warmup.random_range(-lim..=lim)).collect()
         } else {
             sac.act(&obs, false)?
         };
         batch.step(&actions)?;
         replay.push_batch(&obs, &actions, batch.rewards(), batch.final_obs(), batch.terminated(), batch.truncated())?;
         obs.copy_from_slice(batch.obs());
-        let learning = env_steps >= t.warmup_steps;
-        env_steps = (step + 1) * t.n_envs;
+        let learning = state.env_steps >= t.warmup_steps;
+        state.step += 1;
+        state.env_steps = state.step * t.n_envs;
         if learning {
             for _ in 0..t.updates_per_step {
                 if t.lr_schedule == LrSchedule::Linear {
@@ -153,23 +234,29 @@ pub fn train(run: &RunConfig, device: tch::Device, observer: &mut impl Observer)
                 let b = replay.sample(learner.batch_size, device)?;
                 let s = sac.update(&b);
                 check_finite(sac.updates(), &s)?;
-                stats.add(&s);
+                state.stats.add(&s);
                 let every = run.record.log_every_updates as u64;
                 if every > 0 && sac.updates() % every == 0 {
-                    observer.stats(sac.updates(), &stats.take())?;
+                    observer.stats(sac.updates(), &state.stats.take())?;
                 }
             }
         }
-        observer.step(env_steps, sac.updates());
-        if t.eval_every_updates > 0 && sac.updates() >= next_eval {
-            next_eval += t.eval_every_updates as u64;
-            let evaluation = evaluate(run, &sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
-            let point = EvalPoint { updates: sac.updates(), env_steps, summary: evaluation.summary };
+        observer.step(state.env_steps, sac.updates());
+        if t.eval_every_updates > 0 && sac.updates() >= state.next_eval {
+            state.next_eval += t.eval_every_updates as u64;
+            let evaluation = evaluator.evaluate(&mut sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
+            let point = EvalPoint { updates: sac.updates(), env_steps: state.env_steps, summary: evaluation.summary };
             observer.eval(&sac, &point, &evaluation.states)?;
-            curve.push(point);
+            state.curve.push(point);
+        }
+        let every = t.checkpoint_every_updates as u64;
+        if every > 0 && sac.updates() >= state.next_checkpoint {
+            state.next_checkpoint = (sac.updates() / every + 1) * every;
+            observer.checkpoint(&Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state })?;
         }
     }
-    Ok(Trained { sac, curve, env_steps, stopped: false })
+    observer.checkpoint(&Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state })?;
+    Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped: false })
 }
 
 /// What an evaluation measured.
@@ -181,6 +268,23 @@ pub struct Evaluation {
     pub episodes: Vec<EpisodeMetrics>,
     /// Each episode's visited states `s_0, …, s_T`.
     pub states: Vec<Vec<Vec2>>,
+    /// Each episode's transitions as the environment stepped them: `steps[e][k]`
+    /// is the transition from `states[e][k]` to `states[e][k + 1]`.
+    pub steps: Vec<Vec<Stepped>>,
+}
+
+/// One evaluation transition's rewards and flags, as the environment reported them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepped {
+    /// The task's reward.
+    pub base: f32,
+    /// The shaping reward of the run's design (not paid to the frozen policy,
+    /// recorded for analysis).
+    pub shaping: f32,
+    /// The episode ended at the goal.
+    pub terminated: bool,
+    /// The episode ended at the horizon.
+    pub truncated: bool,
 }
 
 /// How the frozen policy picks its actions in an evaluation.
@@ -204,31 +308,69 @@ impl EvalPolicy {
     }
 }
 
-/// Runs `eval_episodes` episodes of the frozen policy on `dynamics`.
-pub fn evaluate(run: &RunConfig, sac: &Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
+/// Runs `eval_episodes` episodes of the frozen policy on `dynamics` (an
+/// [`Evaluator`] for one evaluation; use one [`Evaluator`] for several).
+pub fn evaluate(
+    run: &RunConfig,
+    sac: &mut Sac,
+    dynamics: Dynamics,
+    policy: EvalPolicy,
+) -> Result<Evaluation, RunError> {
     let oracle = run.oracle.build()?;
-    let w = run.rotation()?;
-    let metrics = Metrics::new(&oracle, run.u_mid(), &w, run.metrics)?;
-    let n = run.train.eval_episodes;
-    let env = BoxWorldConfig { dynamics, ..run.env.clone() };
-    let mut batch = Batch::new(env, oracle.clone(), Shaping::None, n, run.train.seed ^ 0xE7A1)?;
-    let mut states: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
-    let mut ended: Vec<Option<bool>> = vec![None; n];
-    let mut obs = batch.obs().to_vec();
-    for _ in 0..run.env.horizon {
-        let actions = sac.act(&obs, policy == EvalPolicy::Deterministic)?;
-        batch.step(&actions)?;
-        for (k, fin) in batch.final_obs().chunks(batch.obs_dim()).enumerate() {
-            if ended[k].is_none() {
-                states[k].push(Vec2::new(fin[0], fin[1]));
-                if batch.terminated()[k] || batch.truncated()[k] {
-                    ended[k] = Some(batch.terminated()[k]);
+    Evaluator::new(run, &oracle)?.evaluate(sac, dynamics, policy)
+}
+
+/// The frozen-policy evaluations of one run, with the oracle's level set traced
+/// once for all of them.
+pub struct Evaluator<'a> {
+    run: &'a RunConfig,
+    oracle: &'a AnyOracle,
+    metrics: Metrics<'a, AnyOracle>,
+    shaping: Shaping,
+}
+
+impl<'a> Evaluator<'a> {
+    /// The evaluator of `run`, whose oracle is `oracle` (`run.oracle.build()`).
+    pub fn new(run: &'a RunConfig, oracle: &'a AnyOracle) -> Result<Self, RunError> {
+        let w = run.rotation()?;
+        let metrics = Metrics::new(oracle, run.u_mid(), &w, run.metrics)?;
+        Ok(Self { run, oracle, metrics, shaping: run.shaping.build(2)? })
+    }
+
+    /// Runs `eval_episodes` episodes of the frozen policy on `dynamics`, from the
+    /// evaluation's own random stream (the same starts every time).
+    pub fn evaluate(&self, sac: &mut Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
+        let (run, oracle, metrics) = (self.run, self.oracle, &self.metrics);
+        let n = run.train.eval_episodes;
+        let env = BoxWorldConfig { dynamics, ..run.env.clone() };
+        let mut batch =
+            Batch::new(env, oracle.clone(), self.shaping.clone(), n, stream_seed(run.train.seed, "eval", 0))?;
+        let mut states: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
+        let mut steps: Vec<Vec<Stepped>> = vec![Vec::new(); n];
+        let mut ended: Vec<Option<bool>> = vec![None; n];
+        let mut obs = batch.obs().to_vec();
+        for _ in 0..run.env.horizon {
+            let actions = sac.act(&obs, policy == EvalPolicy::Deterministic)?;
+            batch.step(&actions)?;
+            for (k, fin) in batch.final_obs().chunks(batch.obs_dim()).enumerate() {
+                if ended[k].is_none() {
+                    states[k].push(Vec2::new(fin[0], fin[1]));
+                    let (terminated, truncated) = (batch.terminated()[k], batch.truncated()[k]);
+                    steps[k].push(Stepped {
+                        base: batch.base_rewards()[k],
+                        shaping: batch.shaping_rewards()[k],
+                        terminated,
+                        truncated,
+                    });
+                    if terminated || truncated {
+                        ended[k] = Some(terminated);
+                    }
                 }
             }
+            obs.copy_from_slice(batch.obs());
         }
-        obs.copy_from_slice(batch.obs());
+        let episodes: Vec<EpisodeMetrics> =
+            states.iter().zip(&ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
+        Ok(Evaluation { summary: summarize(&episodes), episodes, states, steps })
     }
-    let episodes: Vec<EpisodeMetrics> =
-        states.iter().zip(&ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
-    Ok(Evaluation { summary: summarize(&episodes), episodes, states })
 }

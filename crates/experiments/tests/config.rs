@@ -7,9 +7,8 @@ use experiments::error::ConfigError;
 use serde_json::{Value, json};
 
 fn shipped(scenario: &str, design: &str) -> Value {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default").join(scenario).join(design);
-    serde_json::from_str(&std::fs::read_to_string(path.with_extension("json")).unwrap()).unwrap()
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default").join(scenario);
+    RunConfig::profile_json(&dir, design).unwrap().0
 }
 
 /// The default goal-directed vector-field config with `pointer` set to `value`.
@@ -78,16 +77,50 @@ fn shared_settings_are_made_one_and_the_resolved_value_is_stable() {
     assert!(with("goal-directed", "/learner/bootstrap_at_horizon", json!(false)).resolved().is_ok());
 }
 
+/// A design file is merged onto `scenario.json`: objects key by key, anything
+/// else replaced; a design file alone is a whole config.
+#[test]
+fn a_design_file_is_merged_onto_the_scenario_file() {
+    let mut base = json!({"train": {"n_envs": 16, "seed": 0}, "oracle": {"kind": "gaussian", "center": [0.5, 0.5]}});
+    experiments::config::merge(&mut base, json!({"train": {"n_envs": 4}, "oracle": {"center": [0.2, 0.3]}, "x": 1}));
+    assert_eq!(
+        base,
+        json!({"train": {"n_envs": 4, "seed": 0}, "oracle": {"kind": "gaussian", "center": [0.2, 0.3]}, "x": 1})
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = serde_json::to_string(
+        &RunConfig::from_profile(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default/goal-directed"),
+            "vector-field",
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    std::fs::write(tmp.path().join("vector-field.json"), &whole).unwrap();
+    assert_eq!(serde_json::to_string(&RunConfig::from_profile(tmp.path(), "vector-field").unwrap()).unwrap(), whole);
+    // A bad overlay names both files.
+    std::fs::write(tmp.path().join("scenario.json"), &whole).unwrap();
+    std::fs::write(tmp.path().join("vector-field.json"), r#"{"train": {"n_env": 4}}"#).unwrap();
+    let err = RunConfig::from_profile(tmp.path(), "vector-field").unwrap_err().to_string();
+    assert!(err.contains("scenario.json with") && err.contains("n_env"), "{err}");
+}
+
 #[test]
 fn every_shipped_config_resolves() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     for profile in ["default", "flow", "paper"] {
         for scenario in ["pure-exploration", "goal-directed"] {
+            let dir = root.join(profile).join(scenario);
+            let mut shared = Vec::new();
             for design in ["vector-field", "state-intrinsic"] {
-                let path = root.join(profile).join(scenario).join(format!("{design}.json"));
-                let run: RunConfig = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-                run.resolved().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                let run = RunConfig::from_profile(&dir, design).unwrap_or_else(|e| panic!("{e}"));
+                let mut run = run.resolved().unwrap_or_else(|e| panic!("{}/{design}: {e}", dir.display()));
+                run.shaping = Default::default();
+                shared.push(run);
             }
+            // The two designs share everything but the shaping.
+            assert_eq!(shared[0], shared[1], "{}", dir.display());
+            assert!(dir.join("scenario.json").is_file());
         }
     }
 }

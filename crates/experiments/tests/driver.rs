@@ -26,6 +26,7 @@ fn tiny(shaping: &str) -> RunConfig {
         eval_episodes: 3,
         seed: 1,
         lr_schedule: Default::default(),
+        checkpoint_every_updates: 0,
     };
     run
 }
@@ -36,22 +37,29 @@ fn a_tiny_run_trains_and_evaluates() {
     for shaping in ["vector_field", "state_intrinsic"] {
         let run = tiny(shaping);
         let mut seen = 0;
-        let trained = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| seen += 1).unwrap();
+        let mut trained = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| seen += 1, None).unwrap();
         assert_eq!(trained.sac.updates(), 60, "updates after the warm-up: (480 − 240) / 4 steps × 1");
         assert_eq!((seen, trained.curve.len(), trained.env_steps, trained.stopped), (1, 1, 480, false));
         for (dynamics, policy) in [Dynamics::Simulator, Dynamics::Real]
             .into_iter()
             .flat_map(|d| [(d, EvalPolicy::Deterministic), (d, EvalPolicy::Stochastic)])
         {
-            let experiments::train::Evaluation { summary, episodes, states } =
-                evaluate(&run, &trained.sac, dynamics, policy).unwrap();
+            let experiments::train::Evaluation { summary, episodes, states, steps } =
+                evaluate(&run, &mut trained.sac, dynamics, policy).unwrap();
             assert_eq!((summary.episodes, episodes.len(), states.len()), (3, 3, 3));
             assert!(states.iter().all(|s| s.len() == 61), "pure exploration: every episode runs the 60-step horizon");
             assert!((0.0..=1.0).contains(&summary.coverage) && (0.0..=1.0).contains(&summary.unsafe_rate));
             assert_eq!(summary.success_rate, 0.0);
+            // The transitions as stepped: one per move, the horizon flagged on the last.
+            for (st, s) in steps.iter().zip(&states) {
+                assert_eq!(st.len() + 1, s.len());
+                assert!(st.iter().all(|x| !x.terminated) && st.iter().rev().skip(1).all(|x| !x.truncated));
+                assert!(st.last().unwrap().truncated, "the 60th step ends the episode at the horizon");
+                assert!(st.iter().any(|x| x.shaping != 0.0), "the design's shaping reward is recorded");
+            }
         }
         // The deterministic policy is a function of the state: two evaluations agree.
-        let again = |policy| evaluate(&run, &trained.sac, Dynamics::Simulator, policy).unwrap().states;
+        let mut again = |policy| evaluate(&run, &mut trained.sac, Dynamics::Simulator, policy).unwrap().states;
         assert_eq!(again(EvalPolicy::Deterministic), again(EvalPolicy::Deterministic));
         assert_ne!(
             again(EvalPolicy::Stochastic),
@@ -68,9 +76,8 @@ fn shipped_run_configs_parse() {
     for profile in ["default", "flow", "paper"] {
         for scenario in ["pure-exploration", "goal-directed"] {
             for design in ["vector-field", "state-intrinsic"] {
-                let path = configs.join(profile).join(scenario).join(format!("{design}.json"));
-                let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-                let run: RunConfig = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                let run = RunConfig::from_profile(&configs.join(profile).join(scenario), design)
+                    .unwrap_or_else(|e| panic!("{e}"));
                 run.learner.validate().unwrap();
                 run.env.validate().unwrap();
                 run.oracle.build().unwrap();
@@ -89,8 +96,7 @@ fn shipped_run_configs_parse() {
 fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
     let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     let read = |profile: &str, scenario: &str, design: &str| -> RunConfig {
-        let path = configs.join(profile).join(scenario).join(format!("{design}.json"));
-        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+        RunConfig::from_profile(&configs.join(profile).join(scenario), design).unwrap()
     };
     for scenario in ["pure-exploration", "goal-directed"] {
         for design in ["vector-field", "state-intrinsic"] {
@@ -115,7 +121,7 @@ fn a_diverging_run_stops_with_its_cause() {
     if let shaping::ShapingConfig::VectorField { k_rot, .. } = &mut run.shaping {
         *k_rot = 1e38;
     }
-    let err = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).err().expect("must diverge");
+    let err = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).err().expect("must diverge");
     assert!(matches!(err, experiments::train::RunError::Diverged { updates: 1, .. }), "{err}");
     assert!(err.to_string().contains("shaping.k_rot"), "{err}");
 }
@@ -127,10 +133,10 @@ fn a_linear_learning_rate_schedule_takes_effect_and_is_deterministic() {
     let _torch = torch();
     let mut run = tiny("vector_field");
     let obs = [0.3_f32, 0.4, 0.6, 0.5];
-    let constant = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).unwrap().sac.act(&obs, true).unwrap();
+    let constant = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap().sac.act(&obs, true).unwrap();
     run.train.lr_schedule = experiments::train::LrSchedule::Linear;
-    let a = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).unwrap();
-    let b = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}).unwrap();
+    let mut a = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap();
+    let mut b = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap();
     assert_eq!(a.sac.updates(), 60);
     let (a, b) = (a.sac.act(&obs, true).unwrap(), b.sac.act(&obs, true).unwrap());
     assert_eq!(a, b, "the same seed gives the same policy");

@@ -36,6 +36,7 @@ fn tiny(shaping: &str, goal: bool) -> RunConfig {
         eval_episodes: 3,
         seed: 3,
         lr_schedule: Default::default(),
+        checkpoint_every_updates: 0,
     };
     run.record.log_every_updates = 20;
     run
@@ -82,9 +83,9 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
             self.0.eval_point(p, states)
         }
     }
-    let trained = train(&run, tch::Device::Cpu, &mut Log(&recorder)).unwrap();
+    let mut trained = train(&run, tch::Device::Cpu, &mut Log(&recorder), None).unwrap();
     let evaluation =
-        evaluate(&run, &trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic)
+        evaluate(&run, &mut trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic)
             .unwrap();
     recorder.evaluation(trained.sac.updates(), "simulator", &evaluation.states).unwrap();
     recorder.finish().unwrap();
@@ -147,6 +148,8 @@ fn a_run_writes_every_file_and_nothing_half_written() {
         name: "test/vector-field/seed-3".into(),
         stop: &stop,
         progress: false,
+        say: &|_| {},
+        resume: false,
     };
     let outcome = run_to_dir(&tiny("vector_field", false), &dir, &opts).unwrap();
     assert!(!outcome.stopped);
@@ -206,6 +209,8 @@ fn a_stopped_run_keeps_its_checkpoint_and_metrics() {
         name: "stopped".into(),
         stop: &stop,
         progress: false,
+        say: &|_| {},
+        resume: false,
     };
     let outcome = run_to_dir(&tiny("state_intrinsic", false), &dir, &opts).unwrap();
     assert!(outcome.stopped && outcome.evaluations.is_empty());
@@ -262,7 +267,7 @@ fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
     };
     let (code, err) = run(&["pure-exploration"]);
     assert_ne!(code, Some(0));
-    assert!(err.contains("exists: pass --force"), "{err}");
+    assert!(err.contains("exists: pass --resume") && err.contains("or --force"), "{err}");
     assert!(!tmp.path().join("pure-exploration/vector-field").exists(), "nothing is trained before the refusal");
     assert_eq!(std::fs::read_to_string(existing.join("mine.txt")).unwrap(), "a user's file");
     let (code, err) = run(&["pure-exploration", "--design", "both"]);
@@ -317,6 +322,7 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
     // Far more steps than the test waits for; the seed comes from the command line.
     run.train.env_steps = 10_000_000;
     run.train.seed = 0;
+    run.train.checkpoint_every_updates = 30;
     std::fs::write(configs.join("default/long/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
     let out = tmp.path().join("runs");
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))

@@ -143,9 +143,8 @@ fn assert_no_error_marker(shot: &Shot, what: &str) {
 }
 
 fn shipped(scenario: &str, design: &str) -> RunConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default").join(scenario).join(design);
-    let run: RunConfig = serde_json::from_str(&std::fs::read_to_string(path.with_extension("json")).unwrap()).unwrap();
-    run.resolved().unwrap()
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default").join(scenario);
+    RunConfig::from_profile(&dir, design).unwrap().resolved().unwrap()
 }
 
 /// The shipped config of `scenario` and `design` with small networks and a short
@@ -164,6 +163,7 @@ fn small(scenario: &str, design: &str, env_steps: usize, warmup_steps: usize, ev
         eval_episodes: 4,
         seed: 0,
         lr_schedule: Default::default(),
+        checkpoint_every_updates: 0,
     };
     run.record.log_every_updates = 10;
     run
@@ -172,7 +172,15 @@ fn small(scenario: &str, design: &str, env_steps: usize, warmup_steps: usize, ev
 /// Runs `run` on the CPU into `dir`, streaming to `viewer`, without a progress bar.
 fn run_into(run: &RunConfig, dir: &Path, viewer: Viewer, name: &str) -> experiments::run::Outcome {
     let stop = AtomicBool::new(false);
-    let opts = RunOptions { device: tch::Device::Cpu, viewer, name: name.into(), stop: &stop, progress: false };
+    let opts = RunOptions {
+        device: tch::Device::Cpu,
+        viewer,
+        name: name.into(),
+        stop: &stop,
+        progress: false,
+        say: &|_| {},
+        resume: false,
+    };
     run_to_dir(run, dir, &opts).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 

@@ -11,9 +11,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::Squash;
 use crate::config::LinearInit;
-
-/// `log(2π)`.
-const LN_2PI: f64 = 1.837_877_066_409_345_5;
+use crate::squash::LN_2PI;
 
 /// The encoder `obs → h → h → e` (LayerNorm + SiLU), shared by every block.
 #[derive(Debug)]

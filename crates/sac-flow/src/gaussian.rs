@@ -5,11 +5,10 @@ use tch::Tensor;
 use tch::nn::{self, Module};
 
 use crate::Squash;
+use crate::squash::LN_2PI;
 
 const LOG_STD_MIN: f64 = -5.0;
 const LOG_STD_MAX: f64 = 2.0;
-/// `log(2π)`.
-const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
 /// The tanh-Gaussian policy.
 #[derive(Debug)]

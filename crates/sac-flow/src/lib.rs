@@ -22,6 +22,7 @@
 //! # let _ = (stats, actions);
 //! ```
 
+mod adam;
 mod config;
 mod critic;
 mod device;
@@ -32,6 +33,7 @@ mod replay;
 mod sac;
 mod squash;
 
+pub use adam::Adam;
 pub use config::{ActorConfig, LinearInit, SacConfig, TemperatureLoss};
 pub use critic::{QNet, TwinQ, polyak};
 pub use device::{flush_denormals, parse_device};
@@ -39,5 +41,5 @@ pub use error::SacError;
 pub use flow::FlowActor;
 pub use gaussian::GaussianActor;
 pub use replay::{Minibatch, ReplayBuffer};
-pub use sac::{Policy, Sac, UpdateStats};
+pub use sac::{Policy, Sac, UpdateStats, stream_seed};
 pub use squash::{EntropyUnits, Squash};

@@ -4,8 +4,11 @@
 //! critic target from bootstrapping (unless the run treats the horizon as a true
 //! end, see `SacConfig::bootstrap_at_horizon`).
 
+use std::path::Path;
+
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
+use serde::{Deserialize, Serialize};
 use tch::{Device, Tensor};
 
 use crate::SacError;
@@ -27,6 +30,21 @@ pub struct Minibatch {
     /// `[B]`, 1.0 where it was truncated (the horizon).
     pub truncated: Tensor,
 }
+
+/// The contents of `replay.json` in a checkpoint: everything but the transitions.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Manifest {
+    capacity: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    len: usize,
+    head: usize,
+    rng: Xoshiro256PlusPlus,
+}
+
+/// The transition arrays of `replay.safetensors`, with their widths.
+const ARRAYS: [&str; 6] = ["obs", "next_obs", "actions", "rewards", "terminated", "truncated"];
 
 /// A ring buffer of transitions.
 #[derive(Debug)]
@@ -148,5 +166,74 @@ impl ReplayBuffer {
             terminated: flat(&self.terminated),
             truncated: flat(&self.truncated),
         })
+    }
+
+    fn arrays(&self) -> [(&'static str, &Vec<f32>); 6] {
+        [
+            (ARRAYS[0], &self.obs),
+            (ARRAYS[1], &self.next_obs),
+            (ARRAYS[2], &self.actions),
+            (ARRAYS[3], &self.rewards),
+            (ARRAYS[4], &self.terminated),
+            (ARRAYS[5], &self.truncated),
+        ]
+    }
+
+    /// Saves the buffer, its position and its sampling stream into `dir`
+    /// (`replay.safetensors`, `replay.json`), creating it: [`ReplayBuffer::load`]
+    /// gives back a buffer that samples what this one would.
+    pub fn save(&self, dir: &Path) -> Result<(), SacError> {
+        let io = |path: &Path, problem: String| SacError::Checkpoint { path: path.into(), problem };
+        std::fs::create_dir_all(dir).map_err(|e| io(dir, e.to_string()))?;
+        let tensors: Vec<(&str, Tensor)> = self.arrays().map(|(name, v)| (name, Tensor::from_slice(v))).into();
+        let path = dir.join("replay.safetensors");
+        Tensor::write_safetensors(&tensors, &path).map_err(|e| io(&path, e.to_string()))?;
+        let manifest = Manifest {
+            capacity: self.capacity,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            len: self.len,
+            head: self.head,
+            rng: self.rng.clone(),
+        };
+        let path = dir.join("replay.json");
+        let json = serde_json::to_string_pretty(&manifest).expect("the replay manifest serialises");
+        std::fs::write(&path, json).map_err(|e| io(&path, e.to_string()))
+    }
+
+    /// Loads a buffer written by [`ReplayBuffer::save`]. A missing or inconsistent
+    /// file is an error that names it.
+    pub fn load(dir: &Path) -> Result<Self, SacError> {
+        let path = dir.join("replay.json");
+        let bad = |path: &Path, problem: String| SacError::Checkpoint { path: path.into(), problem };
+        let text = std::fs::read_to_string(&path).map_err(|e| bad(&path, e.to_string()))?;
+        let m: Manifest =
+            serde_json::from_str(&text).map_err(|e| bad(&path, format!("not a frontier replay manifest: {e}")))?;
+        let mut replay = Self::new(m.capacity, m.obs_dim, m.act_dim, 0)?;
+        if m.len > m.capacity || m.head >= m.capacity {
+            return Err(bad(&path, format!("len {} and head {} do not fit capacity {}", m.len, m.head, m.capacity)));
+        }
+        (replay.len, replay.head, replay.rng) = (m.len, m.head, m.rng);
+        let path = dir.join("replay.safetensors");
+        let mut tensors: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&path)
+            .map_err(|e| bad(&path, format!("cannot read the transitions ({e})")))?
+            .into_iter()
+            .collect();
+        let (od, ad) = (m.obs_dim, m.act_dim);
+        let widths = [od, od, ad, 1, 1, 1];
+        let mut arrays = Vec::with_capacity(6);
+        for (name, width) in ARRAYS.iter().zip(widths) {
+            let t = tensors.remove(*name).ok_or_else(|| bad(&path, format!("`{name}` is missing")))?;
+            let v = Vec::<f32>::try_from(t).map_err(|e| bad(&path, format!("`{name}`: {e}")))?;
+            if v.len() != m.len * width {
+                return Err(bad(&path, format!("`{name}` holds {} numbers, expected {}", v.len(), m.len * width)));
+            }
+            arrays.push(v);
+        }
+        let mut it = arrays.into_iter();
+        let mut next = || it.next().expect("six arrays");
+        (replay.obs, replay.next_obs, replay.actions) = (next(), next(), next());
+        (replay.rewards, replay.terminated, replay.truncated) = (next(), next(), next());
+        Ok(replay)
     }
 }

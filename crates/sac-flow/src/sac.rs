@@ -6,9 +6,10 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, OptimizerConfig};
+use tch::nn;
 use tch::{Device, Kind, Tensor};
 
+use crate::adam::Adam;
 use crate::critic::{TwinQ, polyak};
 use crate::error::{check_finite, check_len};
 use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError, Squash, TemperatureLoss};
@@ -41,7 +42,7 @@ impl Policy {
 }
 
 /// What one update measured.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct UpdateStats {
     /// `Σ_i mean (Q_i − y)²` over both critics (SAC eq. 5 without its `½`, as in CleanRL).
     pub critic_loss: f64,
@@ -65,10 +66,30 @@ struct Manifest {
     obs_dim: usize,
     act_dim: usize,
     updates: u64,
+    /// Stochastic [`Sac::act`] calls so far: the index of the next one's noise stream.
+    #[serde(default)]
+    samples: u64,
 }
 
 /// The files of a checkpoint directory.
 const FILES: [&str; 4] = ["actor.safetensors", "critic.safetensors", "target.safetensors", "alpha.safetensors"];
+/// The optimiser-state files, for the actor, the critics and the temperature.
+const OPTIMIZER_FILES: [&str; 3] = ["actor.adam.safetensors", "critic.adam.safetensors", "alpha.adam.safetensors"];
+
+/// The seed of the random stream `stream`, draw `index`, of a run seeded with
+/// `seed`: splitmix64 over the seed, the stream's name and the index. Every random
+/// stream of a run is one of these, so a checkpoint needs only the indices.
+pub fn stream_seed(seed: u64, stream: &str, index: u64) -> u64 {
+    fn mix(mut z: u64) -> u64 {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    // FNV-1a of the name.
+    let name = stream.bytes().fold(0xCBF2_9CE4_8422_2325_u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01B3));
+    mix(mix(mix(seed) ^ name) ^ index)
+}
 
 /// A SAC learner. tch objects never leave the thread that owns it.
 pub struct Sac {
@@ -78,16 +99,17 @@ pub struct Sac {
     device: Device,
     actor_vs: nn::VarStore,
     actor: Policy,
-    actor_opt: nn::Optimizer,
+    actor_opt: Adam,
     critic_vs: nn::VarStore,
     critic: TwinQ,
-    critic_opt: nn::Optimizer,
+    critic_opt: Adam,
     target_vs: nn::VarStore,
     target: TwinQ,
     alpha_vs: nn::VarStore,
     log_alpha: Tensor,
-    alpha_opt: nn::Optimizer,
+    alpha_opt: Adam,
     updates: u64,
+    samples: u64,
 }
 
 impl std::fmt::Debug for Sac {
@@ -98,8 +120,22 @@ impl std::fmt::Debug for Sac {
 
 impl Sac {
     /// A fresh learner for `obs_dim`-dimensional observations and `act_dim`-dimensional
-    /// actions; seeds libtorch's generator with `config.seed`.
+    /// actions. Its initial parameters come from the stream `init` of `config.seed`.
+    ///
+    /// Randomness: libtorch draws from one global generator, whose state tch cannot
+    /// save. The learner therefore reseeds it before each use, from a named stream
+    /// of `config.seed` ([`stream_seed`]): `init` for the parameters, `update` with
+    /// the update's number, `act` with the number of the stochastic [`Sac::act`]
+    /// call. The learner's randomness is then a function of its counters, which a
+    /// checkpoint holds, and a resumed run draws what the uninterrupted one would
+    /// have drawn.
     pub fn new(config: SacConfig, obs_dim: usize, act_dim: usize, device: Device) -> Result<Self, SacError> {
+        tch::manual_seed(stream_seed(config.seed, "init", 0) as i64);
+        Self::build(config, obs_dim, act_dim, device)
+    }
+
+    /// The networks and optimisers, initialised from libtorch's generator as it is.
+    fn build(config: SacConfig, obs_dim: usize, act_dim: usize, device: Device) -> Result<Self, SacError> {
         config.validate()?;
         for (name, x) in [("obs_dim", obs_dim), ("act_dim", act_dim)] {
             if x == 0 {
@@ -107,7 +143,6 @@ impl Sac {
             }
         }
         crate::flush_denormals();
-        tch::manual_seed(config.seed as i64);
         let (od, ad) = (obs_dim as i64, act_dim as i64);
         let actor_vs = nn::VarStore::new(device);
         let squash = Squash::new(config.action_limit, config.entropy_of);
@@ -135,9 +170,9 @@ impl Sac {
         target_vs.freeze();
         let alpha_vs = nn::VarStore::new(device);
         let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(config.initial_alpha.ln()));
-        let actor_opt = nn::Adam::default().build(&actor_vs, config.actor_lr)?;
-        let critic_opt = nn::Adam::default().build(&critic_vs, config.critic_lr)?;
-        let alpha_opt = nn::Adam::default().build(&alpha_vs, config.alpha_lr)?;
+        let actor_opt = Adam::new(&actor_vs, config.actor_lr);
+        let critic_opt = Adam::new(&critic_vs, config.critic_lr);
+        let alpha_opt = Adam::new(&alpha_vs, config.alpha_lr);
         Ok(Self {
             config,
             obs_dim,
@@ -155,6 +190,7 @@ impl Sac {
             log_alpha,
             alpha_opt,
             updates: 0,
+            samples: 0,
         })
     }
 
@@ -175,8 +211,10 @@ impl Sac {
         })
     }
 
-    /// One SAC update on a minibatch.
+    /// One SAC update on a minibatch. Its noise is the stream `update`, draw
+    /// [`Sac::updates`].
     pub fn update(&mut self, b: &Minibatch) -> UpdateStats {
+        tch::manual_seed(stream_seed(self.config.seed, "update", self.updates) as i64);
         let c = &self.config;
         let a_max = c.action_limit;
 
@@ -186,24 +224,14 @@ impl Sac {
         let y = self.critic_target(b);
         let (q1, q2) = self.critic.both(&b.obs, &(&b.actions / a_max));
         let critic_loss = (&q1 - &y).square().mean(Kind::Float) + (&q2 - &y).square().mean(Kind::Float);
-        self.critic_opt.zero_grad();
-        critic_loss.backward();
-        if let Some(norm) = c.max_grad_norm {
-            self.critic_opt.clip_grad_norm(norm);
-        }
-        self.critic_opt.step();
+        self.critic_opt.minimize(&critic_loss, c.max_grad_norm);
 
         // 2. Actor: J_π = E[α·log π(ã|s) − min_i Q_i(s, ã)], ã reparameterised (SAC eq. 7).
         let alpha = self.log_alpha.exp().detach();
         let (a_pi, logp) = self.actor.sample(&b.obs);
         let q_pi = self.critic.min(&b.obs, &(a_pi / a_max));
         let actor_loss = (&alpha * &logp - q_pi).mean(Kind::Float);
-        self.actor_opt.zero_grad();
-        actor_loss.backward();
-        if let Some(norm) = c.max_grad_norm {
-            self.actor_opt.clip_grad_norm(norm);
-        }
-        self.actor_opt.step();
+        self.actor_opt.minimize(&actor_loss, c.max_grad_norm);
 
         // 3. Temperature: J(α) = E[−log α·(log π + H̄)], log π held fixed (SAC eq. 18);
         //    or CleanRL's E[−α·(log π + H̄)].
@@ -213,12 +241,7 @@ impl Sac {
             TemperatureLoss::Alpha => -self.log_alpha.exp(),
         };
         let alpha_loss = (scale * (&logp + c.target_entropy)).mean(Kind::Float);
-        self.alpha_opt.zero_grad();
-        alpha_loss.backward();
-        if let Some(norm) = c.max_grad_norm {
-            self.alpha_opt.clip_grad_norm(norm);
-        }
-        self.alpha_opt.step();
+        self.alpha_opt.minimize(&alpha_loss, c.max_grad_norm);
 
         // 4. Targets: θ̄ ← τ·θ + (1 − τ)·θ̄.
         polyak(&self.target_vs, &self.critic_vs, c.tau);
@@ -236,11 +259,16 @@ impl Sac {
 
     /// Actions for a batch of observations (`N × obs_dim` → `N × act_dim`), sampled or
     /// deterministic, with no gradient: the boundary from plain numbers to tensors.
-    pub fn act(&self, obs: &[f32], deterministic: bool) -> Result<Vec<f32>, SacError> {
+    /// A sampled call's noise is the stream `act`, draw [`Sac::samples`].
+    pub fn act(&mut self, obs: &[f32], deterministic: bool) -> Result<Vec<f32>, SacError> {
         let n = obs.len() / self.obs_dim;
         check_len("obs", obs.len(), n * self.obs_dim)?;
         check_finite("obs", obs)?;
         let t = Tensor::from_slice(obs).view([n as i64, self.obs_dim as i64]).to_device(self.device);
+        if !deterministic {
+            tch::manual_seed(stream_seed(self.config.seed, "act", self.samples) as i64);
+            self.samples += 1;
+        }
         let a = tch::no_grad(|| if deterministic { self.actor.deterministic(&t) } else { self.actor.sample(&t).0 });
         Ok(Vec::<f32>::try_from(a.to_device(Device::Cpu).flatten(0, -1))?)
     }
@@ -269,6 +297,11 @@ impl Sac {
         self.updates
     }
 
+    /// Stochastic [`Sac::act`] calls so far.
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
     /// The target critics `Q̄`.
     pub fn target_critic(&self) -> &TwinQ {
         &self.target
@@ -284,10 +317,12 @@ impl Sac {
         [&self.actor_vs, &self.critic_vs, &self.target_vs, &self.alpha_vs]
     }
 
-    /// Saves actor, critics, targets, `log α` (safetensors) and the configuration
-    /// (`sac.json`) into the directory `dir`, creating it. The files are written in
-    /// place: to replace a checkpoint safely, save into a fresh folder and swap it
-    /// in (the `experiments` crate does).
+    /// Saves actor, critics, targets, `log α`, the three optimisers' moments
+    /// (safetensors) and the configuration and counters (`sac.json`) into the
+    /// directory `dir`, creating it: everything [`Sac::load`] needs to continue
+    /// exactly where this learner is. The files are written in place: to replace a
+    /// checkpoint safely, save into a fresh folder and swap it in (the
+    /// `experiments` crate does).
     pub fn save(&self, dir: &Path) -> Result<(), SacError> {
         let io = |path: &Path, e: std::io::Error| SacError::Checkpoint { path: path.into(), problem: e.to_string() };
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
@@ -295,18 +330,24 @@ impl Sac {
             let path = dir.join(file);
             vs.save(&path).map_err(|e| SacError::Checkpoint { path, problem: e.to_string() })?;
         }
+        for (file, opt) in OPTIMIZER_FILES.iter().zip([&self.actor_opt, &self.critic_opt, &self.alpha_opt]) {
+            opt.save(&dir.join(file))?;
+        }
         let manifest = Manifest {
             config: self.config.clone(),
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             updates: self.updates,
+            samples: self.samples,
         };
         let json = serde_json::to_string_pretty(&manifest).expect("the manifest serialises");
         std::fs::write(dir.join("sac.json"), json).map_err(|e| io(&dir.join("sac.json"), e))
     }
 
-    /// Loads a checkpoint written by [`Sac::save`] onto `device`. A missing,
-    /// truncated or mismatched file is an error that names it.
+    /// Loads a checkpoint written by [`Sac::save`] onto `device`, leaving libtorch's
+    /// generator unseeded. A missing, truncated or mismatched file is an error that
+    /// names it. A checkpoint without optimiser state (written before it was saved)
+    /// loads for evaluation, with fresh moments.
     pub fn load(dir: &Path, device: Device) -> Result<Self, SacError> {
         let manifest_path = dir.join("sac.json");
         let text = std::fs::read_to_string(&manifest_path)
@@ -315,7 +356,7 @@ impl Sac {
             path: manifest_path.clone(),
             problem: format!("not a frontier SAC manifest: {e}"),
         })?;
-        let mut sac = Self::new(m.config, m.obs_dim, m.act_dim, device)?;
+        let mut sac = Self::build(m.config, m.obs_dim, m.act_dim, device)?;
         for (file, vs) in
             FILES.iter().zip([&mut sac.actor_vs, &mut sac.critic_vs, &mut sac.target_vs, &mut sac.alpha_vs])
         {
@@ -328,7 +369,14 @@ impl Sac {
                 problem: format!("cannot load ({e}); truncated, or written for another network shape"),
             })?;
         }
+        for (file, opt) in OPTIMIZER_FILES.iter().zip([&mut sac.actor_opt, &mut sac.critic_opt, &mut sac.alpha_opt]) {
+            let path = dir.join(file);
+            if path.exists() {
+                opt.load(&path, m.updates)?;
+            }
+        }
         sac.updates = m.updates;
+        sac.samples = m.samples;
         Ok(sac)
     }
 }

@@ -11,6 +11,9 @@
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
+/// `log(2π)`, for the Gaussian densities of both actors.
+pub(crate) const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
 /// Which action's density `log π` is.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -77,19 +77,85 @@ fn the_same_seed_gives_the_same_parameters() {
     }
 }
 
+/// Trains `first` updates, checkpoints learner and replay buffer, and trains
+/// `then` more, once straight on and once from the loaded checkpoint (after
+/// libtorch's generator was disturbed): the two learners must agree bit for bit,
+/// in parameters, optimiser state and stochastic actions.
+#[test]
+fn a_loaded_checkpoint_continues_exactly_like_the_uninterrupted_learner() {
+    let _g = lock();
+    let dir = tempfile::tempdir().unwrap();
+    for actor in [flow(), ActorConfig::Gaussian { hidden: 32 }] {
+        let mut cfg = config(actor);
+        cfg.max_grad_norm = Some(0.5);
+        let mut sac = Sac::new(cfg, 3, 2, Device::Cpu).unwrap();
+        let mut replay = filled_replay(7);
+        let obs: Vec<f32> = (0..30).map(|k| k as f32 / 30.0).collect();
+        let run = |sac: &mut Sac, replay: &mut ReplayBuffer, n: usize| {
+            for _ in 0..n {
+                let b = replay.sample(64, Device::Cpu).unwrap();
+                sac.update(&b);
+                sac.act(&obs, false).unwrap();
+            }
+        };
+        run(&mut sac, &mut replay, 7);
+        sac.save(&dir.path().join("sac")).unwrap();
+        replay.save(&dir.path().join("sac")).unwrap();
+        run(&mut sac, &mut replay, 9);
+        tch::manual_seed(12345);
+        let _ = tch::Tensor::randn([100], (tch::Kind::Float, Device::Cpu));
+        let mut resumed = Sac::load(&dir.path().join("sac"), Device::Cpu).unwrap();
+        let mut resumed_replay = ReplayBuffer::load(&dir.path().join("sac")).unwrap();
+        assert_eq!((resumed.updates(), resumed.samples()), (7, 7));
+        run(&mut resumed, &mut resumed_replay, 9);
+        assert!(parameters(&sac) == parameters(&resumed), "the continued learner drifted from the uninterrupted one");
+        assert_eq!(sac.act(&obs, false).unwrap(), resumed.act(&obs, false).unwrap());
+        let b = (replay.sample(8, Device::Cpu).unwrap(), resumed_replay.sample(8, Device::Cpu).unwrap());
+        assert!(b.0.obs.equal(&b.1.obs), "the replay buffers sample the same transitions");
+    }
+}
+
+/// Two Adam steps on `f(θ) = Σ θ²/2` (gradient `θ`), against Algorithm 1 of
+/// Kingma & Ba written out in `f64`.
+#[test]
+fn adam_takes_the_steps_of_algorithm_1() {
+    let _g = lock();
+    let vs = tch::nn::VarStore::new(Device::Cpu);
+    let theta = vs.root().var_copy("theta", &tch::Tensor::from_slice(&[1.0_f32, -2.0, 0.5]));
+    let mut adam = Adam::new(&vs, 0.1);
+    let mut expected = [1.0_f64, -2.0, 0.5];
+    let (mut m, mut v) = ([0.0_f64; 3], [0.0_f64; 3]);
+    for t in 1..=2 {
+        let loss = (&theta * &theta).sum(tch::Kind::Float) * 0.5;
+        adam.minimize(&loss, None);
+        for k in 0..3 {
+            let g = expected[k];
+            m[k] = 0.9 * m[k] + 0.1 * g;
+            v[k] = 0.999 * v[k] + 0.001 * g * g;
+            let (mh, vh) = (m[k] / (1.0 - 0.9_f64.powi(t)), v[k] / (1.0 - 0.999_f64.powi(t)));
+            expected[k] -= 0.1 * mh / (vh.sqrt() + 1e-8);
+        }
+    }
+    let got = Vec::<f32>::try_from(&theta).unwrap();
+    for (g, e) in got.iter().zip(expected) {
+        assert!((f64::from(*g) - e).abs() < 1e-6, "{got:?} vs {expected:?}");
+    }
+    assert_eq!(adam.steps(), 2);
+}
+
 #[test]
 fn checkpoints_round_trip_bit_identically() {
     let _g = lock();
     let dir = tempfile::tempdir().unwrap();
     for actor in [flow(), ActorConfig::Gaussian { hidden: 32 }] {
-        let sac = trained(actor, 10);
+        let mut sac = trained(actor, 10);
         let path = dir.path().join("ckpt");
         sac.save(&path).unwrap();
         // Saving again overwrites the files in place and adds nothing beside them.
         sac.save(&path).unwrap();
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("ckpt")]);
-        let loaded = Sac::load(&path, Device::Cpu).unwrap();
+        let mut loaded = Sac::load(&path, Device::Cpu).unwrap();
         let obs: Vec<f32> = (0..30).map(|k| k as f32 / 30.0).collect();
         assert_eq!(sac.act(&obs, true).unwrap(), loaded.act(&obs, true).unwrap());
         assert_eq!(parameters(&sac), parameters(&loaded));
@@ -170,7 +236,7 @@ fn bad_input_is_an_error() {
     assert!(replay.is_empty(), "nothing is stored from a rejected batch");
     assert!(matches!(ReplayBuffer::new(0, 2, 2, 0), Err(SacError::InvalidField { .. })));
 
-    let sac = Sac::new(config(ActorConfig::Gaussian { hidden: 16 }), 2, 2, Device::Cpu).unwrap();
+    let mut sac = Sac::new(config(ActorConfig::Gaussian { hidden: 16 }), 2, 2, Device::Cpu).unwrap();
     assert!(matches!(sac.act(&[0.0, f32::INFINITY], true), Err(SacError::NonFinite { argument: "obs", index: 1, .. })));
     assert!(matches!(sac.act(&[0.0; 3], true), Err(SacError::BufferLength { argument: "obs", .. })));
     assert_eq!(sac.act(&[], true).unwrap(), Vec::<f32>::new());

@@ -43,6 +43,12 @@ struct Args {
     /// Replace existing run directories.
     #[arg(long)]
     force: bool,
+    /// Continue every run of the command from its latest checkpoint: an unfinished
+    /// run goes on exactly where it stopped (and ends with the files the
+    /// uninterrupted run would have written), a finished one is kept, a missing one
+    /// starts. Refused for a run whose config differs from the one it was made with.
+    #[arg(long, conflicts_with = "force")]
+    resume: bool,
     /// Start a Rerun viewer and stream the recordings to it (needs `rerun` on PATH).
     #[arg(long, conflicts_with = "connect")]
     spawn: bool,
@@ -101,9 +107,21 @@ fn partial_dir(dir: &Path) -> PathBuf {
     dir.with_file_name(format!("{name}.partial"))
 }
 
+/// Whether `dir` holds a finished run: a `summary.json` that is not the note of
+/// an interrupted one.
+fn finished(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|v| v.get("interrupted").is_none())
+}
+
 /// Swaps the finished run in `partial` with the old one in `dir` (in one step on
 /// Linux), then deletes the old one.
 fn replace_run(partial: &Path, dir: &Path) -> Result<()> {
+    if !dir.exists() {
+        return std::fs::rename(partial, dir).with_context(|| format!("cannot move {} into place", partial.display()));
+    }
     experiments::rundir::exchange(partial, dir).map_err(|e| anyhow!(e))?;
     std::fs::remove_dir_all(partial)
         .with_context(|| format!("cannot remove the replaced run, now in {}", partial.display()))
@@ -135,9 +153,7 @@ fn main() -> Result<()> {
     let mut configs = Vec::new();
     for design in &designs {
         let path = dir.join(format!("{design}.json"));
-        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        let run: RunConfig =
-            serde_json::from_str(&text).with_context(|| format!("{} is not a valid run config", path.display()))?;
+        let run = RunConfig::from_profile(&dir, design).map_err(|e| anyhow!(e))?;
         for (field, value) in [("train.seed", run.train.seed), ("learner.seed", run.learner.seed)] {
             if value != 0 {
                 bail!(
@@ -157,8 +173,11 @@ fn main() -> Result<()> {
             run.train.seed = seed;
             run.learner.seed = seed;
             let d = run_dir(&args, design, seed);
-            if d.exists() && !args.force {
-                bail!("{} exists: pass --force to replace it", d.display());
+            if d.exists() && !args.force && !args.resume {
+                bail!(
+                    "{} exists: pass --resume to continue it from its latest checkpoint, or --force to replace it",
+                    d.display()
+                );
             }
             plan.push((seed, *design, run, d));
         }
@@ -192,20 +211,44 @@ fn main() -> Result<()> {
                 eprintln!("stopped before {name}: nothing of it was started or removed");
                 std::process::exit(130);
             }
-            // An existing run (`--force`) stays until its replacement is complete.
-            let target = if d.exists() { partial_dir(d) } else { d.clone() };
-            if target.exists() {
-                std::fs::remove_dir_all(&target)
-                    .with_context(|| format!("cannot remove the unfinished {}", target.display()))?;
-            }
+            let partial = partial_dir(d);
+            let target = if args.resume {
+                // The replacement a `--force` was training, else the run itself.
+                if partial.exists() {
+                    partial.clone()
+                } else if finished(d) {
+                    eprintln!("== {name}: finished in {}, kept", d.display());
+                    continue;
+                } else {
+                    d.clone()
+                }
+            } else {
+                // An existing run (`--force`) stays until its replacement is complete.
+                let target = if d.exists() { partial.clone() } else { d.clone() };
+                if target.exists() {
+                    std::fs::remove_dir_all(&target)
+                        .with_context(|| format!("cannot remove the unfinished {}", target.display()))?;
+                }
+                target
+            };
             eprintln!("== {name} → {}", d.display());
-            let opts = RunOptions { device, viewer: viewer.clone(), name, stop: &STOP, progress: true };
+            let say = |line: &str| eprintln!("{line}");
+            let opts = RunOptions {
+                device,
+                viewer: viewer.clone(),
+                name,
+                stop: &STOP,
+                progress: true,
+                say: &say,
+                resume: args.resume,
+            };
             let outcome = run_to_dir(run, &target, &opts)
                 .map_err(|e| anyhow!(e))
                 .with_context(|| format!("run {}", target.display()))?;
             if outcome.stopped {
                 eprintln!(
-                    "interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far",
+                    "interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far; \
+                     the same command with --resume continues it",
                     target.display()
                 );
                 if target != *d {
@@ -219,7 +262,7 @@ fn main() -> Result<()> {
             eprintln!("   done in {:.0} s", outcome.wall_time.as_secs_f64());
             outcomes.push((design, outcome));
         }
-        if outcomes.len() > 1 {
+        if outcomes.len() > 1 && outcomes.len() == designs.len() {
             let goal_directed = configs.iter().any(|(_, r)| matches!(r.env.task, TaskConfig::GoalDirected { .. }));
             let panels: Vec<Panel<'_>> = outcomes
                 .iter()

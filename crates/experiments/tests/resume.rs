@@ -1,0 +1,203 @@
+//! Exact resume: a run killed with SIGKILL at any point, and continued with
+//! `--resume`, ends with the files of the uninterrupted run, byte for byte (the
+//! summary's wall time aside); and a resume with another config is refused.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use experiments::train::{RunConfig, TrainConfig};
+
+/// A goal-directed run small enough to finish in seconds, checkpointing often.
+fn tiny() -> RunConfig {
+    let mut run: RunConfig = serde_json::from_str(
+        r#"{"oracle": {"kind": "sum_of_bumps", "bumps": [{"center": [0.5, 0.5], "sigma": 0.08}, {"center": [0.2, 0.8], "sigma": 0.08}]},
+            "shaping": {"kind": "vector_field", "u_mid": 0.5, "k_align": 6.0, "k_rot": 3.0},
+            "env": {"task": {"kind": "goal_directed"}, "time_embedding": "linear"},
+            "learner": {"actor": {"kind": "gaussian", "hidden": 32}, "critic_hidden": 32, "batch_size": 32}}"#,
+    )
+    .unwrap();
+    run.train = TrainConfig {
+        n_envs: 4,
+        env_steps: 1600,
+        warmup_steps: 200,
+        updates_per_step: 2,
+        eval_every_updates: 100,
+        eval_episodes: 4,
+        seed: 0,
+        lr_schedule: experiments::train::LrSchedule::Linear,
+        checkpoint_every_updates: 30,
+    };
+    run.record.log_every_updates = 25;
+    run
+}
+
+struct Setup {
+    _tmp: tempfile::TempDir,
+    configs: PathBuf,
+    out: PathBuf,
+}
+
+impl Setup {
+    fn new(run: &RunConfig) -> Self {
+        let tmp = tempfile::tempdir().unwrap();
+        let configs = tmp.path().join("configs");
+        std::fs::create_dir_all(configs.join("default/tiny")).unwrap();
+        std::fs::write(configs.join("default/tiny/vector-field.json"), serde_json::to_string(run).unwrap()).unwrap();
+        let out = tmp.path().join("runs");
+        Self { _tmp: tmp, configs, out }
+    }
+
+    fn dir(&self) -> PathBuf {
+        self.out.join("tiny/vector-field/seed-0")
+    }
+
+    fn start(&self, resume: bool) -> Child {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"));
+        cmd.args(["tiny", "--design", "vector-field", "--configs"]).arg(&self.configs).arg("--out").arg(&self.out);
+        if resume {
+            cmd.arg("--resume");
+        }
+        cmd.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+    }
+
+    /// Runs to the end (resuming) and returns stderr.
+    fn finish(&self, resume: bool) -> String {
+        let out = self.start(resume).wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "the run failed: {err}");
+        err
+    }
+
+    /// Starts a run (resuming), waits until `ready` holds for its directory, and
+    /// kills it with SIGKILL. Returns whether it was killed (false: it had ended).
+    fn kill_when(&self, ready: impl Fn(&Path) -> bool) -> bool {
+        let mut child = self.start(true);
+        let started = Instant::now();
+        loop {
+            if ready(&self.dir()) {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                return true;
+            }
+            if child.try_wait().unwrap().is_some() {
+                return false;
+            }
+            assert!(started.elapsed() < Duration::from_secs(300), "the condition never held");
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+}
+
+/// The files that must match, with the summary's wall time left out.
+fn results(dir: &Path) -> Vec<(String, String)> {
+    let mut summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    summary.as_object_mut().unwrap().remove("wall_time_s");
+    vec![
+        ("summary.json".into(), serde_json::to_string_pretty(&summary).unwrap()),
+        ("train_metrics.csv".into(), std::fs::read_to_string(dir.join("train_metrics.csv")).unwrap()),
+        ("eval/trajectories.csv".into(), std::fs::read_to_string(dir.join("eval/trajectories.csv")).unwrap()),
+    ]
+}
+
+fn updates_in(checkpoint: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(checkpoint.join("sac.json")).ok()?;
+    serde_json::from_str::<serde_json::Value>(&text).ok()?["updates"].as_u64()
+}
+
+/// A folder being written under a temporary name in `checkpoints/`.
+fn checkpoint_being_written(dir: &Path) -> bool {
+    std::fs::read_dir(dir.join("checkpoints"))
+        .map(|d| d.flatten().any(|e| e.file_name().to_string_lossy().starts_with(".latest.")))
+        .unwrap_or(false)
+}
+
+#[test]
+fn a_run_killed_anywhere_and_resumed_writes_the_uninterrupted_runs_files() {
+    let run = tiny();
+    let reference = Setup::new(&run);
+    reference.finish(false);
+    let expected = results(&reference.dir());
+
+    let s = Setup::new(&run);
+    // Killed before its first checkpoint: the resume starts over.
+    assert!(s.kill_when(|d| d.join("config.json").exists()));
+    // Killed while a checkpoint folder is being written (it is caught under its
+    // temporary name), several times, at later and later checkpoints.
+    let mut mid_write = 0;
+    for _ in 0..40 {
+        if mid_write == 3 {
+            break;
+        }
+        let before = updates_in(&s.dir().join("checkpoints/latest")).unwrap_or(0);
+        // A checkpoint newer than the last kill's is complete, and the next is being written.
+        let killed = s.kill_when(|d| {
+            updates_in(&d.join("checkpoints/latest")).unwrap_or(0) > before && checkpoint_being_written(d)
+        });
+        assert!(killed, "the run ended before a checkpoint write was caught");
+        if checkpoint_being_written(&s.dir()) {
+            mid_write += 1;
+        }
+    }
+    assert!(mid_write >= 1, "no kill landed during a checkpoint write");
+    // Killed between two checkpoints, later in training.
+    assert!(s.kill_when(|d| updates_in(&d.join("checkpoints/latest")).is_some_and(|u| u >= 450)));
+    // Killed after training, during the final evaluation.
+    s.kill_when(|d| d.join("checkpoints/final").exists());
+    let err = s.finish(true);
+    assert_eq!(results(&s.dir()), expected, "the resumed run differs from the uninterrupted one\n{err}");
+    // Nothing is left under a temporary name, and the recording is whole.
+    let leftovers: Vec<_> =
+        walk(&s.dir()).into_iter().filter(|p| p.file_name().unwrap().to_string_lossy().starts_with('.')).collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    assert!(s.dir().join("recording.rrd").is_file() && s.dir().join("checkpoints/final/state.json").is_file());
+    assert!(!s.dir().join("checkpoints/latest").exists());
+    // A finished run is kept as it is.
+    let summary = std::fs::read(s.dir().join("summary.json")).unwrap();
+    let err = s.finish(true);
+    assert!(err.contains("finished") && err.contains("kept"), "{err}");
+    assert_eq!(std::fs::read(s.dir().join("summary.json")).unwrap(), summary);
+}
+
+#[test]
+fn a_resume_with_another_config_is_refused_and_names_the_fields() {
+    let mut run = tiny();
+    run.train.env_steps = 100_000;
+    let s = Setup::new(&run);
+    assert!(s.kill_when(|d| d.join("checkpoints/latest/state.json").exists()));
+    let mut changed = run.clone();
+    changed.train.env_steps = 200_000;
+    changed.learner.critic_lr = 0.002;
+    std::fs::write(s.configs.join("default/tiny/vector-field.json"), serde_json::to_string(&changed).unwrap()).unwrap();
+    let out = s.start(true).wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("another config")
+            && err.contains("train.env_steps: 100000 in the run, 200000 now")
+            && err.contains("learner.critic_lr: ")
+            && err.contains(" in the run, 0.002 now"),
+        "{err}"
+    );
+    assert!(s.dir().join("checkpoints/latest/state.json").exists(), "the refused resume touched nothing");
+    // --resume and --force do not go together.
+    let out = Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+        .args(["tiny", "--resume", "--force", "--configs"])
+        .arg(&s.configs)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        }
+        out.push(p);
+    }
+    out
+}
