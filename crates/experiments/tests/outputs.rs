@@ -355,6 +355,45 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
     assert!(dir.join("recording.rrd").is_file() && !dir.join("recording.rrd.tmp").exists());
 }
 
+/// A second `Ctrl-C` ends the command at once, with status 130 and no panic,
+/// whatever the learner is doing; the checkpoint written before stays loadable.
+#[test]
+fn a_second_ctrl_c_exits_at_once_without_a_panic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let configs = tmp.path().join("configs");
+    std::fs::create_dir_all(configs.join("default/long")).unwrap();
+    let mut run = tiny("vector_field", false);
+    run.train.env_steps = 10_000_000;
+    run.train.seed = 0;
+    run.train.checkpoint_every_updates = 30;
+    std::fs::write(configs.join("default/long/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
+    let out = tmp.path().join("runs");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+        .args(["long", "--design", "vector-field", "--configs"])
+        .arg(&configs)
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let dir = out.join("long/vector-field/seed-0");
+    let started = std::time::Instant::now();
+    while !dir.join("checkpoints/latest/state.json").exists() {
+        assert!(started.elapsed().as_secs() < 120, "no checkpoint after 2 minutes");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let pid = child.id().to_string();
+    for _ in 0..2 {
+        assert!(std::process::Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let output = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    sac_flow::Sac::load(&dir.join("checkpoints/latest"), tch::Device::Cpu).unwrap();
+}
+
 /// `--force` with a config that cannot run refuses before touching anything, and
 /// a seed written into a config is refused rather than silently replaced.
 #[test]

@@ -1,4 +1,5 @@
-//! Twin Q-networks `Q_i(s, a) = MLP(concat(obs, a/a_max))` (ReLU, two hidden layers).
+//! Twin Q-networks `Q_i(s, a) = MLP(concat(obs, a/a_max))` (ReLU, two hidden layers):
+//! they take actions as the environment sees them and scale them themselves.
 
 use tch::Tensor;
 use tch::nn::{self, Module};
@@ -28,32 +29,36 @@ impl QNet {
     }
 }
 
-/// Both critics.
+/// Both critics, for actions in `[−a_max, a_max]^d`.
 #[derive(Debug)]
 pub struct TwinQ {
     /// First critic.
     pub q1: QNet,
     /// Second critic.
     pub q2: QNet,
+    /// `a_max`: the critics read `a / a_max ∈ [−1, 1]^d`.
+    pub action_limit: f64,
 }
 
 impl TwinQ {
-    /// Builds both under `p`.
-    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64) -> Self {
+    /// Builds both under `p`, for actions up to `action_limit` in each component.
+    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64, action_limit: f64) -> Self {
         Self {
             q1: QNet::new(&(p / "q1"), obs_dim, act_dim, hidden),
             q2: QNet::new(&(p / "q2"), obs_dim, act_dim, hidden),
+            action_limit,
         }
     }
 
-    /// `(Q1, Q2)`.
-    pub fn both(&self, obs: &Tensor, scaled_action: &Tensor) -> (Tensor, Tensor) {
-        (self.q1.forward(obs, scaled_action), self.q2.forward(obs, scaled_action))
+    /// `(Q1(s, a), Q2(s, a))` for actions `a` in the environment's units.
+    pub fn both(&self, obs: &Tensor, action: &Tensor) -> (Tensor, Tensor) {
+        let scaled = action / self.action_limit;
+        (self.q1.forward(obs, &scaled), self.q2.forward(obs, &scaled))
     }
 
-    /// `min(Q1, Q2)`.
-    pub fn min(&self, obs: &Tensor, scaled_action: &Tensor) -> Tensor {
-        let (a, b) = self.both(obs, scaled_action);
+    /// `min(Q1, Q2)(s, a)` for actions `a` in the environment's units.
+    pub fn min(&self, obs: &Tensor, action: &Tensor) -> Tensor {
+        let (a, b) = self.both(obs, action);
         a.minimum(&b)
     }
 }

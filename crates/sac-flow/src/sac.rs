@@ -163,9 +163,9 @@ impl Sac {
             }
         };
         let critic_vs = nn::VarStore::new(device);
-        let critic = TwinQ::new(&critic_vs.root(), od, ad, config.critic_hidden as i64);
+        let critic = TwinQ::new(&critic_vs.root(), od, ad, config.critic_hidden as i64, config.action_limit);
         let mut target_vs = nn::VarStore::new(device);
-        let target = TwinQ::new(&target_vs.root(), od, ad, config.critic_hidden as i64);
+        let target = TwinQ::new(&target_vs.root(), od, ad, config.critic_hidden as i64, config.action_limit);
         target_vs.copy(&critic_vs)?;
         target_vs.freeze();
         let alpha_vs = nn::VarStore::new(device);
@@ -201,7 +201,7 @@ impl Sac {
         tch::no_grad(|| {
             let (next_a, next_logp) = self.actor.sample(&b.next_obs);
             let alpha = self.log_alpha.exp();
-            let next_v = self.target.min(&b.next_obs, &(next_a / self.config.action_limit)) - alpha * next_logp;
+            let next_v = self.target.min(&b.next_obs, &next_a) - alpha * next_logp;
             let done = if self.config.bootstrap_at_horizon {
                 b.terminated.shallow_clone()
             } else {
@@ -216,20 +216,19 @@ impl Sac {
     pub fn update(&mut self, b: &Minibatch) -> UpdateStats {
         tch::manual_seed(stream_seed(self.config.seed, "update", self.updates) as i64);
         let c = &self.config;
-        let a_max = c.action_limit;
 
         // 1. Critics: J_Q = Σ_i E[(Q_i(s, a) − y)²], y from the targets: SAC eq. 5
         //    without its ½, as in CleanRL (Adam's steps do not depend on the factor;
         //    the logged loss and a gradient-norm clip do).
         let y = self.critic_target(b);
-        let (q1, q2) = self.critic.both(&b.obs, &(&b.actions / a_max));
+        let (q1, q2) = self.critic.both(&b.obs, &b.actions);
         let critic_loss = (&q1 - &y).square().mean(Kind::Float) + (&q2 - &y).square().mean(Kind::Float);
         self.critic_opt.minimize(&critic_loss, c.max_grad_norm);
 
         // 2. Actor: J_π = E[α·log π(ã|s) − min_i Q_i(s, ã)], ã reparameterised (SAC eq. 7).
         let alpha = self.log_alpha.exp().detach();
         let (a_pi, logp) = self.actor.sample(&b.obs);
-        let q_pi = self.critic.min(&b.obs, &(a_pi / a_max));
+        let q_pi = self.critic.min(&b.obs, &a_pi);
         let actor_loss = (&alpha * &logp - q_pi).mean(Kind::Float);
         self.actor_opt.minimize(&actor_loss, c.max_grad_norm);
 

@@ -237,7 +237,7 @@ fn minibatch(terminated: [f32; 3], truncated: [f32; 3]) -> Minibatch {
 fn expected_target(sac: &Sac, b: &Minibatch, done: [f32; 3]) -> Vec<f32> {
     tch::manual_seed(9);
     let (next_a, next_logp) = tch::no_grad(|| sac.policy().sample(&b.next_obs));
-    let q: Vec<f32> = Vec::try_from(tch::no_grad(|| sac.target_critic().min(&b.next_obs, &(next_a / 0.1)))).unwrap();
+    let q: Vec<f32> = Vec::try_from(tch::no_grad(|| sac.target_critic().min(&b.next_obs, &next_a))).unwrap();
     let lp: Vec<f32> = Vec::try_from(next_logp).unwrap();
     let r: Vec<f32> = Vec::try_from(&b.rewards).unwrap();
     let (gamma, alpha) = (sac.config().gamma as f32, sac.alpha() as f32);

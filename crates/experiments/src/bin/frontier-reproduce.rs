@@ -195,8 +195,12 @@ fn main() -> Result<()> {
     static STOP: AtomicBool = AtomicBool::new(false);
     ctrlc::set_handler(|| {
         if STOP.swap(true, Ordering::SeqCst) {
-            eprintln!("\nsecond Ctrl-C: exiting now");
-            std::process::exit(130);
+            eprintln!("\nsecond Ctrl-C: exiting now; the last checkpoint stays, and --resume continues from it");
+            // `_exit`, not `exit`: the main thread may be inside libtorch, and the
+            // process's exit handlers (libtorch's static destructors among them)
+            // must not run under it.
+            // SAFETY: `_exit` ends the process at once; nothing runs after it.
+            unsafe { libc::_exit(130) }
         }
         eprintln!("\nCtrl-C (or SIGTERM): stopping after this step, keeping the checkpoint and the metrics so far (Ctrl-C again to exit at once)");
     })
