@@ -8,6 +8,9 @@ use experiments::record::{Recorder, Viewer};
 use experiments::run::{RunOptions, run_to_dir};
 use experiments::scene::Scene;
 use experiments::train::{RunConfig, TrainConfig, evaluate, train};
+
+mod common;
+use common::walk;
 use glam::Vec2;
 use rerun::external::re_log_types::LogMsg;
 use rerun::log::Chunk;
@@ -301,30 +304,18 @@ fn the_command_refuses_to_overwrite_and_names_bad_arguments() {
     );
 }
 
-fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let p = entry.unwrap().path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        }
-        out.push(p);
-    }
-    out
-}
-
-#[test]
-fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
-    let tmp = tempfile::tempdir().unwrap();
-    let configs = tmp.path().join("configs");
+/// Starts the command on a run far longer than any test waits for (the seed comes
+/// from the command line) and returns it once its first checkpoint is in place,
+/// with the run's folder.
+fn start_long_run(tmp: &Path) -> (std::process::Child, std::path::PathBuf) {
+    let configs = tmp.join("configs");
     std::fs::create_dir_all(configs.join("default/long")).unwrap();
     let mut run = tiny("vector_field", false);
-    // Far more steps than the test waits for; the seed comes from the command line.
     run.train.env_steps = 10_000_000;
     run.train.seed = 0;
     run.train.checkpoint_every_updates = 30;
     std::fs::write(configs.join("default/long/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
-    let out = tmp.path().join("runs");
+    let out = tmp.join("runs");
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
         .args(["long", "--design", "vector-field", "--configs"])
         .arg(&configs)
@@ -335,10 +326,17 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
         .unwrap();
     let dir = out.join("long/vector-field/seed-0");
     let started = std::time::Instant::now();
-    while !dir.join("checkpoints/latest/sac.json").exists() {
+    while !dir.join("checkpoints/latest/state.json").exists() {
         assert!(started.elapsed().as_secs() < 120, "no checkpoint after 2 minutes");
-        std::thread::sleep(std::time::Duration::from_millis(100));
+        std::thread::sleep(std::time::Duration::from_millis(50));
     }
+    (child, dir)
+}
+
+#[test]
+fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (child, dir) = start_long_run(tmp.path());
     let pid = child.id().to_string();
     assert!(std::process::Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
     let output = child.wait_with_output().unwrap();
@@ -360,28 +358,7 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
 #[test]
 fn a_second_ctrl_c_exits_at_once_without_a_panic() {
     let tmp = tempfile::tempdir().unwrap();
-    let configs = tmp.path().join("configs");
-    std::fs::create_dir_all(configs.join("default/long")).unwrap();
-    let mut run = tiny("vector_field", false);
-    run.train.env_steps = 10_000_000;
-    run.train.seed = 0;
-    run.train.checkpoint_every_updates = 30;
-    std::fs::write(configs.join("default/long/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
-    let out = tmp.path().join("runs");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
-        .args(["long", "--design", "vector-field", "--configs"])
-        .arg(&configs)
-        .arg("--out")
-        .arg(&out)
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let dir = out.join("long/vector-field/seed-0");
-    let started = std::time::Instant::now();
-    while !dir.join("checkpoints/latest/state.json").exists() {
-        assert!(started.elapsed().as_secs() < 120, "no checkpoint after 2 minutes");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    let (child, dir) = start_long_run(tmp.path());
     let pid = child.id().to_string();
     for _ in 0..2 {
         assert!(std::process::Command::new("kill").args(["-INT", &pid]).status().unwrap().success());

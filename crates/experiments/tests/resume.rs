@@ -8,6 +8,9 @@ use std::time::{Duration, Instant};
 
 use experiments::train::{RunConfig, TrainConfig};
 
+mod common;
+use common::walk;
+
 /// A goal-directed run small enough to finish in seconds, checkpointing often.
 fn tiny() -> RunConfig {
     let mut run: RunConfig = serde_json::from_str(
@@ -188,16 +191,4 @@ fn a_resume_with_another_config_is_refused_and_names_the_fields() {
         .output()
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
-}
-
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let p = entry.unwrap().path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        }
-        out.push(p);
-    }
-    out
 }
