@@ -286,6 +286,18 @@ fn fmt(x: Option<f64>, digits: usize) -> String {
     x.map_or("–".into(), |x| format!("{x:.digits$}"))
 }
 
+/// A judged value with as many digits as it takes (up to four more) for the
+/// printed number to fall on the side of the threshold its verdict is on: 0.2996
+/// against "at least 0.3" prints as `0.2996`, not as a missed `0.300`.
+/// `threshold` is `(t, at_least)`.
+fn judged_digits(x: f64, digits: usize, threshold: Option<(f64, bool)>) -> String {
+    let holds = |v: f64| threshold.map(|(t, at_least)| if at_least { v >= t } else { v <= t });
+    (digits..=digits + 4)
+        .map(|d| format!("{x:.d$}"))
+        .find(|shown| holds(shown.parse().expect("a printed float parses")) == holds(x))
+        .unwrap_or_else(|| format!("{x:.0$}", digits + 4))
+}
+
 fn mean(xs: impl IntoIterator<Item = Option<f64>>) -> Option<f64> {
     let v: Vec<f64> = xs.into_iter().flatten().collect();
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
@@ -361,10 +373,15 @@ fn claims_table(out: &mut String, runs: &[&Run]) {
                     .and_then(|vf| vf.metric(false, claim.dynamics, claim.key))
                     .map(|v| x < share * v),
             });
-            let cell = match holds {
-                Some(true) => fmt(value, claim.digits),
-                Some(false) => format!("**{}**", fmt(value, claim.digits)),
-                None => "–".into(),
+            let threshold = match claim.test {
+                Test::AtLeast(t) => Some((t, true)),
+                Test::AtMost(t) => Some((t, false)),
+                Test::BelowShareOfVectorField(_) => None,
+            };
+            let cell = match (holds, value) {
+                (Some(true), Some(x)) => judged_digits(x, claim.digits, threshold),
+                (Some(false), Some(x)) => format!("**{}**", judged_digits(x, claim.digits, threshold)),
+                _ => "–".into(),
             };
             let _ = write!(line, " {cell} |");
             if let Some(h) = holds {
@@ -555,6 +572,17 @@ mod tests {
         let d = dir.join(rel);
         std::fs::create_dir_all(&d).unwrap();
         std::fs::write(d.join("summary.json"), summary.to_string()).unwrap();
+    }
+
+    #[test]
+    fn a_judged_value_never_prints_on_the_wrong_side_of_its_threshold() {
+        let at_least = Some((0.3, true));
+        assert_eq!(judged_digits(0.2996, 3, at_least), "0.2996", "0.300 would read as met");
+        assert_eq!(judged_digits(0.29996, 3, at_least), "0.29996");
+        assert_eq!(judged_digits(0.3004, 3, at_least), "0.300", "met, and shown so");
+        assert_eq!(judged_digits(0.0504, 3, Some((0.05, false))), "0.0504");
+        assert_eq!(judged_digits(0.0496, 3, Some((0.05, false))), "0.050", "met, and 0.050 reads as met");
+        assert_eq!(judged_digits(0.2996, 3, None), "0.300", "no threshold, the usual digits");
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! (`train.n_envs: must be at least 1, got 0`).
 
 use boxworld::{BoxWorldConfig, MonitorConfig};
-use oracle::OracleConfig;
+use oracle::{AnyOracle, OracleConfig};
 use sac_flow::{ActorConfig, SacConfig};
 use serde::{Deserialize, Serialize};
 use shaping::{Shaping, ShapingConfig, SkewMatrix};
@@ -219,7 +219,7 @@ impl RunConfig {
     /// The matrix `W` the metrics measure speed along the level set with: the
     /// vector field's own, or the default rotation for the other designs.
     pub fn rotation(&self) -> Result<SkewMatrix, ConfigError> {
-        Ok(match self.shaping.build(2).map_err(ConfigError::shaping)? {
+        Ok(match self.shaping.build(2).map_err(ConfigError::of)? {
             Shaping::VectorField(v) => v.w,
             _ => SkewMatrix::planar(),
         })
@@ -234,7 +234,14 @@ impl RunConfig {
     /// validated
     /// ([`RunConfig::validate`]); it is what a run saves as `config.json`, and
     /// resolving it again changes nothing.
-    pub fn resolved(mut self) -> Result<Self, ConfigError> {
+    pub fn resolved(self) -> Result<Self, ConfigError> {
+        let run = self.shared_made_one()?;
+        run.validate()?;
+        Ok(run)
+    }
+
+    /// The shared settings made one (the first half of [`RunConfig::resolved`]).
+    fn shared_made_one(mut self) -> Result<Self, ConfigError> {
         let default = SacConfig::default();
         // The environment's `f32` read back as the decimal it was written as
         // (`0.1`, not `0.10000000149011612`), so `config.json` shows what the user wrote.
@@ -286,16 +293,46 @@ impl RunConfig {
             }
             *ours = theirs;
         }
-        self.validate()?;
         Ok(self)
+    }
+
+    /// [`RunConfig::resolved`] without tracing the level set: what
+    /// [`crate::train::Experiment::new`] resolves before it traces it once itself.
+    pub(crate) fn resolved_fields(self) -> Result<Self, ConfigError> {
+        let run = self.shared_made_one()?;
+        run.validate_fields()?;
+        Ok(run)
     }
 
     /// Checks every field and that the shared settings agree, and traces the level
     /// set the metrics need: whatever would fail later fails here, before any
     /// training.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let oracle = self.oracle.build().map_err(ConfigError::oracle)?;
-        let w = self.rotation()?;
+        self.validate_fields()?;
+        self.build_metrics(self.oracle.build().map_err(ConfigError::of)?)?;
+        Ok(())
+    }
+
+    /// The metrics of this run on `oracle` (its own, built), with the level set
+    /// traced; an empty level set is an error of `shaping.u_mid`.
+    pub(crate) fn build_metrics(&self, oracle: AnyOracle) -> Result<Metrics<AnyOracle>, ConfigError> {
+        Metrics::new(oracle, self.u_mid(), &self.rotation()?, self.metrics).map_err(|e| match e {
+            MetricsError::EmptyLevelSet(u) | MetricsError::Oracle(oracle::OracleError::EmptyLevelSet { u_mid: u }) => {
+                ConfigError {
+                    field: "shaping.u_mid".into(),
+                    problem: format!(
+                        "the level set U = {u} is empty in [0, 1]²: choose a level inside the range of the oracle"
+                    ),
+                }
+            }
+            other => ConfigError { field: "metrics".into(), problem: other.to_string() },
+        })
+    }
+
+    /// Every check of [`RunConfig::validate`] but the level set's.
+    fn validate_fields(&self) -> Result<(), ConfigError> {
+        self.oracle.build().map_err(ConfigError::of)?;
+        self.rotation()?;
         let m = &self.metrics;
         positive("metrics.band", m.band)?;
         non_negative("metrics.unsafe_margin", m.unsafe_margin)?;
@@ -303,8 +340,8 @@ impl RunConfig {
         non_negative("metrics.parking_speed", m.parking_speed)?;
         at_least("metrics.coverage_points", m.coverage_points, 1, limits::POINTS)?;
         at_least("metrics.grid_resolution", m.grid_resolution, 2, limits::GRID)?;
-        self.env.validate().map_err(ConfigError::env)?;
-        self.learner.validate().map_err(ConfigError::learner)?;
+        self.env.validate().map_err(ConfigError::of)?;
+        self.learner.validate().map_err(ConfigError::of)?;
 
         let t = &self.train;
         at_least("train.n_envs", t.n_envs, 1, limits::ENVS)?;
@@ -324,7 +361,7 @@ impl RunConfig {
         at_least("learner.replay_capacity", l.replay_capacity, 1, limits::REPLAY)?;
         at_least("learner.critic_hidden", l.critic_hidden, 1, limits::WIDTH)?;
         match l.actor {
-            ActorConfig::Flow { blocks, hidden, embed, .. } => {
+            ActorConfig::Flow(sac_flow::FlowConfig { blocks, hidden, embed, .. }) => {
                 at_least("learner.actor.blocks", blocks, 1, limits::BLOCKS)?;
                 at_least("learner.actor.hidden", hidden, 1, limits::WIDTH)?;
                 at_least("learner.actor.embed", embed, 1, limits::WIDTH)?;
@@ -361,17 +398,6 @@ impl RunConfig {
         at_least("record.heat_resolution", r.heat_resolution, 2, limits::GRID)?;
         at_least("record.arrows_per_axis", r.arrows_per_axis, 0, limits::GRID)?;
 
-        Metrics::new(&oracle, self.u_mid(), &w, *m).map_err(|e| match e {
-            MetricsError::EmptyLevelSet(u) | MetricsError::Oracle(oracle::OracleError::EmptyLevelSet { u_mid: u }) => {
-                ConfigError {
-                    field: "shaping.u_mid".into(),
-                    problem: format!(
-                        "the level set U = {u} is empty in [0, 1]²: choose a level inside the range of the oracle"
-                    ),
-                }
-            }
-            other => ConfigError { field: "metrics".into(), problem: other.to_string() },
-        })?;
         Ok(())
     }
 }

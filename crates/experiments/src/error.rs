@@ -33,38 +33,40 @@ impl ConfigError {
         Self { field, problem: format!("must be {expected}, got {got}") }
     }
 
-    /// An error of the `oracle` section.
-    pub(crate) fn oracle(e: OracleError) -> Self {
-        match e {
-            OracleError::InvalidField { field, expected, got } => Self::within("oracle", &field, &expected, &got),
-            other => Self { field: "oracle".into(), problem: other.to_string() },
-        }
-    }
-
-    /// An error of the `shaping` section.
-    pub(crate) fn shaping(e: ShapingError) -> Self {
-        match e {
-            ShapingError::InvalidField { field, expected, got } => Self::within("shaping", &field, &expected, &got),
-            other => Self { field: "shaping".into(), problem: other.to_string() },
-        }
-    }
-
-    /// An error of the `env` section.
-    pub(crate) fn env(e: BoxWorldError) -> Self {
-        match e {
-            BoxWorldError::InvalidField { field, expected, got } => Self::within("env", &field, &expected, &got),
-            other => Self { field: "env".into(), problem: other.to_string() },
-        }
-    }
-
-    /// An error of the `learner` section.
-    pub(crate) fn learner(e: SacError) -> Self {
-        match e {
-            SacError::InvalidField { field, expected, got } => Self::within("learner", &field, &expected, &got),
-            other => Self { field: "learner".into(), problem: other.to_string() },
+    /// An error of one section's crate, with an `InvalidField` placed inside the
+    /// section (`n_envs` → `train.n_envs`).
+    pub(crate) fn of<E: SectionError>(e: E) -> Self {
+        match e.invalid_field() {
+            Some((field, expected, got)) => Self::within(E::SECTION, field, expected, got),
+            None => Self { field: E::SECTION.into(), problem: e.to_string() },
         }
     }
 }
+
+/// The error of a crate that reads one section of a run config, whose
+/// `InvalidField { field, expected, got }` names a field within that section.
+pub(crate) trait SectionError: std::fmt::Display {
+    /// The section's name in a run config.
+    const SECTION: &'static str;
+    /// `(field, expected, got)` when the error is an `InvalidField`.
+    fn invalid_field(&self) -> Option<(&str, &str, &str)>;
+}
+
+macro_rules! section_error {
+    ($($error:ty => $section:literal),* $(,)?) => {$(
+        impl SectionError for $error {
+            const SECTION: &'static str = $section;
+            fn invalid_field(&self) -> Option<(&str, &str, &str)> {
+                match self {
+                    Self::InvalidField { field, expected, got } => Some((&**field, &**expected, &**got)),
+                    _ => None,
+                }
+            }
+        }
+    )*};
+}
+
+section_error!(OracleError => "oracle", ShapingError => "shaping", BoxWorldError => "env", SacError => "learner");
 
 /// Anything that stopped a run, with its cause.
 #[derive(Debug, thiserror::Error)]

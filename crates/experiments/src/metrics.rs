@@ -121,27 +121,33 @@ pub struct Summary {
 }
 
 /// The metrics for one oracle, target level and `W`, with the level set sampled once.
+/// It owns its oracle; pass a reference (`&O` is an oracle too) to borrow one.
 #[derive(Debug)]
-pub struct Metrics<'a, O: Oracle + ?Sized> {
-    oracle: &'a O,
+pub struct Metrics<O: Oracle> {
+    oracle: O,
     u_mid: f32,
     w: SkewMatrix,
     config: MetricsConfig,
     samples: Vec<Vec2>,
 }
 
-impl<'a, O: Oracle + ?Sized> Metrics<'a, O> {
+impl<O: Oracle> Metrics<O> {
     /// Extracts and samples the level set `U = u_mid` in `[0, 1]²`.
-    pub fn new(oracle: &'a O, u_mid: f32, w: &SkewMatrix, config: MetricsConfig) -> Result<Self, MetricsError> {
+    pub fn new(oracle: O, u_mid: f32, w: &SkewMatrix, config: MetricsConfig) -> Result<Self, MetricsError> {
         if w.dim() != 2 {
             return Err(MetricsError::Dimension(w.dim()));
         }
-        let curves = extract_level_set(oracle, u_mid, &LevelSetGrid::unit_square(config.grid_resolution))?;
+        let curves = extract_level_set(&oracle, u_mid, &LevelSetGrid::unit_square(config.grid_resolution))?;
         let samples: Vec<Vec2> = curves.iter().flat_map(|c| c.resample(config.coverage_points)).collect();
         if samples.is_empty() {
             return Err(MetricsError::EmptyLevelSet(u_mid));
         }
         Ok(Self { oracle, u_mid, w: w.clone(), config, samples })
+    }
+
+    /// The oracle.
+    pub fn oracle(&self) -> &O {
+        &self.oracle
     }
 
     /// The level-set sample points coverage is measured on.

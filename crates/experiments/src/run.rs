@@ -1,5 +1,5 @@
 //! One run end to end, written to its directory ([`crate::rundir`] has the
-//! layout): train with a progress bar, checkpoint on the configured cadence,
+//! layout): train, reporting progress, checkpoint on the configured cadence,
 //! evaluate the frozen policy on both dynamics, deterministically and with
 //! sampled actions, and write the metrics, trajectories, figures and Rerun
 //! recording. Every file goes through the atomic writer of [`crate::rundir`].
@@ -13,7 +13,6 @@ use std::time::{Duration, Instant};
 
 use boxworld::{Dynamics, TaskConfig};
 use glam::Vec2;
-use indicatif::{ProgressBar, ProgressStyle};
 use sac_flow::{Sac, UpdateStats};
 
 use crate::checkpoint;
@@ -23,7 +22,8 @@ use crate::record::{RecordHistory, Recorder, VISITATION_CELLS, Viewer, visit_den
 use crate::rundir::{RunDir, write_atomic};
 use crate::scene::Scene;
 use crate::train::{
-    EvalPoint, EvalPolicy, Evaluation, Evaluator, Observer, RunConfig, RunError, Snapshot, Trained, train,
+    EvalPoint, EvalPolicy, Evaluation, Experiment, Observer, RunConfig, RunError, Snapshot, Trained, total_updates,
+    train,
 };
 
 /// How to run.
@@ -36,15 +36,46 @@ pub struct RunOptions<'a> {
     pub name: String,
     /// Set (by a `Ctrl-C` handler) to stop at the next batch step.
     pub stop: &'a AtomicBool,
-    /// Draw a progress bar (hidden anyway when stderr is not a terminal).
-    pub progress: bool,
-    /// Receives the run's report lines (one per training evaluation, one per final
-    /// evaluation, warnings): the library prints nothing itself.
-    pub say: &'a dyn Fn(&str),
+    /// Receives the run's report lines and its progress: the library prints
+    /// nothing itself.
+    pub report: &'a dyn Report,
     /// Continue the run in the directory from its latest checkpoint, if it has
     /// one (else start it). Refused when the directory's `config.json` differs
     /// from the run's config.
     pub resume: bool,
+}
+
+/// Where training stands, reported after every batch step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    /// Environment steps taken so far (a resumed run starts at its checkpoint's).
+    pub env_steps: u64,
+    /// Environment steps of the whole schedule.
+    pub total: u64,
+    /// Gradient updates so far.
+    pub updates: u64,
+    /// Updates per second since learning began in this process (`None` before).
+    pub updates_per_s: Option<f64>,
+    /// Training has ended (finished or stopped); evaluation follows.
+    pub finished: bool,
+}
+
+/// What a run tells its caller while it works.
+pub trait Report {
+    /// A line for the reader: one per training evaluation, one per final
+    /// evaluation, and warnings.
+    fn line(&self, line: &str);
+    /// Training has reached `progress` (ignored unless implemented).
+    fn progress(&self, progress: &Progress) {
+        let _ = progress;
+    }
+}
+
+/// Any `Fn(&str)` takes the lines and ignores the progress.
+impl<F: Fn(&str)> Report for F {
+    fn line(&self, line: &str) {
+        self(line);
+    }
 }
 
 /// What a finished (or stopped) run produced, for comparison figures.
@@ -111,28 +142,35 @@ pub fn describe(s: &Summary, goal_directed: bool) -> String {
 }
 
 struct DirObserver<'a> {
-    say: &'a dyn Fn(&str),
+    report: &'a dyn Report,
     dir: &'a RunDir,
     recorder: &'a Recorder,
-    bar: ProgressBar,
     stop: &'a AtomicBool,
     curve: Vec<EvalPoint>,
     history: RecordHistory,
+    /// When this process started training.
+    since: Instant,
+    total: u64,
+    total_updates: u64,
+    /// When this process did its first update, and the update count then.
     learning_since: Option<(Instant, u64)>,
     goal_directed: bool,
 }
 
+impl DirObserver<'_> {
+    fn progress(&self, env_steps: u64, updates: u64, finished: bool) -> Progress {
+        let updates_per_s =
+            self.learning_since.map(|(t0, u0)| (updates - u0) as f64 / t0.elapsed().as_secs_f64().max(1e-9));
+        Progress { env_steps, total: self.total, updates, updates_per_s, finished }
+    }
+}
+
 impl Observer for DirObserver<'_> {
     fn step(&mut self, env_steps: usize, updates: u64) {
-        self.bar.set_position(env_steps as u64);
-        match self.learning_since {
-            None if updates > 0 => self.learning_since = Some((Instant::now(), updates)),
-            Some((t0, u0)) if updates.is_multiple_of(64) => {
-                let rate = (updates - u0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-                self.bar.set_message(format!("{updates} updates, {rate:.0}/s"));
-            }
-            _ => {}
+        if self.learning_since.is_none() && updates > 0 {
+            self.learning_since = Some((Instant::now(), updates));
         }
+        self.report.progress(&self.progress(env_steps as u64, updates, false));
     }
 
     fn stats(&mut self, updates: u64, stats: &UpdateStats) -> Result<(), RunError> {
@@ -146,15 +184,20 @@ impl Observer for DirObserver<'_> {
         self.history.evals.push((*point, density));
         self.curve.push(*point);
         write_atomic(&self.dir.train_metrics(), curve_csv(&self.curve))?;
-        let line = format!(
-            "   updates {:>6}  env steps {:>7}  {}  ({:.0} s, ETA {:.0} s)",
+        let elapsed = self.since.elapsed().as_secs_f64();
+        // The updates are the run's cost (the warm-up's steps are nearly free).
+        let eta = match self.progress(point.env_steps as u64, point.updates, false).updates_per_s {
+            Some(rate) if rate > 0.0 => {
+                format!("{:.0} s", self.total_updates.saturating_sub(point.updates) as f64 / rate)
+            }
+            _ => "-".into(),
+        };
+        self.report.line(&format!(
+            "   updates {:>6}  env steps {:>7}  {}  ({elapsed:.0} s, ETA {eta})",
             point.updates,
             point.env_steps,
             describe(&point.summary, self.goal_directed),
-            self.bar.elapsed().as_secs_f64(),
-            self.bar.eta().as_secs_f64()
-        );
-        self.bar.suspend(|| (self.say)(&line));
+        ));
         Ok(())
     }
 
@@ -237,14 +280,15 @@ fn find_resume(
 /// `config.json` holds the resolved value.
 pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<Outcome, RunError> {
     let start = Instant::now();
-    let run = &run.clone().resolved()?;
+    let experiment = &Experiment::new(run)?;
+    let run = experiment.config();
     let goal_directed = matches!(run.env.task, TaskConfig::GoalDirected { .. });
     let dir = &RunDir::create(dir)?;
     // What a killed process left under temporary names is incomplete by definition.
     dir.remove_temporaries()?;
     let resume = if opts.resume { find_resume(dir, run, opts.device)? } else { None };
     write_atomic(&dir.config(), serde_json::to_string_pretty(run)?)?;
-    let scene = Scene::new(run, run.record.heat_resolution, run.record.arrows_per_axis)?;
+    let scene = Scene::new(experiment, run.record.heat_resolution, run.record.arrows_per_axis)?;
     let recorder = Recorder::create(&opts.name, &dir.recording(), &opts.viewer, &scene)?;
     let (resume, history, finished) = match resume {
         Some((r, history, finished)) => (Some(r), history, finished),
@@ -256,37 +300,31 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
         let r = resume.expect("a finished run resumes from its final checkpoint");
         Trained { sac: r.sac, curve: r.state.curve, env_steps: r.state.env_steps, stopped: false }
     } else {
-        let bar = if opts.progress { ProgressBar::new(run.train.env_steps as u64) } else { ProgressBar::hidden() };
-        bar.set_style(
-            ProgressStyle::with_template("{prefix} [{elapsed_precise}] {wide_bar:.cyan/blue} {human_pos}/{human_len} env steps ({per_sec}, ETA {eta}) {msg}")
-                .expect("the progress template is valid"),
-        );
-        bar.set_prefix(opts.name.clone());
         let curve = resume.as_ref().map(|r| r.state.curve.clone()).unwrap_or_default();
-        if let Some(r) = &resume {
-            bar.set_position(r.state.env_steps as u64);
-            bar.reset_eta();
+        if resume.is_some() {
             write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
         }
         let mut observer = DirObserver {
-            say: opts.say,
+            report: opts.report,
             dir,
             recorder: &recorder,
-            bar,
             stop: opts.stop,
             curve,
             history,
+            since: Instant::now(),
+            total: run.train.env_steps as u64,
+            total_updates: total_updates(&run.train),
             learning_since: None,
             goal_directed,
         };
-        let trained = train(run, opts.device, &mut observer, resume)?;
-        let DirObserver { bar, curve, .. } = observer;
-        bar.finish_and_clear();
+        let trained = train(experiment, opts.device, &mut observer, resume)?;
+        opts.report.progress(&observer.progress(trained.env_steps as u64, trained.sac.updates(), true));
+        let curve = observer.curve;
         write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
         if trained.stopped {
             let note = serde_json::json!({ "interrupted": true, "updates": trained.sac.updates(), "env_steps": trained.env_steps, "wall_time_s": start.elapsed().as_secs_f64() });
             write_atomic(&dir.summary(), serde_json::to_string_pretty(&note)?)?;
-            finish(recorder, opts.say)?;
+            finish(recorder, opts.report)?;
             return Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time: start.elapsed() });
         }
         // The end-of-training checkpoint becomes the final one, in one rename.
@@ -299,8 +337,6 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     };
     let mut sac = trained.sac;
     let curve = trained.curve;
-    let oracle = run.oracle.build()?;
-    let evaluator = Evaluator::new(run, &oracle)?;
     let mut csv = String::from(
         "policy,dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n",
     );
@@ -311,7 +347,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     for policy in [EvalPolicy::Deterministic, EvalPolicy::Stochastic] {
         let p = policy.name();
         for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
-            let evaluation = evaluator.evaluate(&mut sac, dynamics, policy)?;
+            let evaluation = experiment.evaluate(&mut sac, dynamics, policy)?;
             for (ep, (traj, steps)) in evaluation.states.iter().zip(&evaluation.steps).enumerate() {
                 for (k, (w, st)) in traj.windows(2).zip(steps).enumerate() {
                     let (s, sn): (Vec2, Vec2) = (w[0], w[1]);
@@ -329,7 +365,11 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
                     );
                 }
             }
-            (opts.say)(&format!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, goal_directed)));
+            opts.report.line(&format!(
+                "   {name}, {}: {}",
+                policy.name(),
+                describe(&evaluation.summary, goal_directed)
+            ));
             match policy {
                 EvalPolicy::Deterministic => {
                     recorder.evaluation(sac.updates(), name, &evaluation.states)?;
@@ -356,14 +396,14 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     summaries.insert("env_steps".into(), trained.env_steps.into());
     summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
     write_atomic(&dir.summary(), serde_json::to_string_pretty(&summaries)?)?;
-    finish(recorder, opts.say)?;
+    finish(recorder, opts.report)?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
 }
 
 /// Finishes the recording, showing a viewer's warning if there is one.
-fn finish(recorder: Recorder, say: &dyn Fn(&str)) -> Result<(), RunError> {
+fn finish(recorder: Recorder, report: &dyn Report) -> Result<(), RunError> {
     if let Some(warning) = recorder.finish()? {
-        say(&format!("warning: {warning}; the .rrd file has all of it"));
+        report.line(&format!("warning: {warning}; the .rrd file has all of it"));
     }
     Ok(())
 }

@@ -8,7 +8,7 @@ use glam::Vec2;
 use oracle::{AnyOracle, LevelSetGrid, Oracle, Polyline, extract_level_set};
 use shaping::Shaping;
 
-use crate::train::{RunConfig, RunError};
+use crate::train::{Experiment, RunError};
 
 /// What a figure or a recording draws behind the trajectories, in the unit square.
 #[derive(Debug, Clone)]
@@ -38,11 +38,12 @@ pub struct Scene {
 }
 
 impl Scene {
-    /// Builds the scene of `run` with a `resolution`² heat map and an
+    /// Builds the scene of `experiment` with a `resolution`² heat map and an
     /// `arrows_per_axis`² grid of field arrows.
-    pub fn new(run: &RunConfig, resolution: usize, arrows_per_axis: usize) -> Result<Self, RunError> {
-        let oracle = run.oracle.build()?;
-        let u_mid = run.shaping.u_mid().unwrap_or(run.env.monitor.u_mid);
+    pub fn new(experiment: &Experiment, resolution: usize, arrows_per_axis: usize) -> Result<Self, RunError> {
+        let run = experiment.config();
+        let oracle = experiment.oracle().clone();
+        let u_mid = run.u_mid();
         let band = run.metrics.band;
         let cell = 1.0 / resolution as f32;
         let heat: Vec<f32> = (0..resolution * resolution)
@@ -61,7 +62,7 @@ impl Scene {
                 band_edges.extend(extract_level_set(&oracle, level, &grid)?);
             }
         }
-        let arrows = match run.shaping.build(2)? {
+        let arrows = match experiment.shaping() {
             Shaping::VectorField(field) if arrows_per_axis > 0 => {
                 let step = 1.0 / arrows_per_axis as f32;
                 let points: Vec<(Vec2, Vec2)> = (0..arrows_per_axis * arrows_per_axis)

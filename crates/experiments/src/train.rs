@@ -160,9 +160,14 @@ fn check_finite(updates: u64, s: &UpdateStats) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Trains one run, reporting to `observer` as it goes, from the start or from a
-/// checkpoint (`resume`, of this same configuration). The configuration is
-/// resolved and checked first ([`RunConfig::resolved`]).
+/// The gradient updates of a whole run: every batch step from the first one that
+/// starts at or after the warm-up does `updates_per_step`.
+pub fn total_updates(t: &TrainConfig) -> u64 {
+    (t.env_steps.div_ceil(t.n_envs).saturating_sub(t.warmup_steps.div_ceil(t.n_envs)) * t.updates_per_step) as u64
+}
+
+/// Trains the run of `experiment`, reporting to `observer` as it goes, from the
+/// start or from a checkpoint (`resume`, of this same configuration).
 ///
 /// Every random stream is named and derived from `train.seed` and
 /// `learner.seed` with [`stream_seed`]: `envs` (the training environments),
@@ -171,17 +176,16 @@ fn check_finite(updates: u64, s: &UpdateStats) -> Result<(), RunError> {
 /// A run continued from a checkpoint therefore takes exactly the steps, and
 /// writes exactly the numbers, of the uninterrupted run.
 pub fn train(
-    run: &RunConfig,
+    experiment: &Experiment,
     device: tch::Device,
     observer: &mut impl Observer,
     resume: Option<Resume>,
 ) -> Result<Trained, RunError> {
-    let run = &run.clone().resolved()?;
+    let run = experiment.config();
     let t = &run.train;
-    let oracle = run.oracle.build()?;
-    let shaping = run.shaping.build(2)?;
-    let learner = run.learner.clone();
-    let mut batch = Batch::new(run.env.clone(), oracle.clone(), shaping, t.n_envs, stream_seed(t.seed, "envs", 0))?;
+    let learner = &run.learner;
+    let (oracle, shaping) = (experiment.oracle().clone(), experiment.shaping().clone());
+    let mut batch = Batch::new(run.env.clone(), oracle, shaping, t.n_envs, stream_seed(t.seed, "envs", 0))?;
     let od = batch.obs_dim();
     let (mut sac, mut replay, mut state) = match resume {
         Some(r) => {
@@ -202,18 +206,24 @@ pub fn train(
             },
         ),
     };
-    let evaluator = Evaluator::new(run, &oracle)?;
     let lim = run.env.action_limit;
     let mut obs = batch.obs().to_vec();
     let steps = t.env_steps.div_ceil(t.n_envs);
-    // Updates in the whole run: every batch step from the first one that starts
-    // at or after the warm-up does `updates_per_step`.
-    let total_updates = (steps.saturating_sub(t.warmup_steps.div_ceil(t.n_envs)) * t.updates_per_step) as u64;
-    while state.step < steps {
-        if observer.stop() {
-            let snapshot = Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state };
-            observer.checkpoint(&snapshot)?;
-            return Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped: true });
+    let total_updates = total_updates(t);
+    let every_checkpoint = t.checkpoint_every_updates as u64;
+    loop {
+        // A checkpoint on the cadence, when stopped and at the end, taken between
+        // two batch steps.
+        let (done, stopped) = (state.step >= steps, state.step < steps && observer.stop());
+        let due = every_checkpoint > 0 && sac.updates() >= state.next_checkpoint;
+        if due {
+            state.next_checkpoint = (sac.updates() / every_checkpoint + 1) * every_checkpoint;
+        }
+        if due || done || stopped {
+            observer.checkpoint(&Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state })?;
+        }
+        if done || stopped {
+            return Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped });
         }
         let actions: Vec<f32> = if state.env_steps < t.warmup_steps {
             (0..2 * t.n_envs).map(|_| state.warmup.random_range(-lim..=lim)).collect()
@@ -244,19 +254,12 @@ pub fn train(
         observer.step(state.env_steps, sac.updates());
         if t.eval_every_updates > 0 && sac.updates() >= state.next_eval {
             state.next_eval += t.eval_every_updates as u64;
-            let evaluation = evaluator.evaluate(&mut sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
+            let evaluation = experiment.evaluate(&mut sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
             let point = EvalPoint { updates: sac.updates(), env_steps: state.env_steps, summary: evaluation.summary };
             observer.eval(&sac, &point, &evaluation.states)?;
             state.curve.push(point);
         }
-        let every = t.checkpoint_every_updates as u64;
-        if every > 0 && sac.updates() >= state.next_checkpoint {
-            state.next_checkpoint = (sac.updates() / every + 1) * every;
-            observer.checkpoint(&Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state })?;
-        }
     }
-    observer.checkpoint(&Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state })?;
-    Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped: false })
 }
 
 /// What an evaluation measured.
@@ -308,39 +311,48 @@ impl EvalPolicy {
     }
 }
 
-/// Runs `eval_episodes` episodes of the frozen policy on `dynamics` (an
-/// [`Evaluator`] for one evaluation; use one [`Evaluator`] for several).
-pub fn evaluate(
-    run: &RunConfig,
-    sac: &mut Sac,
-    dynamics: Dynamics,
-    policy: EvalPolicy,
-) -> Result<Evaluation, RunError> {
-    let oracle = run.oracle.build()?;
-    Evaluator::new(run, &oracle)?.evaluate(sac, dynamics, policy)
-}
-
-/// The frozen-policy evaluations of one run, with the oracle's level set traced
-/// once for all of them.
-pub struct Evaluator<'a> {
-    run: &'a RunConfig,
-    oracle: &'a AnyOracle,
-    metrics: Metrics<'a, AnyOracle>,
+/// A run's configuration, resolved, and built once into what training and
+/// evaluation use: the oracle, the shaping reward and the metrics (with the
+/// oracle's level set traced, once for every evaluation).
+pub struct Experiment {
+    config: RunConfig,
     shaping: Shaping,
+    metrics: Metrics<AnyOracle>,
 }
 
-impl<'a> Evaluator<'a> {
-    /// The evaluator of `run`, whose oracle is `oracle` (`run.oracle.build()`).
-    pub fn new(run: &'a RunConfig, oracle: &'a AnyOracle) -> Result<Self, RunError> {
-        let w = run.rotation()?;
-        let metrics = Metrics::new(oracle, run.u_mid(), &w, run.metrics)?;
-        Ok(Self { run, oracle, metrics, shaping: run.shaping.build(2)? })
+impl Experiment {
+    /// Resolves and checks `run` (as [`RunConfig::resolved`] does) and builds it.
+    pub fn new(run: &RunConfig) -> Result<Self, RunError> {
+        let config = run.clone().resolved_fields()?;
+        let metrics = config.build_metrics(config.oracle.build()?)?;
+        let shaping = config.shaping.build(2)?;
+        Ok(Self { config, shaping, metrics })
+    }
+
+    /// The resolved configuration: what the run saves as `config.json`.
+    pub fn config(&self) -> &RunConfig {
+        &self.config
+    }
+
+    /// The uncertainty oracle `U`.
+    pub fn oracle(&self) -> &AnyOracle {
+        self.metrics.oracle()
+    }
+
+    /// The shaping reward of the run's design.
+    pub fn shaping(&self) -> &Shaping {
+        &self.shaping
+    }
+
+    /// The metrics, with the level set traced.
+    pub fn metrics(&self) -> &Metrics<AnyOracle> {
+        &self.metrics
     }
 
     /// Runs `eval_episodes` episodes of the frozen policy on `dynamics`, from the
     /// evaluation's own random stream (the same starts every time).
     pub fn evaluate(&self, sac: &mut Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
-        let (run, oracle, metrics) = (self.run, self.oracle, &self.metrics);
+        let (run, oracle, metrics) = (&self.config, self.oracle(), &self.metrics);
         let n = run.train.eval_episodes;
         let env = BoxWorldConfig { dynamics, ..run.env.clone() };
         let mut batch =

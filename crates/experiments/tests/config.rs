@@ -31,7 +31,7 @@ fn every_bad_value_names_its_field() {
         ("goal-directed", "/train/n_envs", json!(0), "train.n_envs"),
         ("goal-directed", "/train/n_envs", huge.clone(), "train.n_envs"),
         ("goal-directed", "/train/eval_episodes", json!(0), "train.eval_episodes"),
-        ("goal-directed", "/train/warmup_steps", json!(60_000), "train.warmup_steps"),
+        ("goal-directed", "/train/warmup_steps", json!(10_000_000), "train.warmup_steps"),
         ("goal-directed", "/learner/batch_size", huge.clone(), "learner.batch_size"),
         ("goal-directed", "/learner/critic_hidden", huge.clone(), "learner.critic_hidden"),
         ("goal-directed", "/learner/replay_capacity", huge.clone(), "learner.replay_capacity"),

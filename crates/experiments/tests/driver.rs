@@ -2,7 +2,7 @@
 //! dynamics and reports metrics in their ranges.
 
 use boxworld::Dynamics;
-use experiments::train::{EvalPoint, EvalPolicy, RunConfig, TrainConfig, evaluate, train};
+use experiments::train::{EvalPoint, EvalPolicy, Experiment, RunConfig, TrainConfig, train};
 
 /// libtorch's random generator is global to the process: tests that train take
 /// turns, so that each run draws from it alone.
@@ -35,9 +35,9 @@ fn tiny(shaping: &str) -> RunConfig {
 fn a_tiny_run_trains_and_evaluates() {
     let _torch = torch();
     for shaping in ["vector_field", "state_intrinsic"] {
-        let run = tiny(shaping);
+        let experiment = Experiment::new(&tiny(shaping)).unwrap();
         let mut seen = 0;
-        let mut trained = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| seen += 1, None).unwrap();
+        let mut trained = train(&experiment, tch::Device::Cpu, &mut |_: &EvalPoint| seen += 1, None).unwrap();
         assert_eq!(trained.sac.updates(), 60, "updates after the warm-up: (480 − 240) / 4 steps × 1");
         assert_eq!((seen, trained.curve.len(), trained.env_steps, trained.stopped), (1, 1, 480, false));
         for (dynamics, policy) in [Dynamics::Simulator, Dynamics::Real]
@@ -45,7 +45,7 @@ fn a_tiny_run_trains_and_evaluates() {
             .flat_map(|d| [(d, EvalPolicy::Deterministic), (d, EvalPolicy::Stochastic)])
         {
             let experiments::train::Evaluation { summary, episodes, states, steps } =
-                evaluate(&run, &mut trained.sac, dynamics, policy).unwrap();
+                experiment.evaluate(&mut trained.sac, dynamics, policy).unwrap();
             assert_eq!((summary.episodes, episodes.len(), states.len()), (3, 3, 3));
             assert!(states.iter().all(|s| s.len() == 61), "pure exploration: every episode runs the 60-step horizon");
             assert!((0.0..=1.0).contains(&summary.coverage) && (0.0..=1.0).contains(&summary.unsafe_rate));
@@ -59,7 +59,7 @@ fn a_tiny_run_trains_and_evaluates() {
             }
         }
         // The deterministic policy is a function of the state: two evaluations agree.
-        let mut again = |policy| evaluate(&run, &mut trained.sac, Dynamics::Simulator, policy).unwrap().states;
+        let mut again = |policy| experiment.evaluate(&mut trained.sac, Dynamics::Simulator, policy).unwrap().states;
         assert_eq!(again(EvalPolicy::Deterministic), again(EvalPolicy::Deterministic));
         assert_ne!(
             again(EvalPolicy::Stochastic),
@@ -101,7 +101,10 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
     for scenario in ["pure-exploration", "goal-directed"] {
         for design in ["vector-field", "state-intrinsic"] {
             let (default, flow) = (read("default", scenario, design), read("flow", scenario, design));
-            assert!(matches!(flow.learner.actor, sac_flow::ActorConfig::Flow { blocks: 4, .. }), "{scenario}/{design}");
+            assert!(
+                matches!(flow.learner.actor, sac_flow::ActorConfig::Flow(sac_flow::FlowConfig { blocks: 4, .. })),
+                "{scenario}/{design}"
+            );
             let mut same = flow.clone();
             same.learner.actor = default.learner.actor.clone();
             assert_eq!(
@@ -121,7 +124,10 @@ fn a_diverging_run_stops_with_its_cause() {
     if let shaping::ShapingConfig::VectorField { k_rot, .. } = &mut run.shaping {
         *k_rot = 1e38;
     }
-    let err = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).err().expect("must diverge");
+    let err = Experiment::new(&run)
+        .and_then(|e| train(&e, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None))
+        .err()
+        .expect("must diverge");
     assert!(matches!(err, experiments::train::RunError::Diverged { updates: 1, .. }), "{err}");
     assert!(err.to_string().contains("shaping.k_rot"), "{err}");
 }
@@ -133,10 +139,13 @@ fn a_linear_learning_rate_schedule_takes_effect_and_is_deterministic() {
     let _torch = torch();
     let mut run = tiny("vector_field");
     let obs = [0.3_f32, 0.4, 0.6, 0.5];
-    let constant = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap().sac.act(&obs, true).unwrap();
+    let trained = |run: &RunConfig| {
+        train(&Experiment::new(run).unwrap(), tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap()
+    };
+    let constant = trained(&run).sac.act(&obs, true).unwrap();
     run.train.lr_schedule = experiments::train::LrSchedule::Linear;
-    let mut a = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap();
-    let mut b = train(&run, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap();
+    let mut a = trained(&run);
+    let mut b = trained(&run);
     assert_eq!(a.sac.updates(), 60);
     let (a, b) = (a.sac.act(&obs, true).unwrap(), b.sac.act(&obs, true).unwrap());
     assert_eq!(a, b, "the same seed gives the same policy");

@@ -5,9 +5,9 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use experiments::record::{Recorder, Viewer};
-use experiments::run::{RunOptions, run_to_dir};
+use experiments::run::{Progress, Report, RunOptions, run_to_dir};
 use experiments::scene::Scene;
-use experiments::train::{RunConfig, TrainConfig, evaluate, train};
+use experiments::train::{Experiment, RunConfig, TrainConfig, train};
 
 mod common;
 use common::walk;
@@ -68,9 +68,9 @@ fn entities_and_timelines(msgs: &[LogMsg]) -> (Vec<String>, Vec<String>) {
 
 #[test]
 fn the_recording_holds_the_scene_training_scalars_and_visitations() {
-    let run = tiny("vector_field", true);
+    let experiment = Experiment::new(&tiny("vector_field", true)).unwrap();
     let (rec, storage) = rerun::RecordingStreamBuilder::new("frontier-test").memory().unwrap();
-    let scene = Scene::new(&run, 64, 8).unwrap();
+    let scene = Scene::new(&experiment, 64, 8).unwrap();
     let recorder = Recorder::from_stream(rec, &scene).unwrap();
     struct Log<'a>(&'a Recorder);
     impl experiments::train::Observer for Log<'_> {
@@ -86,10 +86,10 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
             self.0.eval_point(p, states)
         }
     }
-    let mut trained = train(&run, tch::Device::Cpu, &mut Log(&recorder), None).unwrap();
-    let evaluation =
-        evaluate(&run, &mut trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic)
-            .unwrap();
+    let mut trained = train(&experiment, tch::Device::Cpu, &mut Log(&recorder), None).unwrap();
+    let evaluation = experiment
+        .evaluate(&mut trained.sac, boxworld::Dynamics::Simulator, experiments::train::EvalPolicy::Deterministic)
+        .unwrap();
     recorder.evaluation(trained.sac.updates(), "simulator", &evaluation.states).unwrap();
     recorder.finish().unwrap();
     let (entities, timelines) = entities_and_timelines(&storage.take());
@@ -123,9 +123,9 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
 
 #[test]
 fn the_baseline_has_no_field_arrows() {
-    let scene = Scene::new(&tiny("state_intrinsic", false), 32, 8).unwrap();
+    let scene = Scene::new(&Experiment::new(&tiny("state_intrinsic", false)).unwrap(), 32, 8).unwrap();
     assert!(scene.arrows.is_empty() && scene.goal.is_none());
-    let scene = Scene::new(&tiny("vector_field", false), 32, 8).unwrap();
+    let scene = Scene::new(&Experiment::new(&tiny("vector_field", false)).unwrap(), 32, 8).unwrap();
     assert_eq!(scene.arrows.len(), 64);
     // On the level set the field points along it: counter-clockwise for W = [[0, 1], [−1, 0]]
     // is ⟨F, e_θ⟩ > 0, and the drawn arrows never reach the next grid point.
@@ -145,18 +145,45 @@ fn a_run_writes_every_file_and_nothing_half_written() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("seed-3");
     let stop = no_stop();
+    /// What the run reported, in order.
+    #[derive(Default)]
+    struct Heard {
+        lines: std::cell::RefCell<Vec<String>>,
+        progress: std::cell::RefCell<Vec<Progress>>,
+    }
+    impl Report for Heard {
+        fn line(&self, line: &str) {
+            self.lines.borrow_mut().push(line.to_string());
+        }
+        fn progress(&self, p: &Progress) {
+            self.progress.borrow_mut().push(*p);
+        }
+    }
+    let heard = Heard::default();
     let opts = RunOptions {
         device: tch::Device::Cpu,
         viewer: Viewer::None,
         name: "test/vector-field/seed-3".into(),
         stop: &stop,
-        progress: false,
-        say: &|_| {},
+        report: &heard,
         resume: false,
     };
     let outcome = run_to_dir(&tiny("vector_field", false), &dir, &opts).unwrap();
     assert!(!outcome.stopped);
     assert_eq!(outcome.curve.len(), 2, "(480 − 240)/4 = 60 updates, an evaluation every 30");
+    // Progress after each of the 120 batch steps, then once more when training ends;
+    // a line per training evaluation and one per final evaluation.
+    let progress = heard.progress.take();
+    assert_eq!(progress.len(), 121);
+    assert!(progress.windows(2).all(|w| w[0].env_steps <= w[1].env_steps && w[0].updates <= w[1].updates));
+    let last = progress.last().unwrap();
+    assert!(last.finished && !progress[..120].iter().any(|p| p.finished));
+    assert_eq!((last.env_steps, last.total, last.updates), (480, 480, 60));
+    assert!(progress[59].updates_per_s.is_none() && last.updates_per_s.is_some(), "a rate once learning began");
+    let lines = heard.lines.take();
+    assert_eq!(lines.len(), 2 + 4, "{lines:?}");
+    assert!(lines[0].contains("updates     30") && lines[1].contains("ETA 0 s"), "{lines:?}");
+    assert!(lines[2].starts_with("   simulator, deterministic: coverage"), "{lines:?}");
     for file in [
         "config.json",
         "train_metrics.csv",
@@ -211,8 +238,7 @@ fn a_stopped_run_keeps_its_checkpoint_and_metrics() {
         viewer: Viewer::None,
         name: "stopped".into(),
         stop: &stop,
-        progress: false,
-        say: &|_| {},
+        report: &|_: &str| {},
         resume: false,
     };
     let outcome = run_to_dir(&tiny("state_intrinsic", false), &dir, &opts).unwrap();
@@ -231,8 +257,7 @@ fn a_stopped_run_keeps_its_checkpoint_and_metrics() {
 #[test]
 fn figures_have_the_panel_layout() {
     let tmp = tempfile::tempdir().unwrap();
-    let run = tiny("vector_field", true);
-    let scene = Scene::new(&run, 64, 8).unwrap();
+    let scene = Scene::new(&Experiment::new(&tiny("vector_field", true)).unwrap(), 64, 8).unwrap();
     let states = vec![vec![Vec2::splat(0.1), Vec2::splat(0.3), Vec2::splat(0.9)]];
     let curve =
         [experiments::train::EvalPoint { updates: 10, env_steps: 40, summary: experiments::metrics::summarize(&[]) }];

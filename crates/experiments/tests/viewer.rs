@@ -17,7 +17,7 @@ use experiments::config::RunConfig;
 use experiments::record::{LEVEL_SET_COLOR, Recorder, SIMULATOR_COLOR, Viewer};
 use experiments::run::{RunOptions, run_to_dir};
 use experiments::scene::{Scene, drawn_points};
-use experiments::train::TrainConfig;
+use experiments::train::{Experiment, TrainConfig};
 use glam::Vec2;
 
 /// The red of the viewer's error marker (a view that cannot show its data).
@@ -177,8 +177,7 @@ fn run_into(run: &RunConfig, dir: &Path, viewer: Viewer, name: &str) -> experime
         viewer,
         name: name.into(),
         stop: &stop,
-        progress: false,
-        say: &|_| {},
+        report: &|_: &str| {},
         resume: false,
     };
     run_to_dir(run, dir, &opts).unwrap_or_else(|e| panic!("{name}: {e}"))
@@ -207,7 +206,8 @@ fn the_world_view_shows_the_orbit_on_the_level_set_and_not_a_parked_agent() {
     // The goal-directed scene: its level set is not symmetric top to bottom, so a
     // view drawn `y` down would put it elsewhere.
     let run = shipped("goal-directed", "vector-field");
-    let scene = Scene::new(&run, run.record.heat_resolution, run.record.arrows_per_axis).unwrap();
+    let scene =
+        Scene::new(&Experiment::new(&run).unwrap(), run.record.heat_resolution, run.record.arrows_per_axis).unwrap();
     let start = Vec2::new(0.1, 0.1);
     // Orbiting: every level-set component traced once from the start, weaving
     // across it by ±0.003 as an agent in the band does.

@@ -4,7 +4,7 @@
 //! update in PyTorch; `cargo xtask bench sac` runs both in one go.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use sac_flow::{ActorConfig, LinearInit, ReplayBuffer, Sac, SacConfig};
+use sac_flow::{ActorConfig, FlowConfig, ReplayBuffer, Sac, SacConfig};
 use tch::Device;
 
 fn bench(c: &mut Criterion) {
@@ -23,7 +23,7 @@ fn bench(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("sac_update_batch256");
     group.sample_size(10);
-    let flow = |blocks| ActorConfig::Flow { blocks, hidden: 256, embed: 64, linear_init: LinearInit::Identity };
+    let flow = |blocks| ActorConfig::Flow(FlowConfig::with_blocks(blocks));
     for (name, actor) in [
         ("gaussian", ActorConfig::Gaussian { hidden: 256 }),
         ("flow_k4", flow(4)),

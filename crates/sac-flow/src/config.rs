@@ -30,41 +30,49 @@ pub enum TemperatureLoss {
     Alpha,
 }
 
+/// The shape of the normalizing-flow actor; `Default` is the paper's Table 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlowConfig {
+    /// Number of blocks `K` (PLU linear + affine coupling each).
+    pub blocks: usize,
+    /// Width of the encoder and of the coupling MLPs.
+    pub hidden: usize,
+    /// Size `e` of the state embedding shared by all blocks.
+    pub embed: usize,
+    /// Initialisation of the invertible linear layers.
+    pub linear_init: LinearInit,
+}
+
+impl Default for FlowConfig {
+    fn default() -> Self {
+        Self { blocks: 32, hidden: 256, embed: 64, linear_init: LinearInit::Identity }
+    }
+}
+
+impl FlowConfig {
+    /// The paper's flow with `blocks` blocks.
+    pub fn with_blocks(blocks: usize) -> Self {
+        Self { blocks, ..Self::default() }
+    }
+}
+
 /// Which policy network the agent uses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ActorConfig {
     /// The normalizing-flow actor of `docs/design.md`.
-    Flow {
-        /// Number of blocks `K` (PLU linear + affine coupling each).
-        #[serde(default = "blocks")]
-        blocks: usize,
-        /// Width of the encoder and of the coupling MLPs.
-        #[serde(default = "hidden")]
-        hidden: usize,
-        /// Size `e` of the state embedding shared by all blocks.
-        #[serde(default = "embed")]
-        embed: usize,
-        /// Initialisation of the invertible linear layers.
-        #[serde(default)]
-        linear_init: LinearInit,
-    },
+    Flow(FlowConfig),
     /// The tanh-Gaussian actor of CleanRL's SAC.
     Gaussian {
         /// Width of its two hidden layers.
-        #[serde(default = "hidden")]
+        #[serde(default = "gaussian_hidden")]
         hidden: usize,
     },
 }
 
-fn blocks() -> usize {
-    32
-}
-fn hidden() -> usize {
+fn gaussian_hidden() -> usize {
     256
-}
-fn embed() -> usize {
-    64
 }
 
 /// Every hyperparameter of SAC; `Default` is the paper's Table 1.
@@ -122,7 +130,7 @@ impl SacConfig {
     /// The paper's Table 1 (flow actor with 32 blocks of width 256).
     pub fn paper() -> Self {
         Self {
-            actor: ActorConfig::Flow { blocks: 32, hidden: 256, embed: 64, linear_init: LinearInit::Identity },
+            actor: ActorConfig::Flow(FlowConfig::default()),
             critic_hidden: 256,
             actor_lr: 1e-6,
             critic_lr: 5e-4,
@@ -176,7 +184,7 @@ impl SacConfig {
             }
         }
         match self.actor {
-            ActorConfig::Flow { blocks, hidden, embed, .. } => {
+            ActorConfig::Flow(FlowConfig { blocks, hidden, embed, .. }) => {
                 for (name, x) in [("actor.blocks", blocks), ("actor.hidden", hidden), ("actor.embed", embed)] {
                     if x == 0 {
                         return Err(SacError::field(name, "at least 1", x));

@@ -10,7 +10,7 @@ use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 use crate::Squash;
-use crate::config::LinearInit;
+use crate::config::{FlowConfig, LinearInit};
 use crate::squash::LN_2PI;
 
 /// The encoder `obs → h → h → e` (LayerNorm + SiLU), shared by every block.
@@ -160,23 +160,22 @@ pub struct FlowActor {
 }
 
 impl FlowActor {
-    /// Builds the flow under `p` for observations of `obs_dim` and actions of
-    /// `act_dim`; `squash` sets the action limit and the units of `log π`.
-    #[allow(clippy::too_many_arguments)]
+    /// Builds the flow of `shape` under `p` for observations of `obs_dim` and actions
+    /// of `act_dim`; `squash` sets the action limit and the units of `log π`, and
+    /// `base_std` is the base distribution's `σ`.
     pub fn new(
         p: &nn::Path<'_>,
         obs_dim: i64,
         act_dim: i64,
-        blocks: usize,
-        hidden: i64,
-        embed: i64,
-        init: LinearInit,
+        shape: &FlowConfig,
         squash: Squash,
         base_std: f64,
     ) -> Self {
+        let (hidden, embed) = (shape.hidden as i64, shape.embed as i64);
+        let block = |k: usize| Block::new(&(p / format!("block{k}")), act_dim, embed, hidden, shape.linear_init);
         Self {
             encoder: Encoder::new(&(p / "encoder"), obs_dim, hidden, embed),
-            blocks: (0..blocks).map(|k| Block::new(&(p / format!("block{k}")), act_dim, embed, hidden, init)).collect(),
+            blocks: (0..shape.blocks).map(block).collect(),
             act_dim,
             squash,
             base_std,

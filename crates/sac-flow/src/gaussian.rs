@@ -44,20 +44,23 @@ impl GaussianActor {
     /// `d·log a_max` for the scaled action.
     pub fn action_and_log_prob(&self, obs: &Tensor, u: &Tensor) -> (Tensor, Tensor) {
         let (mean, log_std) = self.distribution(obs);
-        let normal = (((u - &mean) / log_std.exp()).square() * -0.5 - &log_std - 0.5 * LN_2PI).sum_dim_intlist(
-            [1].as_slice(),
-            false,
-            u.kind(),
-        );
-        let (a, log_det) = self.squash.forward(u);
-        (a, normal - log_det)
+        self.squashed(u, &mean, &log_std)
     }
 
-    /// A reparameterised sample `u = μ + σ·ε` with its log-probability.
+    /// A reparameterised sample `u = μ + σ·ε` with its log-probability, from one pass
+    /// of the network.
     pub fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
         let (mean, log_std) = self.distribution(obs);
         let u = &mean + log_std.exp() * mean.randn_like();
-        self.action_and_log_prob(obs, &u)
+        self.squashed(&u, &mean, &log_std)
+    }
+
+    /// The squashed action and its log-probability for `u` under `N(μ, σ²)`.
+    fn squashed(&self, u: &Tensor, mean: &Tensor, log_std: &Tensor) -> (Tensor, Tensor) {
+        let z = (u - mean) / log_std.exp();
+        let normal = (z.square() * -0.5 - log_std - 0.5 * LN_2PI).sum_dim_intlist([1].as_slice(), false, u.kind());
+        let (a, log_det) = self.squash.forward(u);
+        (a, normal - log_det)
     }
 
     /// The deterministic action `a_max·tanh(μ)`.

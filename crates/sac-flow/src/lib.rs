@@ -34,7 +34,7 @@ mod sac;
 mod squash;
 
 pub use adam::Adam;
-pub use config::{ActorConfig, LinearInit, SacConfig, TemperatureLoss};
+pub use config::{ActorConfig, FlowConfig, LinearInit, SacConfig, TemperatureLoss};
 pub use critic::{QNet, TwinQ, polyak};
 pub use device::{flush_denormals, parse_device};
 pub use error::SacError;

@@ -147,17 +147,9 @@ impl Sac {
         let actor_vs = nn::VarStore::new(device);
         let squash = Squash::new(config.action_limit, config.entropy_of);
         let actor = match config.actor {
-            ActorConfig::Flow { blocks, hidden, embed, linear_init } => Policy::Flow(Box::new(FlowActor::new(
-                &actor_vs.root(),
-                od,
-                ad,
-                blocks,
-                hidden as i64,
-                embed as i64,
-                linear_init,
-                squash,
-                config.base_std,
-            ))),
+            ActorConfig::Flow(shape) => {
+                Policy::Flow(Box::new(FlowActor::new(&actor_vs.root(), od, ad, &shape, squash, config.base_std)))
+            }
             ActorConfig::Gaussian { hidden } => {
                 Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, squash))
             }

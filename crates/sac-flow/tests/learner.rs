@@ -23,7 +23,14 @@ fn flow(vs: &VarStore, blocks: usize, init: LinearInit) -> FlowActor {
 }
 
 fn flow_in(vs: &VarStore, blocks: usize, init: LinearInit, units: EntropyUnits) -> FlowActor {
-    FlowActor::new(&vs.root(), 3, 2, blocks, 32, 8, init, Squash::new(0.1, units), 1.0)
+    FlowActor::new(
+        &vs.root(),
+        3,
+        2,
+        &FlowConfig { blocks, hidden: 32, embed: 8, linear_init: init },
+        Squash::new(0.1, units),
+        1.0,
+    )
 }
 
 /// Moves every trainable parameter away from its initial value, so the couplings
@@ -186,7 +193,14 @@ fn the_two_entropy_units_differ_by_d_log_a_max() {
         gvs.double();
         tch::manual_seed(6);
         let mut fvs = VarStore::new(Device::Cpu);
-        let f = FlowActor::new(&fvs.root(), 3, 2, 3, 32, 8, LinearInit::RandomOrthogonal, squash, 1.0);
+        let f = FlowActor::new(
+            &fvs.root(),
+            3,
+            2,
+            &FlowConfig { blocks: 3, hidden: 32, embed: 8, linear_init: LinearInit::RandomOrthogonal },
+            squash,
+            1.0,
+        );
         perturb(&fvs, 0.05);
         fvs.double();
         per_units.push([g.action_and_log_prob(&obs, &noise), f.action_and_log_prob(&obs, &noise)]);
@@ -217,7 +231,7 @@ fn small(actor: ActorConfig) -> SacConfig {
 }
 
 fn small_flow() -> ActorConfig {
-    ActorConfig::Flow { blocks: 2, hidden: 64, embed: 16, linear_init: LinearInit::Identity }
+    ActorConfig::Flow(FlowConfig { blocks: 2, hidden: 64, embed: 16, linear_init: LinearInit::Identity })
 }
 
 fn minibatch(terminated: [f32; 3], truncated: [f32; 3]) -> Minibatch {

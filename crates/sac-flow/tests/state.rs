@@ -25,7 +25,7 @@ fn config(actor: ActorConfig) -> SacConfig {
 }
 
 fn flow() -> ActorConfig {
-    ActorConfig::Flow { blocks: 3, hidden: 32, embed: 8, linear_init: LinearInit::RandomOrthogonal }
+    ActorConfig::Flow(FlowConfig { blocks: 3, hidden: 32, embed: 8, linear_init: LinearInit::RandomOrthogonal })
 }
 
 fn filled_replay(seed: u64) -> ReplayBuffer {
@@ -251,7 +251,7 @@ fn bad_input_is_an_error() {
     assert_eq!(field(SacConfig { batch_size: 0, ..SacConfig::paper() }), "batch_size");
     assert_eq!(
         field(SacConfig {
-            actor: ActorConfig::Flow { blocks: 0, hidden: 8, embed: 8, linear_init: LinearInit::Identity },
+            actor: ActorConfig::Flow(FlowConfig { blocks: 0, hidden: 8, embed: 8, linear_init: LinearInit::Identity }),
             ..SacConfig::paper()
         }),
         "actor.blocks"
@@ -275,7 +275,7 @@ fn config_defaults_are_table_1_and_every_field_is_json() {
     assert_eq!((c.gamma, c.tau, c.max_grad_norm), (0.99, 1e-4, Some(30.0)));
     assert_eq!((c.batch_size, c.replay_capacity, c.action_limit), (256, 1_000_000, 0.1));
     assert_eq!((c.target_entropy, c.initial_alpha, c.base_std), (-8.0, 0.1, 1.0));
-    assert!(matches!(c.actor, ActorConfig::Flow { blocks: 32, hidden: 256, .. }));
+    assert!(matches!(c.actor, ActorConfig::Flow(FlowConfig { blocks: 32, hidden: 256, .. })));
     assert_eq!(serde_json::from_str::<SacConfig>("{}").unwrap(), c);
     let json = serde_json::to_string(&c).unwrap();
     assert_eq!(serde_json::from_str::<SacConfig>(&json).unwrap(), c);
@@ -283,7 +283,7 @@ fn config_defaults_are_table_1_and_every_field_is_json() {
         r#"{"actor": {"kind": "flow", "blocks": 64}, "tau": 0.005, "bootstrap_at_horizon": false}"#,
     )
     .unwrap();
-    assert!(matches!(custom.actor, ActorConfig::Flow { blocks: 64, hidden: 256, embed: 64, .. }));
+    assert!(matches!(custom.actor, ActorConfig::Flow(FlowConfig { blocks: 64, hidden: 256, embed: 64, .. })));
     assert!(!custom.bootstrap_at_horizon);
     assert_eq!(c.entropy_of, EntropyUnits::Normalized);
     let scaled: SacConfig = serde_json::from_str(r#"{"entropy_of": "scaled"}"#).unwrap();

@@ -3,6 +3,7 @@
 //! writes one run directory per design and seed plus a comparison figure per seed.
 //! `cargo xtask reproduce` runs it with libtorch set up.
 
+use std::cell::Cell;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -12,8 +13,9 @@ use boxworld::TaskConfig;
 use clap::Parser;
 use experiments::figures::{self, Panel};
 use experiments::record::{self, Viewer};
-use experiments::run::{Outcome, RunOptions, run_to_dir};
+use experiments::run::{Outcome, Progress, Report, RunOptions, run_to_dir};
 use experiments::train::RunConfig;
+use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
 #[command(
@@ -65,6 +67,50 @@ struct Args {
     /// The repository's `configs/` folder.
     #[arg(long, default_value = "configs")]
     configs: PathBuf,
+}
+
+/// A run's report on the terminal: a progress bar (hidden when stderr is not a
+/// terminal) with the lines printed above it.
+struct Terminal {
+    bar: ProgressBar,
+    /// The bar has been placed at the run's first position (a resumed run's).
+    placed: Cell<bool>,
+}
+
+impl Terminal {
+    fn new(name: &str) -> Self {
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {wide_bar:.cyan/blue} {human_pos}/{human_len} env steps ({per_sec}, ETA {eta}) {msg}",
+            )
+            .expect("the progress template is valid"),
+        );
+        bar.set_prefix(name.to_string());
+        Self { bar, placed: Cell::new(false) }
+    }
+}
+
+impl Report for Terminal {
+    fn line(&self, line: &str) {
+        self.bar.suspend(|| eprintln!("{line}"));
+    }
+
+    fn progress(&self, p: &Progress) {
+        if p.finished {
+            self.bar.finish_and_clear();
+            return;
+        }
+        self.bar.set_position(p.env_steps);
+        if !self.placed.replace(true) {
+            // A resumed run starts part-way: its rate counts from here.
+            self.bar.set_length(p.total);
+            self.bar.reset_eta();
+        }
+        if let Some(rate) = p.updates_per_s {
+            self.bar.set_message(format!("{} updates, {rate:.0}/s", p.updates));
+        }
+    }
 }
 
 const DESIGNS: [&str; 2] = ["vector-field", "state-intrinsic"];
@@ -236,14 +282,13 @@ fn main() -> Result<()> {
                 target
             };
             eprintln!("== {name} → {}", d.display());
-            let say = |line: &str| eprintln!("{line}");
+            let terminal = Terminal::new(&name);
             let opts = RunOptions {
                 device,
                 viewer: viewer.clone(),
                 name,
                 stop: &STOP,
-                progress: true,
-                say: &say,
+                report: &terminal,
                 resume: args.resume,
             };
             let outcome = run_to_dir(run, &target, &opts)
