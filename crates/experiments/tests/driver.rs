@@ -115,6 +115,21 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
     }
 }
 
+/// An experiment is built once from its config, and a level set that does not
+/// exist is refused then, naming the field, before anything trains.
+#[test]
+fn an_experiment_refuses_a_level_set_that_does_not_exist() {
+    let mut run = tiny("vector_field");
+    let experiment = Experiment::new(&run).unwrap();
+    assert_eq!(experiment.config(), &run.clone().resolved().unwrap(), "the resolved config");
+    assert!(!experiment.metrics().level_set_samples().is_empty());
+    if let shaping::ShapingConfig::VectorField { u_mid, .. } = &mut run.shaping {
+        *u_mid = 2.0;
+    }
+    let err = Experiment::new(&run).err().expect("no level set at U = 2");
+    assert!(err.to_string().contains("shaping.u_mid") && err.to_string().contains("empty"), "{err}");
+}
+
 /// A reward scale that overflows the critic's loss stops the run at once, with
 /// its cause, instead of training on infinities.
 #[test]
