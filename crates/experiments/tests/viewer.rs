@@ -284,12 +284,19 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
         assert!(Instant::now() < deadline, "the gRPC server did not start");
         std::thread::sleep(Duration::from_millis(200));
     }
-    let run = small("pure-exploration", "vector-field", 4000, 200, 200);
+    let run = small("pure-exploration", "vector-field", 8000, 200, 200);
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("seed-0");
-    // The viewer goes away while the run trains.
+    // The viewer goes away while the run trains: once its first evaluation is
+    // written (after 200 of its 1 950 updates), not after a fixed time, which a
+    // fast machine outruns.
+    let first_eval = dir.join("train_metrics.csv");
     let killer = std::thread::spawn(move || {
-        std::thread::sleep(Duration::from_secs(2));
+        let deadline = Instant::now() + Duration::from_secs(300);
+        while !first_eval.exists() {
+            assert!(Instant::now() < deadline, "the run never wrote its first evaluation");
+            std::thread::sleep(Duration::from_millis(20));
+        }
         server.kill().unwrap();
         server.wait().unwrap();
         Instant::now()
@@ -299,10 +306,10 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
     let (ended, killed) = (Instant::now(), killer.join().unwrap());
     assert!(killed < ended, "the run ended before its viewer went away: make it longer");
     assert!(!outcome.stopped);
-    assert_eq!(outcome.curve.len(), (4000 - 200) / 4 / 200, "every evaluation took place");
+    assert_eq!(outcome.curve.len(), (8000 - 200) / 4 / 200, "every evaluation took place");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["updates"], (4000 - 200) / 4);
+    assert_eq!(summary["updates"], (8000 - 200) / 4);
     // The file has everything: the viewer renders its end, error-free.
     let shot = screenshot(&dir.join("recording.rrd"));
     assert_no_error_marker(&shot, "after the viewer went away");
