@@ -56,6 +56,15 @@ enum Task {
         #[arg(long, value_name = "FILE")]
         write: Option<PathBuf>,
     },
+    /// Run one of the library crates' examples in release mode, by name (`level_set`,
+    /// `field`, `random_policy`, `one_step`), installing libtorch first when its
+    /// crate links it. The arguments after the name go to the example.
+    #[command(disable_help_flag = true)]
+    Example {
+        /// The example's name, then its arguments.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, required = true)]
+        args: Vec<String>,
+    },
     /// Run the whole test suite: `cargo fmt --check`, every crate's unit, property,
     /// integration and doc tests, each benchmark once in test mode, the recordings
     /// rendered in the Rerun viewer (skipped, with a message, without a Vulkan
@@ -128,6 +137,7 @@ fn main() -> Result<()> {
             cmd.args(&args);
             run(cmd)
         }
+        Task::Example { args } => example(&args[0], &args[1..]),
         Task::Bench { suite, args } => bench(suite, &args),
         Task::Results { dir, write } => results::main(&dir, write.as_deref()),
     }
@@ -188,6 +198,9 @@ fn test(args: &[String]) -> Result<()> {
         // A filtered run is for one test, not for the style gate.
         return Ok(());
     }
+    let packages = packages::workspace()?;
+    examples(&packages)?;
+    package_libraries(&packages)?;
     viewer_tests()?;
     // Lints and rustdoc, with every warning an error.
     let mut clippy = cargo_with_libtorch()?;
@@ -196,6 +209,57 @@ fn test(args: &[String]) -> Result<()> {
     let mut doc = cargo_with_libtorch()?;
     doc.args(["doc", "--workspace", "--no-deps", "--locked"]).env("RUSTDOCFLAGS", "-D warnings");
     run(doc).context("rustdoc found warnings")?;
+    Ok(())
+}
+
+/// Runs every example of the workspace (`cargo test` has built them): each is quick
+/// by design and fails on a wrong result or a bad argument.
+fn examples(packages: &[packages::Package]) -> Result<()> {
+    for p in packages {
+        for example in &p.examples {
+            let mut cmd = cargo_with_libtorch()?;
+            cmd.args(["run", "--locked", "--quiet", "--package", &p.name, "--example", example]);
+            run(cmd).with_context(|| format!("the example `{example}` of {} failed", p.name))?;
+        }
+    }
+    Ok(())
+}
+
+/// `cargo run --release` of the example `name`, from whichever package has it.
+fn example(name: &str, args: &[String]) -> Result<()> {
+    let packages = packages::workspace()?;
+    let Some(p) = packages.iter().find(|p| p.examples.iter().any(|e| e == name)) else {
+        let known: Vec<&str> = packages.iter().flat_map(|p| p.examples.iter().map(String::as_str)).collect();
+        bail!("no example is called {name:?}; the examples are: {}", known.join(", "));
+    };
+    let mut cmd = if p.links_libtorch { cargo_with_libtorch()? } else { cargo() };
+    cmd.args(["run", "--release", "--locked", "--package", &p.name, "--example", name, "--"]).args(args);
+    run(cmd)
+}
+
+/// `cargo package` for every publishable crate at once (cargo resolves their
+/// dependencies on each other against the packages it just made), verified: each
+/// builds from the files of its own `.crate` alone. And the minimum Rust version
+/// they promise, against the toolchain this run tests.
+fn package_libraries(packages: &[packages::Package]) -> Result<()> {
+    let libraries: Vec<&packages::Package> = packages.iter().filter(|p| p.publishable).collect();
+    let mut cmd = cargo_with_libtorch()?;
+    // `--allow-dirty`: this checks what would be published from the working tree,
+    // committed or not.
+    cmd.args(["package", "--locked", "--allow-dirty"]);
+    for p in &libraries {
+        cmd.args(["--package", &p.name]);
+    }
+    run(cmd).context("a library crate does not build from its own package")?;
+    let rustc = packages::rustc_version()?;
+    for p in &libraries {
+        let Some(msrv) = &p.rust_version else { bail!("{} states no `rust-version`", p.name) };
+        if packages::is_release(&rustc, msrv) {
+            eprintln!("{}: rust-version {msrv}, tested by this run (rustc {rustc})", p.name);
+        } else {
+            eprintln!("{}: rust-version {msrv}, NOT tested by this run (rustc {rustc}; CI uses {msrv})", p.name);
+        }
+    }
     Ok(())
 }
 
@@ -254,9 +318,9 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
     let mut cmd = if matches!(suite, Suite::Sac | Suite::All) { cargo_with_libtorch()? } else { cargo() };
     cmd.args(["bench", "--locked"]);
     match suite {
-        Suite::Shaping => cmd.args(["--package", "shaping", "--bench", "shaping"]),
-        Suite::Boxworld => cmd.args(["--package", "boxworld", "--bench", "step"]),
-        Suite::Sac => cmd.args(["--package", "sac-flow", "--bench", "update"]),
+        Suite::Shaping => cmd.args(["--package", "frontier-shaping", "--bench", "shaping"]),
+        Suite::Boxworld => cmd.args(["--package", "frontier-boxworld", "--bench", "step"]),
+        Suite::Sac => cmd.args(["--package", "frontier-sac-flow", "--bench", "update"]),
         Suite::All => cmd.arg("--workspace"),
     };
     if !args.is_empty() {
@@ -284,6 +348,7 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
 }
 
 mod libtorch;
+mod packages;
 mod python;
 mod results;
 

@@ -35,7 +35,44 @@ fn sources() -> Vec<PathBuf> {
 fn every_rust_file_starts_with_a_module_doc() {
     for file in sources() {
         let text = fs::read_to_string(&file).unwrap();
-        assert!(text.starts_with("//!"), "{} must begin with a `//!` line saying what it is for", file.display());
+        // A library whose crate page is its README (as crates.io shows it).
+        let readme = text.starts_with("#![doc = include_str!(\"../README.md\")]")
+            && file.ends_with("src/lib.rs")
+            && file.parent().and_then(Path::parent).is_some_and(|c| c.join("README.md").is_file());
+        assert!(
+            text.starts_with("//!") || readme,
+            "{} must begin with a `//!` line saying what it is for",
+            file.display()
+        );
+    }
+}
+
+#[test]
+fn every_published_crate_is_ready_for_crates_io() {
+    for dir in fs::read_dir(root().join("crates")).unwrap().map(|e| e.unwrap().path()) {
+        let manifest = fs::read_to_string(dir.join("Cargo.toml")).unwrap();
+        if manifest.contains("publish = false") {
+            continue;
+        }
+        let name = dir.display();
+        assert!(manifest.contains("name = \"frontier-"), "{name}: a published package is named frontier-…");
+        for key in [
+            "description = ",
+            "repository.workspace = true",
+            "readme = \"README.md\"",
+            "keywords = ",
+            "categories = ",
+            "[lib]\nname = ",
+        ] {
+            assert!(manifest.contains(key), "{name}/Cargo.toml lacks `{key}`");
+        }
+        for file in ["README.md", "LICENSE"] {
+            assert!(dir.join(file).is_file(), "{name} has no {file}: a package holds only its own folder");
+        }
+        let lib = fs::read_to_string(dir.join("src/lib.rs")).unwrap();
+        assert!(lib.starts_with("#![doc = include_str!(\"../README.md\")]"), "{name}: the crate page is its README");
+        let readme = fs::read_to_string(dir.join("README.md")).unwrap();
+        assert!(readme.contains("```rust"), "{name}/README.md has no example (it is the crate's doc test)");
     }
 }
 

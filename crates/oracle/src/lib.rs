@@ -1,30 +1,4 @@
-//! Uncertainty oracles `U: ℝ^d → ℝ` for vector-field reward shaping.
-//!
-//! An oracle is an upper bound on the sim-to-real gap of a simulator (paper §3).
-//! This crate owns `U`, `∇U`, the Hessian where it is cheap, the target level set
-//! `𝒰 = {s : U(s) = U_mid}` (marching squares in 2-D, resampled to equally spaced
-//! points) and the check of the paper's Assumption 1 (`‖∇U‖ ≥ g0` on `𝒰`). It knows
-//! nothing of rewards or environments.
-//!
-//! Every oracle implements [`Oracle`]: `Send + Sync`, no allocation per query, with a
-//! fast path for `d = 2` and batched evaluation over a flat slice of states that runs
-//! on rayon.
-//!
-//! ```
-//! use oracle::{Oracle, OracleConfig, LevelSetGrid, extract_level_set};
-//!
-//! // The pure-exploration layout (`docs/design.md`): one bump at (0.5, 0.5), σ = 0.12.
-//! let u = OracleConfig::pure_exploration().build().unwrap();
-//! let (value, grad) = u.value_grad_2d(glam::Vec2::new(0.5, 0.5));
-//! assert!((value - 1.0).abs() < 1e-6 && grad.length() < 1e-6);
-//!
-//! // Its level set U = 0.5 is one closed curve of radius σ·√(2 ln 2) ≈ 0.141.
-//! let curves = extract_level_set(&u, 0.5, &LevelSetGrid::unit_square(256)).unwrap();
-//! assert_eq!(curves.len(), 1);
-//! assert!(curves[0].closed);
-//! let radius = curves[0].length() / std::f32::consts::TAU;
-//! assert!((radius - 0.1413).abs() < 1e-3);
-//! ```
+#![doc = include_str!("../README.md")]
 
 mod config;
 pub mod elementary;

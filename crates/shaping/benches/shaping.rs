@@ -2,7 +2,7 @@
 //! transitions per second for one and three bumps at batch 4 096 and 65 536, on the
 //! global rayon pool (all cores).
 //!
-//! `cargo bench -p shaping --bench shaping`
+//! `cargo bench -p frontier-shaping --bench shaping`
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use oracle::OracleConfig;

@@ -1,33 +1,4 @@
-//! Reward shaping for safe frontier exploration (paper §4; numbers in `docs/design.md`).
-//!
-//! For a transition `s → s'` with `Δs = s' − s` this crate computes the vector-field
-//! reward `r' = k_align·α(s)⟨∇U(s), Δs⟩ + k_rot·β(s)⟨W∇U(s), Δs⟩` (gradient alignment
-//! pulls the agent onto the level set `U = U_mid`, the rotational flow pays it for
-//! moving along it), its exact potential-difference variant, and the state-intrinsic
-//! baseline that makes agents park. It owns the paper's `α`, `β`, `W` and `Ψ`, reads
-//! `U` and `∇U` from any [`oracle::Oracle`], and knows nothing of environments.
-//!
-//! ```
-//! use glam::Vec2;
-//! use oracle::OracleConfig;
-//! use shaping::ShapingConfig;
-//!
-//! let u = OracleConfig::pure_exploration().build().unwrap();
-//! let reward = ShapingConfig::vector_field().build(2).unwrap();
-//! // On the level set (radius 0.141 around (0.5, 0.5)), a step counter-clockwise
-//! // along it is paid, the same step clockwise is charged.
-//! let s = Vec2::new(0.5 + 0.1413, 0.5);
-//! let ccw = reward.reward_2d(&u, s, s + Vec2::new(0.0, 0.01));
-//! let cw = reward.reward_2d(&u, s, s - Vec2::new(0.0, 0.01));
-//! assert!(ccw > 0.0 && cw < 0.0);
-//!
-//! // Batched: one reward per transition, in parallel.
-//! let states = [0.3, 0.3, 0.6, 0.5];
-//! let next = [0.31, 0.31, 0.6, 0.51];
-//! let mut rewards = [0.0; 2];
-//! reward.fill(&u, &states, &next, &mut rewards).unwrap();
-//! assert_eq!(rewards[1], reward.reward_2d(&u, Vec2::new(0.6, 0.5), Vec2::new(0.6, 0.51)));
-//! ```
+#![doc = include_str!("../README.md")]
 
 mod baseline;
 mod config;

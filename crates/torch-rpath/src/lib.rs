@@ -1,16 +1,4 @@
-//! Build-script helper: gives a package's binaries and tests a RUNPATH to libtorch,
-//! so they run without `LD_LIBRARY_PATH`.
-//!
-//! torch-sys (`links = "tch"`) exports the library folder as `DEP_TCH_LIBTORCH_LIB`,
-//! but only to packages that depend on it directly, and `cargo:rustc-link-arg`
-//! applies only to the package whose build script prints it. So every package that
-//! links tch into a binary or test depends on `torch-sys` and calls [`emit`] from its
-//! `build.rs`:
-//!
-//! ```no_run
-//! // build.rs, in `fn main`:
-//! torch_rpath::emit();
-//! ```
+#![doc = include_str!("../README.md")]
 
 /// Prints the cargo directives that add libtorch's folder to the RUNPATH (not on
 /// Windows, which has no RUNPATH).
