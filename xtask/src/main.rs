@@ -65,6 +65,40 @@ enum Task {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, required = true)]
         args: Vec<String>,
     },
+    /// Run a sweep: a grid of config overlays × reward designs × seeds from a JSON
+    /// file (`docs/reproduction.md`, "Sweeps"), one `frontier-reproduce` run per
+    /// task, into `<out>/<overlay>/<scenario>/<design>/seed-<k>/`. Prints the plan,
+    /// then runs every task that is not done, locally or as a Slurm job array. A
+    /// finished task is skipped and an unfinished one resumed, so running a sweep
+    /// again is always safe.
+    Sweep {
+        /// The sweep file.
+        file: PathBuf,
+        /// Runs at a time on this machine (each on one thread).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+        workers: u16,
+        /// Submit the sweep as a Slurm job array (`sbatch --array`) instead of
+        /// running it here; the script is written to `<out>/sweep.sbatch`.
+        #[arg(long, conflicts_with_all = ["task_id", "plan"])]
+        slurm: bool,
+        /// Extra `sbatch` arguments for `--slurm` (`--sbatch=--partition=gpu`), repeatable.
+        #[arg(long, requires = "slurm", allow_hyphen_values = true, value_name = "ARG")]
+        sbatch: Vec<String>,
+        /// Run only task `K` (what each Slurm array task does, from
+        /// `SLURM_ARRAY_TASK_ID`).
+        #[arg(long, value_name = "K", conflicts_with = "plan")]
+        task_id: Option<usize>,
+        /// Print the plan and where each task stands, and run nothing.
+        #[arg(long)]
+        plan: bool,
+        /// The `frontier-reproduce` binary to run, instead of building it (release).
+        #[arg(long, value_name = "PATH")]
+        binary: Option<PathBuf>,
+        /// The output folder, instead of the file's `out` (default
+        /// `runs/sweeps/<file stem>`).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
     /// Run the whole test suite: `cargo fmt --check`, every crate's unit, property,
     /// integration and doc tests, each benchmark once in test mode, the recordings
     /// rendered in the Rerun viewer (skipped, with a message, without a Vulkan
@@ -138,6 +172,9 @@ fn main() -> Result<()> {
             run(cmd)
         }
         Task::Example { args } => example(&args[0], &args[1..]),
+        Task::Sweep { file, workers, slurm, sbatch, task_id, plan, binary, out } => {
+            sweep(&file, out.as_deref(), usize::from(workers), slurm, &sbatch, task_id, plan, binary)
+        }
         Task::Bench { suite, args } => bench(suite, &args),
         Task::Results { dir, write } => results::main(&dir, write.as_deref()),
     }
@@ -201,6 +238,7 @@ fn test(args: &[String]) -> Result<()> {
     let packages = packages::workspace()?;
     examples(&packages)?;
     package_libraries(&packages)?;
+    sweep_tests()?;
     viewer_tests()?;
     // Lints and rustdoc, with every warning an error.
     let mut clippy = cargo_with_libtorch()?;
@@ -223,6 +261,77 @@ fn examples(packages: &[packages::Package]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `cargo xtask sweep`: see [`Task::Sweep`].
+#[allow(clippy::too_many_arguments)]
+fn sweep(
+    file: &Path,
+    out: Option<&Path>,
+    workers: usize,
+    slurm: bool,
+    sbatch: &[String],
+    task_id: Option<usize>,
+    plan: bool,
+    binary: Option<PathBuf>,
+) -> Result<()> {
+    let sweep = sweep::Sweep::load(file, &root().join("configs"), out)?;
+    if let Some(id) = task_id {
+        // One array task: the binary was built (or named) by whoever submitted it.
+        let binary = binary.unwrap_or_else(release_binary);
+        sweep.write_configs()?;
+        let state = sweep.run_task(id, &binary)?;
+        let dir = sweep.run_dir(&sweep.tasks[id]);
+        match state {
+            sweep::State::Done => println!("task {id}: already done ({}), skipped", dir.display()),
+            _ => println!("task {id}: done ({})", dir.display()),
+        }
+        return Ok(());
+    }
+    sweep.print_plan();
+    if plan {
+        return Ok(());
+    }
+    let binary = match binary {
+        Some(b) => b,
+        None => {
+            let mut build = cargo_with_libtorch()?;
+            build.args(["build", "--release", "--locked", "--package", "experiments", "--bin", "frontier-reproduce"]);
+            run(build)?;
+            release_binary()
+        }
+    };
+    let binary = std::path::absolute(&binary)?;
+    sweep.write_configs()?;
+    if !slurm {
+        return sweep.run_local(workers, &binary);
+    }
+    let script = sweep.write_sbatch(&std::env::current_exe()?, &binary)?;
+    let out = Command::new("sbatch").arg("--parsable").args(sbatch).arg(&script).output().map_err(|e| {
+        anyhow::anyhow!("cannot run `sbatch` ({e}): --slurm needs a Slurm client on this machine ({SLURM_HINT})")
+    })?;
+    if !out.status.success() {
+        bail!("`sbatch {}` failed: {}", script.display(), String::from_utf8_lossy(&out.stderr).trim());
+    }
+    let job = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    println!(
+        "submitted job array {job} ({} tasks, script {}): `squeue -j {job}` shows it, `cargo xtask sweep {} --out {} --plan` what is done",
+        sweep.tasks.len(),
+        script.display(),
+        file.display(),
+        sweep.out.display()
+    );
+    Ok(())
+}
+
+/// How to get a Slurm to try the sweep on.
+const SLURM_HINT: &str =
+    "for a one-node cluster on this machine, run `.ci/slurm-up` as root (Debian's slurmctld, slurmd and munge)";
+
+/// Where `cargo build --release` puts `frontier-reproduce`.
+fn release_binary() -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root().join("target"), PathBuf::from);
+    target.join("release").join("frontier-reproduce")
 }
 
 /// `cargo run --release` of the example `name`, from whichever package has it.
@@ -261,6 +370,30 @@ fn package_libraries(packages: &[packages::Package]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The sweep run end to end (`xtask/src/sweep.rs`): locally always, and as a real
+/// Slurm job array when a Slurm controller answers; skipped with a message that
+/// says how to start one otherwise, or refused when `FRONTIER_REQUIRE_SLURM=1` (as
+/// in CI). Uses the binaries the tests above built.
+fn sweep_tests() -> Result<()> {
+    let slurm = Command::new("sinfo").arg("-h").output().is_ok_and(|o| o.status.success());
+    let filter = if slurm {
+        "sweep::tests::a_"
+    } else {
+        let hint = format!("no Slurm controller answers `sinfo`, so the sweep's Slurm test cannot run; {SLURM_HINT}");
+        if std::env::var_os("FRONTIER_REQUIRE_SLURM").is_some_and(|v| v == "1") {
+            bail!("FRONTIER_REQUIRE_SLURM=1: {hint}");
+        }
+        eprintln!("\nSKIPPED the sweep's Slurm test (xtask/src/sweep.rs): {hint}\n");
+        "sweep::tests::a_local_sweep"
+    };
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root().join("target"), PathBuf::from);
+    let mut cmd = cargo_with_libtorch()?;
+    cmd.args(["test", "--locked", "--package", "xtask", "--", "--ignored", filter])
+        .env("FRONTIER_XTASK", std::env::current_exe()?)
+        .env("FRONTIER_REPRODUCE", target.join("debug").join("frontier-reproduce"));
+    run(cmd)
 }
 
 /// Debian's package of the software Vulkan renderer (llvmpipe) the viewer tests
@@ -351,6 +484,7 @@ mod libtorch;
 mod packages;
 mod python;
 mod results;
+mod sweep;
 
 #[cfg(test)]
 mod tidy;

@@ -1,0 +1,633 @@
+//! `cargo xtask sweep SWEEP.json`: a grid of config overlays × reward designs ×
+//! seeds, expanded into a numbered task list that is the same on every machine, and
+//! run locally (a number of workers) or as a Slurm job array.
+//!
+//! Every task is one `frontier-reproduce` run (one design, one seed, one thread)
+//! into `<out>/<overlay>/<scenario>/<design>/seed-<k>/`, the layout `cargo xtask
+//! results <out>` tabulates (each overlay is a set). A task whose run directory
+//! holds a finished `summary.json` is skipped; an unfinished one is resumed from
+//! its latest checkpoint. So a sweep can be started again after any failure, and a
+//! Slurm array task that is requeued does no work twice.
+
+use std::collections::VecDeque;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use serde::Deserialize;
+use serde_json::{Map, Value};
+
+/// A sweep file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    /// The scenario: a folder of the profile (`pure-exploration`, `goal-directed`).
+    pub scenario: String,
+    /// The config profile the overlays apply to.
+    #[serde(default = "default_profile")]
+    pub profile: String,
+    /// The reward designs to run (`vector-field`, `state-intrinsic`).
+    pub designs: Vec<String>,
+    /// Seeds per overlay and design: `first_seed, …, first_seed + seeds − 1`.
+    pub seeds: u64,
+    /// The first seed.
+    #[serde(default)]
+    pub first_seed: u64,
+    /// Applied to every task, before its overlay (for example a shorter `train`).
+    #[serde(default = "empty_object")]
+    pub set: Value,
+    /// The grid's first axis; one overlay with an empty `set` when omitted.
+    #[serde(default = "one_overlay")]
+    pub overlays: Vec<Overlay>,
+    /// Where the runs go, relative to the current folder like every output of
+    /// `cargo xtask` (default: `runs/sweeps/<file stem>`; `--out` overrides it).
+    pub out: Option<PathBuf>,
+    /// The configs folder the profile is read from, relative to the sweep file
+    /// (default: the repository's `configs/`).
+    pub configs: Option<PathBuf>,
+}
+
+/// One value of the grid's first axis: a named change to the profile's configs.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Overlay {
+    /// Its folder name under `out` (letters, digits, `.`, `_`, `-`).
+    pub name: String,
+    /// Merged into the configs: `shaping` into each design's file, the other
+    /// sections (`oracle`, `env`, `learner`, `train`, `record`) into `scenario.json`.
+    #[serde(default = "empty_object")]
+    pub set: Value,
+}
+
+fn default_profile() -> String {
+    "default".into()
+}
+
+fn empty_object() -> Value {
+    Value::Object(Map::new())
+}
+
+fn one_overlay() -> Vec<Overlay> {
+    vec![Overlay { name: "base".into(), set: empty_object() }]
+}
+
+/// The config sections an overlay may set.
+const SECTIONS: [&str; 6] = ["oracle", "shaping", "env", "learner", "train", "record"];
+
+/// One run of the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Task {
+    /// Its number: overlays outermost, then designs, then seeds.
+    pub id: usize,
+    /// Index into the sweep's overlays.
+    pub overlay: usize,
+    /// The reward design.
+    pub design: String,
+    /// The seed.
+    pub seed: u64,
+}
+
+/// Where a task stands, from its run directory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// A finished `summary.json`: skipped.
+    Done,
+    /// A run directory without one: resumed.
+    Started,
+    /// Nothing yet.
+    New,
+}
+
+/// A checked sweep with its paths resolved.
+#[derive(Debug)]
+pub struct Sweep {
+    /// The file as read.
+    pub file: SweepFile,
+    /// The sweep file's absolute path.
+    pub path: PathBuf,
+    /// The output folder.
+    pub out: PathBuf,
+    /// The configs folder.
+    pub configs: PathBuf,
+    /// Every task, in order.
+    pub tasks: Vec<Task>,
+}
+
+impl Sweep {
+    /// Reads and checks `path`; every error names the field. `out` overrides the
+    /// file's output folder.
+    pub fn load(path: &Path, repo_configs: &Path, out: Option<&Path>) -> Result<Self> {
+        let path = std::path::absolute(path).with_context(|| format!("{}: not a usable path", path.display()))?;
+        let text =
+            fs::read_to_string(&path).with_context(|| format!("cannot read the sweep file {}", path.display()))?;
+        let file: SweepFile =
+            serde_json::from_str(&text).with_context(|| format!("{}: not a valid sweep file", path.display()))?;
+        let here = path.parent().expect("a file has a folder");
+        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("sweep");
+        let out = out.map(Path::to_path_buf).or_else(|| file.out.clone());
+        let out = std::path::absolute(out.unwrap_or_else(|| Path::new("runs").join("sweeps").join(stem)))?;
+        let configs = file.configs.as_ref().map_or_else(|| repo_configs.to_path_buf(), |c| here.join(c));
+        let sweep = Self { tasks: expand(&file), file, path, out, configs };
+        sweep.check()?;
+        Ok(sweep)
+    }
+
+    fn check(&self) -> Result<()> {
+        let f = &self.file;
+        let name = self.path.display();
+        if f.seeds == 0 {
+            bail!("{name}: seeds: must be at least 1, got 0");
+        }
+        if f.designs.is_empty() {
+            bail!("{name}: designs: must name at least one design (`vector-field`, `state-intrinsic`)");
+        }
+        let scenario = self.configs.join(&f.profile).join(&f.scenario);
+        if !scenario.join("scenario.json").is_file() {
+            bail!(
+                "{name}: scenario/profile: {} has no scenario.json (profile {:?}, scenario {:?})",
+                scenario.display(),
+                f.profile,
+                f.scenario
+            );
+        }
+        for (i, d) in f.designs.iter().enumerate() {
+            if !safe_name(d) || !scenario.join(format!("{d}.json")).is_file() {
+                bail!("{name}: designs[{i}]: {d:?} is not a design of {} (no {d}.json there)", scenario.display());
+            }
+            if f.designs[..i].contains(d) {
+                bail!("{name}: designs[{i}]: {d:?} is listed twice");
+            }
+        }
+        check_set(&f.set, &format!("{name}: set"))?;
+        if f.overlays.is_empty() {
+            bail!("{name}: overlays: must hold at least one overlay (or be left out)");
+        }
+        for (i, o) in f.overlays.iter().enumerate() {
+            if !safe_name(&o.name) {
+                bail!("{name}: overlays[{i}].name: {:?} must be letters, digits, `.`, `_` or `-`", o.name);
+            }
+            if f.overlays[..i].iter().any(|p| p.name == o.name) {
+                bail!("{name}: overlays[{i}].name: {:?} is used twice", o.name);
+            }
+            check_set(&o.set, &format!("{name}: overlays[{i}].set"))?;
+        }
+        Ok(())
+    }
+
+    /// The run directory of `task`.
+    pub fn run_dir(&self, task: &Task) -> PathBuf {
+        self.set_dir(task.overlay).join(&self.file.scenario).join(&task.design).join(format!("seed-{}", task.seed))
+    }
+
+    fn set_dir(&self, overlay: usize) -> PathBuf {
+        self.out.join(&self.file.overlays[overlay].name)
+    }
+
+    /// Where `task` stands.
+    pub fn state(&self, task: &Task) -> State {
+        let dir = self.run_dir(task);
+        match fs::read_to_string(dir.join("summary.json")) {
+            Ok(s) if serde_json::from_str::<Value>(&s).is_ok_and(|v| v.get("interrupted").is_none()) => State::Done,
+            _ if dir.exists() => State::Started,
+            _ => State::New,
+        }
+    }
+
+    /// The log file of task `id`.
+    pub fn log(&self, id: usize) -> PathBuf {
+        self.out.join("logs").join(format!("task-{id}.log"))
+    }
+
+    /// Prints the plan: every task, its run directory and where it stands.
+    pub fn print_plan(&self) {
+        let f = &self.file;
+        println!(
+            "sweep {}: {} overlay(s) × {} design(s) × {} seed(s) = {} tasks, {} on profile {:?} → {}",
+            self.path.display(),
+            f.overlays.len(),
+            f.designs.len(),
+            f.seeds,
+            self.tasks.len(),
+            f.scenario,
+            f.profile,
+            self.out.display()
+        );
+        for t in &self.tasks {
+            let state = match self.state(t) {
+                State::Done => "done",
+                State::Started => "resumes",
+                State::New => "new",
+            };
+            let dir = self.run_dir(t);
+            let rel = dir.strip_prefix(&self.out).unwrap_or(&dir);
+            println!("  task {:>3}  {:<8} {}", t.id, state, rel.display());
+        }
+    }
+
+    /// Writes each overlay's configs under `<out>/<overlay>/configs/<profile>/<scenario>/`.
+    pub fn write_configs(&self) -> Result<()> {
+        let f = &self.file;
+        let src = self.configs.join(&f.profile).join(&f.scenario);
+        for (i, o) in f.overlays.iter().enumerate() {
+            let dst = self.overlay_configs(i).join(&f.profile).join(&f.scenario);
+            fs::create_dir_all(&dst).with_context(|| format!("cannot create {}", dst.display()))?;
+            let (general, shaping) = split(&f.set, &o.set);
+            let mut scenario = read_json(&src.join("scenario.json"))?;
+            merge(&mut scenario, &general);
+            write_json(&dst.join("scenario.json"), &scenario)?;
+            for d in &f.designs {
+                let mut design = read_json(&src.join(format!("{d}.json")))?;
+                if let Some(s) = &shaping {
+                    merge(&mut design, &serde_json::json!({ "shaping": s }));
+                }
+                write_json(&dst.join(format!("{d}.json")), &design)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn overlay_configs(&self, overlay: usize) -> PathBuf {
+        self.set_dir(overlay).join("configs")
+    }
+
+    /// The `frontier-reproduce` command of `task` (one thread, resuming).
+    pub fn command(&self, task: &Task, binary: &Path) -> Command {
+        let f = &self.file;
+        let mut cmd = Command::new(binary);
+        cmd.arg(&f.scenario)
+            .args(["--profile", &f.profile, "--design", &task.design])
+            .arg("--configs")
+            .arg(self.overlay_configs(task.overlay))
+            .args(["--first-seed", &task.seed.to_string(), "--seeds", "1", "--resume"])
+            .arg("--out")
+            .arg(self.set_dir(task.overlay))
+            .env("RAYON_NUM_THREADS", "1")
+            .env("OMP_NUM_THREADS", "1");
+        cmd
+    }
+
+    /// Runs task `id` unless it is done; its output goes to its log.
+    pub fn run_task(&self, id: usize, binary: &Path) -> Result<State> {
+        let Some(task) = self.tasks.get(id) else {
+            bail!("--task-id: this sweep has tasks 0 to {}, got {id}", self.tasks.len() - 1);
+        };
+        let state = self.state(task);
+        if state == State::Done {
+            return Ok(state);
+        }
+        let log = self.log(id);
+        fs::create_dir_all(log.parent().expect("logs/ is a folder"))?;
+        let file = fs::OpenOptions::new().create(true).append(true).open(&log)?;
+        let status = self
+            .command(task, binary)
+            .stdin(Stdio::null())
+            .stdout(file.try_clone()?)
+            .stderr(file)
+            .status()
+            .with_context(|| format!("cannot start {}", binary.display()))?;
+        if !status.success() {
+            bail!(
+                "task {id} ({}) failed with {status}; its output is in {}",
+                self.run_dir(task).display(),
+                log.display()
+            );
+        }
+        Ok(state)
+    }
+
+    /// Runs every task that is not done with `workers` at a time, reporting each
+    /// one's end with the rate and an estimate of the time left.
+    pub fn run_local(&self, workers: usize, binary: &Path) -> Result<()> {
+        let todo: VecDeque<usize> = self.tasks.iter().filter(|t| self.state(t) != State::Done).map(|t| t.id).collect();
+        let total = todo.len();
+        println!("{total} task(s) to run, {workers} at a time; logs in {}", self.out.join("logs").display());
+        let queue = Mutex::new(todo);
+        let failures = Mutex::new(Vec::new());
+        let finished = Mutex::new(0_usize);
+        let start = Instant::now();
+        std::thread::scope(|s| {
+            for _ in 0..workers.min(total.max(1)) {
+                s.spawn(|| {
+                    loop {
+                        let Some(id) = queue.lock().unwrap().pop_front() else { break };
+                        let task_start = Instant::now();
+                        let result = self.run_task(id, binary);
+                        let mut n = finished.lock().unwrap();
+                        *n += 1;
+                        let elapsed = start.elapsed().as_secs_f64();
+                        let eta = elapsed / *n as f64 * (total - *n) as f64;
+                        match result {
+                            Ok(_) => println!(
+                                "task {id} done in {:.0} s ({} of {total}; {:.2} tasks/min, ETA {eta:.0} s)",
+                                task_start.elapsed().as_secs_f64(),
+                                *n,
+                                *n as f64 / elapsed * 60.0
+                            ),
+                            Err(e) => {
+                                println!("task {id} FAILED ({} of {total}): {e:#}", *n);
+                                failures.lock().unwrap().push(id);
+                            }
+                        }
+                    }
+                });
+            }
+        });
+        let failures = failures.into_inner().unwrap();
+        if !failures.is_empty() {
+            bail!("{} task(s) failed: {failures:?}; run the sweep again to resume them", failures.len());
+        }
+        println!("all {} tasks done; `cargo xtask results {}` tabulates them", self.tasks.len(), self.out.display());
+        Ok(())
+    }
+
+    /// Writes the `sbatch` script of the whole array: each array task runs
+    /// `xtask sweep FILE --task-id $SLURM_ARRAY_TASK_ID` (this very binary).
+    pub fn write_sbatch(&self, xtask: &Path, binary: &Path) -> Result<PathBuf> {
+        let script = self.out.join("sweep.sbatch");
+        let name = self.path.file_stem().and_then(|s| s.to_str()).unwrap_or("sweep");
+        let quote = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', r"'\''"));
+        let text = format!(
+            "#!/bin/bash\n\
+             # Written by `cargo xtask sweep {file} --slurm`: one array task per run of the sweep.\n\
+             #SBATCH --job-name=frontier-{name}\n\
+             #SBATCH --array=0-{last}\n\
+             #SBATCH --cpus-per-task=1\n\
+             #SBATCH --output={logs}/task-%a.slurm.log\n\
+             exec {xtask} sweep {file} --out {out} --task-id \"$SLURM_ARRAY_TASK_ID\" --binary {binary}\n",
+            file = quote(&self.path),
+            last = self.tasks.len() - 1,
+            logs = self.out.join("logs").display(),
+            xtask = quote(xtask),
+            out = quote(&self.out),
+            binary = quote(binary),
+        );
+        fs::create_dir_all(self.out.join("logs"))?;
+        fs::write(&script, text).with_context(|| format!("cannot write {}", script.display()))?;
+        Ok(script)
+    }
+}
+
+/// The task list: overlays outermost, then designs, then seeds.
+fn expand(f: &SweepFile) -> Vec<Task> {
+    let mut tasks = Vec::new();
+    for overlay in 0..f.overlays.len() {
+        for design in &f.designs {
+            for seed in f.first_seed..f.first_seed + f.seeds {
+                tasks.push(Task { id: tasks.len(), overlay, design: design.clone(), seed });
+            }
+        }
+    }
+    tasks
+}
+
+fn safe_name(s: &str) -> bool {
+    !s.is_empty() && s != "." && s != ".." && s.chars().all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
+}
+
+fn check_set(set: &Value, at: &str) -> Result<()> {
+    let Some(map) = set.as_object() else { bail!("{at}: must be an object of config sections, got {set}") };
+    for (k, v) in map {
+        if !SECTIONS.contains(&k.as_str()) {
+            bail!("{at}.{k}: not a config section (expected one of {})", SECTIONS.join(", "));
+        }
+        if !v.is_object() {
+            bail!("{at}.{k}: must be an object, got {v}");
+        }
+    }
+    Ok(())
+}
+
+/// The sweep's and an overlay's changes, merged, split into what goes into
+/// `scenario.json` and the `shaping` section that goes into each design's file.
+fn split(common: &Value, overlay: &Value) -> (Value, Option<Value>) {
+    let mut all = common.clone();
+    merge(&mut all, overlay);
+    let shaping = all.as_object_mut().and_then(|m| m.remove("shaping"));
+    (all, shaping)
+}
+
+/// Deep merge: objects key by key, anything else replaced.
+pub fn merge(base: &mut Value, over: &Value) {
+    match (base, over) {
+        (Value::Object(b), Value::Object(o)) => {
+            for (k, v) in o {
+                merge(b.entry(k.clone()).or_insert(Value::Null), v);
+            }
+        }
+        (b, o) => *b = o.clone(),
+    }
+}
+
+fn read_json(path: &Path) -> Result<Value> {
+    let text = fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))
+}
+
+/// Writes `value` next to `path` and renames it into place.
+fn write_json(path: &Path, value: &Value) -> Result<()> {
+    let dir = path.parent().expect("a file has a folder");
+    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
+    std::io::Write::write_all(&mut tmp, serde_json::to_string_pretty(value)?.as_bytes())?;
+    tmp.persist(path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep(json: &str) -> Result<Sweep> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.json");
+        fs::write(&path, json).unwrap();
+        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs")));
+        drop(dir);
+        s
+    }
+
+    #[test]
+    fn the_grid_expands_overlays_then_designs_then_seeds() {
+        let s = sweep(
+            r#"{"scenario": "pure-exploration", "designs": ["vector-field", "state-intrinsic"], "seeds": 2, "first_seed": 5,
+                "overlays": [{"name": "a"}, {"name": "b", "set": {"shaping": {"k_align": 2.0}}}]}"#,
+        )
+        .unwrap();
+        let ids: Vec<(usize, usize, &str, u64)> =
+            s.tasks.iter().map(|t| (t.id, t.overlay, t.design.as_str(), t.seed)).collect();
+        assert_eq!(ids.len(), 8);
+        assert_eq!(ids[0], (0, 0, "vector-field", 5));
+        assert_eq!(ids[1], (1, 0, "vector-field", 6));
+        assert_eq!(ids[2], (2, 0, "state-intrinsic", 5));
+        assert_eq!(ids[7], (7, 1, "state-intrinsic", 6));
+        assert!(s.run_dir(&s.tasks[7]).ends_with("b/pure-exploration/state-intrinsic/seed-6"));
+    }
+
+    #[test]
+    fn the_shipped_sweeps_load() {
+        let dir = crate::root().join("configs/sweeps");
+        let mut n = 0;
+        for entry in fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let s = Sweep::load(&path, &crate::root().join("configs"), None).unwrap_or_else(|e| panic!("{e:#}"));
+            assert!(!s.tasks.is_empty());
+            n += 1;
+        }
+        assert!(n > 0, "{} holds no sweep", dir.display());
+    }
+
+    #[test]
+    fn bad_sweeps_are_refused_naming_the_field() {
+        let cases = [
+            (r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 0}"#, "seeds"),
+            (r#"{"scenario": "nowhere", "designs": ["vector-field"], "seeds": 1}"#, "scenario"),
+            (r#"{"scenario": "pure-exploration", "designs": ["vector-feld"], "seeds": 1}"#, "designs[0]"),
+            (r#"{"scenario": "pure-exploration", "designs": [], "seeds": 1}"#, "designs"),
+            (
+                r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1, "overlays": [{"name": "a/b"}]}"#,
+                "overlays[0].name",
+            ),
+            (
+                r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1, "overlays": [{"name": "a"}, {"name": "a"}]}"#,
+                "overlays[1].name",
+            ),
+            (
+                r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1, "overlays": [{"name": "a", "set": {"trian": {}}}]}"#,
+                "overlays[0].set.trian",
+            ),
+            (
+                r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1, "set": {"train": 3}}"#,
+                "set.train",
+            ),
+        ];
+        for (json, field) in cases {
+            let e = format!("{:#}", sweep(json).unwrap_err());
+            assert!(e.contains(field), "{json}: the error must name {field}: {e}");
+        }
+        let e = format!(
+            "{:#}",
+            sweep(r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seedz": 1}"#).unwrap_err()
+        );
+        assert!(e.contains("seedz"), "{e}");
+    }
+
+    #[test]
+    fn overlays_merge_shaping_into_the_designs_and_the_rest_into_the_scenario() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.json");
+        fs::write(
+            &path,
+            r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1, "set": {"train": {"env_steps": 999}},
+                "overlays": [{"name": "k2", "set": {"shaping": {"k_align": 2.0}, "train": {"n_envs": 4}}}]}"#,
+        )
+        .unwrap();
+        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs"))).unwrap();
+        s.write_configs().unwrap();
+        let at = s.out.join("k2/configs/default/pure-exploration");
+        let scenario = read_json(&at.join("scenario.json")).unwrap();
+        assert_eq!(scenario["train"]["env_steps"], 999);
+        assert_eq!(scenario["train"]["n_envs"], 4);
+        assert_eq!(scenario["train"]["warmup_steps"], 5000, "untouched fields stay");
+        assert!(scenario.get("shaping").is_none());
+        let design = read_json(&at.join("vector-field.json")).unwrap();
+        assert_eq!(design["shaping"]["k_align"], 2.0);
+        assert_eq!(design["shaping"]["kind"], "vector_field");
+        assert_eq!(s.state(&s.tasks[0]), State::New);
+    }
+
+    /// A sweep small enough to run in seconds: 2 overlays × 2 designs × 1 seed.
+    const TINY: &str = r#"{"scenario": "pure-exploration", "designs": ["vector-field", "state-intrinsic"], "seeds": 1,
+        "set": {"train": {"n_envs": 2, "env_steps": 300, "warmup_steps": 100, "updates_per_step": 1, "eval_every_updates": 50,
+                          "eval_episodes": 2, "checkpoint_every_updates": 50},
+                "learner": {"actor": {"kind": "gaussian", "hidden": 16}, "critic_hidden": 16, "batch_size": 16}},
+        "overlays": [{"name": "tau-0.005"}, {"name": "tau-0.05", "set": {"learner": {"tau": 0.05}}}]}"#;
+
+    fn finished_summary(dir: &Path) -> Value {
+        let s = read_json(&dir.join("summary.json")).unwrap();
+        assert!(s.get("simulator").is_some() && s.get("interrupted").is_none(), "{}: {s}", dir.display());
+        s
+    }
+
+    /// The binaries the Slurm test runs, from `cargo xtask test`.
+    fn binaries() -> (PathBuf, PathBuf) {
+        let get =
+            |k: &str| PathBuf::from(std::env::var_os(k).unwrap_or_else(|| panic!("{k} is set by `cargo xtask test`")));
+        (get("FRONTIER_XTASK"), get("FRONTIER_REPRODUCE"))
+    }
+
+    #[test]
+    #[ignore = "needs a Slurm cluster and the built binaries: run by `cargo xtask test`"]
+    fn a_slurm_array_runs_every_task_and_a_rerun_does_nothing_twice() {
+        let (xtask, binary) = binaries();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tiny.json");
+        fs::write(&path, TINY).unwrap();
+        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs"))).unwrap();
+        assert_eq!(s.tasks.len(), 4);
+        s.write_configs().unwrap();
+        let script = s.write_sbatch(&xtask, &binary).unwrap();
+        let out = Command::new("sbatch").arg("--parsable").arg(&script).output().expect("sbatch runs");
+        assert!(out.status.success(), "sbatch: {}", String::from_utf8_lossy(&out.stderr));
+        let job = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+        // Wait for the array to leave the queue (at most 10 minutes).
+        let start = Instant::now();
+        loop {
+            let q = Command::new("squeue").args(["-h", "-j", &job]).output().expect("squeue runs");
+            if q.status.success() && String::from_utf8_lossy(&q.stdout).trim().is_empty() {
+                break;
+            }
+            assert!(start.elapsed().as_secs() < 600, "job {job} still queued after 10 minutes");
+            std::thread::sleep(std::time::Duration::from_secs(2));
+        }
+        for t in &s.tasks {
+            let log =
+                fs::read_to_string(s.out.join("logs").join(format!("task-{}.slurm.log", t.id))).unwrap_or_default();
+            assert_eq!(s.state(t), State::Done, "task {} did not finish; its Slurm log:\n{log}", t.id);
+            assert!(
+                log.contains(&format!("task {}: done", t.id)),
+                "task {} was not run by its array task:\n{log}",
+                t.id
+            );
+            finished_summary(&s.run_dir(t));
+            let config = read_json(&s.run_dir(t).join("config.json")).unwrap();
+            assert_eq!(config["learner"]["tau"], if t.overlay == 0 { 0.005 } else { 0.05 }, "task {}'s overlay", t.id);
+            assert_eq!(config["train"]["env_steps"], 300);
+        }
+        // Again, as a requeued array task would: nothing is run twice.
+        let before = fs::metadata(s.run_dir(&s.tasks[3]).join("summary.json")).unwrap().modified().unwrap();
+        let again = Command::new(&xtask)
+            .args(["sweep"])
+            .arg(&path)
+            .arg("--out")
+            .arg(&s.out)
+            .args(["--task-id", "3", "--binary"])
+            .arg(&binary)
+            .output()
+            .unwrap();
+        assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+        assert!(String::from_utf8_lossy(&again.stdout).contains("already done"));
+        let after = fs::metadata(s.run_dir(&s.tasks[3]).join("summary.json")).unwrap().modified().unwrap();
+        assert_eq!(before, after);
+    }
+
+    #[test]
+    #[ignore = "needs the built binaries: run by `cargo xtask test`"]
+    fn a_local_sweep_runs_every_task_and_resumes_a_broken_one() {
+        let (_, binary) = binaries();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tiny.json");
+        fs::write(&path, TINY).unwrap();
+        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs"))).unwrap();
+        s.write_configs().unwrap();
+        s.run_local(2, &binary).unwrap();
+        let summaries: Vec<Value> = s.tasks.iter().map(|t| finished_summary(&s.run_dir(t))).collect();
+        // A task whose summary is gone (a run killed before its end) is run again,
+        // from its checkpoint, to the same numbers; the others are skipped.
+        fs::remove_file(s.run_dir(&s.tasks[1]).join("summary.json")).unwrap();
+        assert_eq!(s.state(&s.tasks[1]), State::Started);
+        s.run_local(2, &binary).unwrap();
+        assert_eq!(finished_summary(&s.run_dir(&s.tasks[1]))["simulator"], summaries[1]["simulator"]);
+    }
+}
