@@ -4,12 +4,14 @@ mod config;
 pub mod elementary;
 mod error;
 mod gaussian;
+mod gp;
 mod level_set;
 mod regularity;
 
 pub use config::{AnyOracle, BumpConfig, OracleConfig};
 pub use error::{OracleError, check_len};
 pub use gaussian::{BumpSum, GaussianBump};
+pub use gp::{GpConfig, GpOracle, MAX_DIM, MAX_INDUCING};
 pub use level_set::{LevelSetGrid, Polyline, extract_level_set};
 pub use regularity::{RegularityReport, check_regularity, check_regularity_sampled};
 
