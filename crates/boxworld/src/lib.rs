@@ -2,11 +2,13 @@
 
 mod batch;
 mod config;
+mod dataset;
 mod error;
 mod noise;
 
 pub use batch::{Batch, BatchState, ENV_CHUNK, EpisodeStats};
 pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MonitorConfig, TaskConfig, TimeEmbedding};
+pub use dataset::{DatasetError, Transitions};
 pub use error::BoxWorldError;
 
 #[cfg(test)]
