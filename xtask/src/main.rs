@@ -250,13 +250,18 @@ fn test(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Runs every example of the workspace (`cargo test` has built them): each is quick
-/// by design and fails on a wrong result or a bad argument.
+/// Runs every example of the workspace (`cargo test` has built them) with no
+/// arguments, in an empty temporary folder (for those that write a file): each is
+/// quick by design and fails on a wrong result or a bad argument.
 fn examples(packages: &[packages::Package]) -> Result<()> {
+    let here = tempfile::tempdir()?;
     for p in packages {
         for example in &p.examples {
             let mut cmd = cargo_with_libtorch()?;
-            cmd.args(["run", "--locked", "--quiet", "--package", &p.name, "--example", example]);
+            cmd.current_dir(here.path())
+                .args(["run", "--locked", "--quiet", "--manifest-path"])
+                .arg(root().join("Cargo.toml"));
+            cmd.args(["--package", &p.name, "--example", example]);
             run(cmd).with_context(|| format!("the example `{example}` of {} failed", p.name))?;
         }
     }

@@ -1,12 +1,14 @@
 #![doc = include_str!("../README.md")]
 
 mod batch;
+mod behaviour;
 mod config;
 mod dataset;
 mod error;
 mod noise;
 
 pub use batch::{Batch, BatchState, ENV_CHUNK, EpisodeStats};
+pub use behaviour::{Rect, RegionWalk};
 pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MonitorConfig, TaskConfig, TimeEmbedding};
 pub use dataset::{DatasetError, Transitions};
 pub use error::BoxWorldError;

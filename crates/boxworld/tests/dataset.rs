@@ -99,3 +99,60 @@ fn a_batch_step_is_recorded_as_it_happened() {
         assert!((n - s - a).abs() < 0.06 || *n == 0.0 || *n == 1.0, "s {s}, a {a}, s' {n}");
     }
 }
+
+mod region_walk {
+    use boxworld::{Batch, BoxWorldConfig, Dynamics, Rect, RegionWalk, TimeEmbedding};
+    use glam::Vec2;
+    use oracle::OracleConfig;
+    use shaping::ShapingConfig;
+
+    fn batch(seed: u64) -> Batch {
+        let config = BoxWorldConfig { dynamics: Dynamics::Real, ..Default::default() };
+        let oracle = OracleConfig::pure_exploration().build().unwrap();
+        Batch::new(config, oracle, ShapingConfig::None.build(2).unwrap(), 16, seed).unwrap()
+    }
+
+    fn region() -> Vec<Rect> {
+        vec![Rect { lo: [0.02, 0.02], hi: [0.25, 0.25] }, Rect { lo: [0.2, 0.02], hi: [0.9, 0.12] }]
+    }
+
+    #[test]
+    fn the_walk_stays_in_its_region_and_is_seeded() {
+        let mut walk = RegionWalk::new(region(), 0.1, 3).unwrap();
+        let data = walk.collect(&mut batch(1), 200).unwrap();
+        assert_eq!(data.len(), 16 * 200);
+        // Every chosen step aims inside the region, or straight back into it.
+        let inside = |p: &[f32]| walk.contains(Vec2::new(p[0], p[1]));
+        let aimed = data
+            .states()
+            .chunks_exact(2)
+            .zip(data.actions().chunks_exact(2))
+            .filter(|(s, a)| inside(&[s[0] + a[0], s[1] + a[1]]))
+            .count();
+        assert!(aimed as f64 > 0.97 * data.len() as f64, "{aimed} of {} steps aimed inside", data.len());
+        let ended = data.next_states().chunks_exact(2).filter(|p| inside(p)).count();
+        assert!(ended as f64 > 0.9 * data.len() as f64, "{ended} of {} steps ended inside", data.len());
+        // It explores the corridor, not only the start region.
+        assert!(data.next_states().chunks_exact(2).any(|p| p[0] > 0.8), "the walk never reached the corridor's end");
+        // The same seeds give the same data; another walk seed other data.
+        let again = RegionWalk::new(region(), 0.1, 3).unwrap().collect(&mut batch(1), 200).unwrap();
+        assert_eq!(again, data);
+        let other = RegionWalk::new(region(), 0.1, 4).unwrap().collect(&mut batch(1), 200).unwrap();
+        assert_ne!(other, data);
+    }
+
+    #[test]
+    fn bad_regions_and_batches_are_refused_by_name() {
+        let msg = |r: Vec<Rect>, l: f32| RegionWalk::new(r, l, 0).unwrap_err().to_string();
+        assert!(msg(vec![], 0.1).contains("`region`"));
+        assert!(msg(vec![Rect { lo: [0.5, 0.5], hi: [0.4, 0.9] }], 0.1).contains("`region[0]`"));
+        assert!(msg(vec![Rect { lo: [0.0, 0.0], hi: [1.5, 0.5] }], 0.1).contains("`region[0]`"));
+        assert!(msg(region(), 0.0).contains("`limit`"));
+        let mut walk = RegionWalk::new(region(), 0.1, 0).unwrap();
+        let config = BoxWorldConfig { time_embedding: TimeEmbedding::Linear, ..Default::default() };
+        let oracle = OracleConfig::pure_exploration().build().unwrap();
+        let mut timed = Batch::new(config, oracle, ShapingConfig::None.build(2).unwrap(), 2, 0).unwrap();
+        assert!(walk.collect(&mut timed, 1).unwrap_err().to_string().contains("`time_embedding`"));
+        assert!(walk.act(&[0.1, 0.1], &mut [0.0]).is_err());
+    }
+}
