@@ -226,3 +226,47 @@ impl Oracle for GpOracle {
         self.config.prior_std
     }
 }
+
+/// A calibrated bound: the smallest scale `c` with `residual_i ≤ c·U(s_i)` for at
+/// least a fraction `coverage` of the held-out pairs, where `residuals` are the
+/// simulator's errors `‖s'_real − s'_sim‖` at `states` (flat `N × d`). Returns `c`
+/// and the fraction of pairs the bound `c·U` holds on.
+pub fn calibrate<O: Oracle + ?Sized>(
+    oracle: &O,
+    states: &[f32],
+    residuals: &[f32],
+    coverage: f32,
+) -> Result<(f32, f32), OracleError> {
+    let d = oracle.dim();
+    let n = crate::batch_len(states, d)?;
+    crate::check_len("residuals", residuals.len(), n)?;
+    if n == 0 {
+        return Err(OracleError::field("states", "at least one held-out transition", 0));
+    }
+    if !(coverage > 0.0 && coverage <= 1.0) {
+        return Err(OracleError::field("coverage", "a fraction in (0, 1]", coverage));
+    }
+    if let Some(i) = residuals.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
+        return Err(OracleError::field(format!("residuals[{i}]"), "a finite number >= 0", residuals[i]));
+    }
+    // The ratio each pair needs; a zero U needs an infinite scale unless its residual is zero.
+    let mut ratios: Vec<f32> = states
+        .chunks_exact(d)
+        .zip(residuals)
+        .map(|(s, &r)| {
+            let u = oracle.value(s);
+            if r == 0.0 {
+                0.0
+            } else if u > 0.0 {
+                r / u
+            } else {
+                f32::INFINITY
+            }
+        })
+        .collect();
+    ratios.sort_by(f32::total_cmp);
+    let k = ((coverage * n as f32).ceil() as usize).clamp(1, n);
+    let c = ratios[k - 1];
+    let held = ratios.iter().filter(|&&x| x <= c).count() as f32 / n as f32;
+    Ok((c, held))
+}

@@ -11,7 +11,7 @@ mod regularity;
 pub use config::{AnyOracle, BumpConfig, OracleConfig};
 pub use error::{OracleError, check_len};
 pub use gaussian::{BumpSum, GaussianBump};
-pub use gp::{GpConfig, GpOracle, MAX_DIM, MAX_INDUCING};
+pub use gp::{GpConfig, GpOracle, MAX_DIM, MAX_INDUCING, calibrate};
 pub use level_set::{LevelSetGrid, Polyline, extract_level_set};
 pub use regularity::{RegularityReport, check_regularity, check_regularity_sampled};
 

@@ -147,3 +147,27 @@ fn bad_hyperparameters_and_data_are_refused_by_name() {
     assert_eq!(parsed, GpConfig { length_scale: 0.1, ..GpConfig::default() });
     assert!(serde_json::from_str::<GpConfig>(r#"{"lengthscale": 0.1}"#).is_err());
 }
+
+#[test]
+fn calibration_finds_the_smallest_scale_that_holds_on_the_asked_fraction() {
+    let gp = fitted();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+    let states: Vec<f32> = (0..2000).map(|_| rng.random_range(0.0..1.0)).collect();
+    // Residuals that are 0.3·U times a factor uniform in [0, 1]: a scale of 0.3
+    // holds everywhere, 0.3·0.9 on about 90 % of the pairs.
+    let residuals: Vec<f32> =
+        states.chunks_exact(2).map(|s| 0.3 * gp.value(s) * rng.random_range(0.0_f32..1.0)).collect();
+    let (c, held) = oracle::calibrate(&gp, &states, &residuals, 0.9).unwrap();
+    assert!((c - 0.27).abs() < 0.01, "scale {c}");
+    assert!((0.9..0.91).contains(&held), "held on {held}");
+    let (c_all, held_all) = oracle::calibrate(&gp, &states, &residuals, 1.0).unwrap();
+    assert!(c_all <= 0.3 && c_all > 0.29 && held_all == 1.0, "{c_all} {held_all}");
+    // Bad input names its argument.
+    let e = |r: Result<(f32, f32), OracleError>| r.unwrap_err().to_string();
+    assert!(e(oracle::calibrate(&gp, &states, &residuals[1..], 0.9)).contains("residuals"));
+    assert!(e(oracle::calibrate(&gp, &states, &residuals, 0.0)).contains("coverage"));
+    assert!(e(oracle::calibrate(&gp, &[], &[], 0.9)).contains("states"));
+    let mut neg = residuals.clone();
+    neg[5] = -1.0;
+    assert!(e(oracle::calibrate(&gp, &states, &neg, 0.9)).contains("residuals[5]"));
+}
