@@ -5,6 +5,7 @@ pub mod elementary;
 mod error;
 mod gaussian;
 mod gp;
+mod grid;
 mod level_set;
 mod regularity;
 
@@ -12,6 +13,7 @@ pub use config::{AnyOracle, BumpConfig, OracleConfig};
 pub use error::{OracleError, check_len};
 pub use gaussian::{BumpSum, GaussianBump};
 pub use gp::{GpConfig, GpOracle, MAX_DIM, MAX_INDUCING, calibrate};
+pub use grid::GridOracle;
 pub use level_set::{LevelSetGrid, Polyline, extract_level_set};
 pub use regularity::{RegularityReport, check_regularity, check_regularity_sampled};
 
