@@ -10,7 +10,9 @@
 //!   figures (plotters) and as a Rerun recording;
 //! - [`rundir`]: a run directory's layout and the one atomic writer;
 //! - [`run`]: one run end to end into its directory (what `cargo xtask reproduce`
-//!   does per design and seed).
+//!   does per design and seed);
+//! - [`ensemble`]: a learned oracle, an ensemble of small networks whose
+//!   disagreement about the real dynamics' correction is `U`.
 //!
 //! ```
 //! use experiments::metrics::{Metrics, MetricsConfig};
@@ -29,6 +31,7 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod ensemble;
 pub mod error;
 pub mod figures;
 pub mod metrics;
