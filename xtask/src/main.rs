@@ -57,7 +57,7 @@ enum Task {
         write: Option<PathBuf>,
     },
     /// Run one of the library crates' examples in release mode, by name (`level_set`,
-    /// `field`, `random_policy`, `one_step`), installing libtorch first when its
+    /// `field`, `random_policy`, `collect`, `one_step`), installing libtorch first when its
     /// crate links it. The arguments after the name go to the example.
     #[command(disable_help_flag = true)]
     Example {
@@ -296,6 +296,10 @@ fn sweep(
     sweep.print_plan();
     if plan {
         return Ok(());
+    }
+    // Refused before the build, not after it.
+    if slurm && !Command::new("sbatch").arg("--version").output().is_ok_and(|o| o.status.success()) {
+        bail!("--slurm: `sbatch` cannot run on this machine; it needs a Slurm client ({SLURM_HINT})");
     }
     let binary = match binary {
         Some(b) => b,
