@@ -346,6 +346,13 @@ impl Sweep {
     /// Writes the `sbatch` script of the whole array: each array task runs
     /// `xtask sweep FILE --task-id $SLURM_ARRAY_TASK_ID` (this very binary).
     pub fn write_sbatch(&self, xtask: &Path, binary: &Path) -> Result<PathBuf> {
+        // `#SBATCH` lines take no quoting: a log path with a space would be cut there.
+        if self.out.to_string_lossy().chars().any(char::is_whitespace) {
+            bail!(
+                "--slurm: the output folder {} has a space in its path, which `#SBATCH --output` cannot take; choose another with --out",
+                self.out.display()
+            );
+        }
         let script = self.out.join("sweep.sbatch");
         let name = self.path.file_stem().and_then(|s| s.to_str()).unwrap_or("sweep");
         let quote = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', r"'\''"));
