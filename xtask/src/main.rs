@@ -298,7 +298,7 @@ fn sweep(
         return Ok(());
     }
     // Refused before the build, not after it.
-    if slurm && !Command::new("sbatch").arg("--version").output().is_ok_and(|o| o.status.success()) {
+    if slurm && !sweep::runs("sbatch") {
         bail!("--slurm: `sbatch` cannot run on this machine; it needs a Slurm client ({SLURM_HINT})");
     }
     let binary = match binary {

@@ -377,6 +377,11 @@ impl Sweep {
     }
 }
 
+/// Whether `program --version` runs and succeeds here (`sbatch` for `--slurm`).
+pub fn runs(program: &str) -> bool {
+    Command::new(program).arg("--version").output().is_ok_and(|o| o.status.success())
+}
+
 /// The task list: overlays outermost, then designs, then seeds.
 fn expand(f: &SweepFile) -> Vec<Task> {
     let mut tasks = Vec::new();
@@ -470,6 +475,18 @@ mod tests {
         assert_eq!(ids[2], (2, 0, "state-intrinsic", 5));
         assert_eq!(ids[7], (7, 1, "state-intrinsic", 6));
         assert!(s.run_dir(&s.tasks[7]).ends_with("b/pure-exploration/state-intrinsic/seed-6"));
+    }
+
+    #[test]
+    fn slurm_is_refused_before_any_work_without_sbatch_or_with_a_space_in_the_output() {
+        assert!(!runs("sbatch-that-does-not-exist"), "a missing client is detected");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.json");
+        fs::write(&path, r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1}"#).unwrap();
+        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("with space"))).unwrap();
+        let e = format!("{:#}", s.write_sbatch(Path::new("/bin/true"), Path::new("/bin/true")).unwrap_err());
+        assert!(e.contains("space") && e.contains("--out"), "{e}");
+        assert!(!s.out.exists(), "nothing was written");
     }
 
     #[test]
