@@ -337,10 +337,28 @@ fn sweep(
 const SLURM_HINT: &str =
     "for a one-node cluster on this machine, run `.ci/slurm-up` as root (Debian's slurmctld, slurmd and munge)";
 
+/// Cargo's target folder: `CARGO_TARGET_DIR`, or `target/` of the workspace.
+fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root().join("target"), PathBuf::from)
+}
+
 /// Where `cargo build --release` puts `frontier-reproduce`.
 fn release_binary() -> PathBuf {
-    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root().join("target"), PathBuf::from);
-    target.join("release").join("frontier-reproduce")
+    target_dir().join("release").join("frontier-reproduce")
+}
+
+/// Writes `bytes` to a temporary file beside `path` and renames it over `path`,
+/// so `path` is always either its old contents or all of the new. A file that
+/// existed keeps its mode (a temporary file is private to its owner).
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let mut tmp = tempfile::NamedTempFile::new_in(parent)?;
+    std::io::Write::write_all(&mut tmp, bytes)?;
+    if let Ok(meta) = std::fs::metadata(path) {
+        std::fs::set_permissions(tmp.path(), meta.permissions())?;
+    }
+    tmp.persist(path).with_context(|| format!("cannot replace {}", path.display()))?;
+    Ok(())
 }
 
 /// `cargo run --release` of the example `name`, from whichever package has it.
@@ -397,11 +415,10 @@ fn sweep_tests() -> Result<()> {
         eprintln!("\nSKIPPED the sweep's Slurm test (xtask/src/sweep.rs): {hint}\n");
         "sweep::tests::a_local_sweep"
     };
-    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root().join("target"), PathBuf::from);
     let mut cmd = cargo_with_libtorch()?;
     cmd.args(["test", "--locked", "--package", "xtask", "--", "--ignored", filter])
         .env("FRONTIER_XTASK", std::env::current_exe()?)
-        .env("FRONTIER_REPRODUCE", target.join("debug").join("frontier-reproduce"));
+        .env("FRONTIER_REPRODUCE", target_dir().join("debug").join("frontier-reproduce"));
     run(cmd)
 }
 

@@ -544,12 +544,7 @@ pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
                 bail!("{}: no generated block (a line `{BLOCK_START}<set>/<scenario> -->`) to fill", file.display());
             }
             let new = regenerate(&text, &runs)?;
-            let parent = file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-            let mut tmp = tempfile::NamedTempFile::new_in(parent)?;
-            std::io::Write::write_all(&mut tmp, new.as_bytes())?;
-            // The file keeps its mode (a temporary file is private to its owner).
-            std::fs::set_permissions(tmp.path(), std::fs::metadata(file)?.permissions())?;
-            tmp.persist(file).with_context(|| format!("cannot replace {}", file.display()))?;
+            crate::write_atomic(file, new.as_bytes())?;
             eprintln!("{}: {} generated blocks rewritten", file.display(), new.matches(BLOCK_START).count());
         }
     }

@@ -438,26 +438,26 @@ fn read_json(path: &Path) -> Result<Value> {
     serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))
 }
 
-/// Writes `value` next to `path` and renames it into place.
 fn write_json(path: &Path, value: &Value) -> Result<()> {
-    let dir = path.parent().expect("a file has a folder");
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
-    std::io::Write::write_all(&mut tmp, serde_json::to_string_pretty(value)?.as_bytes())?;
-    tmp.persist(path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+    crate::write_atomic(path, serde_json::to_string_pretty(value)?.as_bytes())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn sweep(json: &str) -> Result<Sweep> {
+    /// `json` written as a sweep file into a fresh folder and loaded, its runs
+    /// under `<folder>/<out>`: the folder, the file and the sweep.
+    fn written(json: &str, out: &str) -> (tempfile::TempDir, PathBuf, Result<Sweep>) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.json");
         fs::write(&path, json).unwrap();
-        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs")));
-        drop(dir);
-        s
+        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join(out)));
+        (dir, path, s)
+    }
+
+    fn sweep(json: &str) -> Result<Sweep> {
+        written(json, "runs").2
     }
 
     #[test]
@@ -480,10 +480,9 @@ mod tests {
     #[test]
     fn slurm_is_refused_before_any_work_without_sbatch_or_with_a_space_in_the_output() {
         assert!(!runs("sbatch-that-does-not-exist"), "a missing client is detected");
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("s.json");
-        fs::write(&path, r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1}"#).unwrap();
-        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("with space"))).unwrap();
+        let (_dir, _, s) =
+            written(r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1}"#, "with space");
+        let s = s.unwrap();
         let e = format!("{:#}", s.write_sbatch(Path::new("/bin/true"), Path::new("/bin/true")).unwrap_err());
         assert!(e.contains("space") && e.contains("--out"), "{e}");
         assert!(!s.out.exists(), "nothing was written");
@@ -539,15 +538,12 @@ mod tests {
 
     #[test]
     fn overlays_merge_shaping_into_the_designs_and_the_rest_into_the_scenario() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("s.json");
-        fs::write(
-            &path,
+        let (_dir, _, s) = written(
             r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 1, "set": {"train": {"env_steps": 999}},
                 "overlays": [{"name": "k2", "set": {"shaping": {"k_align": 2.0}, "train": {"n_envs": 4}}}]}"#,
-        )
-        .unwrap();
-        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs"))).unwrap();
+            "runs",
+        );
+        let s = s.unwrap();
         s.write_configs().unwrap();
         let at = s.out.join("k2/configs/default/pure-exploration");
         let scenario = read_json(&at.join("scenario.json")).unwrap();
@@ -585,10 +581,8 @@ mod tests {
     #[ignore = "needs a Slurm cluster and the built binaries: run by `cargo xtask test`"]
     fn a_slurm_array_runs_every_task_and_a_rerun_does_nothing_twice() {
         let (xtask, binary) = binaries();
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("tiny.json");
-        fs::write(&path, TINY).unwrap();
-        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs"))).unwrap();
+        let (_dir, path, s) = written(TINY, "runs");
+        let s = s.unwrap();
         assert_eq!(s.tasks.len(), 4);
         s.write_configs().unwrap();
         let script = s.write_sbatch(&xtask, &binary).unwrap();
@@ -640,10 +634,8 @@ mod tests {
     #[ignore = "needs the built binaries: run by `cargo xtask test`"]
     fn a_local_sweep_runs_every_task_and_resumes_a_broken_one() {
         let (_, binary) = binaries();
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("tiny.json");
-        fs::write(&path, TINY).unwrap();
-        let s = Sweep::load(&path, &crate::root().join("configs"), Some(&dir.path().join("runs"))).unwrap();
+        let (_dir, _, s) = written(TINY, "runs");
+        let s = s.unwrap();
         s.write_configs().unwrap();
         s.run_local(2, &binary).unwrap();
         let summaries: Vec<Value> = s.tasks.iter().map(|t| finished_summary(&s.run_dir(t))).collect();

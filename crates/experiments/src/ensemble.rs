@@ -113,10 +113,15 @@ impl Ensemble {
         Ok(Self { _vs: vs, members })
     }
 
-    /// `U` at `states` (flat `N × 2`) as a tensor `[N]`: the root mean squared
+    /// Every member's prediction at `states` (`[N, 2]`), as `[members, N, 2]`.
+    fn predictions(&self, states: &Tensor) -> Tensor {
+        Tensor::stack(&self.members.iter().map(|m| m.forward(states)).collect::<Vec<_>>(), 0)
+    }
+
+    /// `U` at `states` (`[N, 2]`) as a tensor `[N]`: the root mean squared
     /// distance of the members' predictions from their mean.
     fn disagreement(&self, states: &Tensor) -> Tensor {
-        let preds = Tensor::stack(&self.members.iter().map(|m| m.forward(states)).collect::<Vec<_>>(), 0);
+        let preds = self.predictions(states);
         let mean = preds.mean_dim(0, true, Kind::Float);
         ((preds - mean).square().sum_dim_intlist(2, false, Kind::Float).mean_dim(0, false, Kind::Float) + 1e-12).sqrt()
     }
@@ -140,8 +145,8 @@ impl Ensemble {
         let n = states.len() as i64 / 2;
         tch::no_grad(|| {
             let s = Tensor::from_slice(states).view([n, 2]);
-            let preds = Tensor::stack(&self.members.iter().map(|m| m.forward(&s)).collect::<Vec<_>>(), 0);
-            Vec::<f32>::try_from(preds.mean_dim(0, false, Kind::Float).view([-1])).expect("a float tensor")
+            Vec::<f32>::try_from(self.predictions(&s).mean_dim(0, false, Kind::Float).view([-1]))
+                .expect("a float tensor")
         })
     }
 
