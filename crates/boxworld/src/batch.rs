@@ -10,19 +10,21 @@ use std::cell::RefCell;
 
 use glam::Vec2;
 use oracle::{AnyOracle, Oracle};
-use rand::{RngExt, SeedableRng};
-use rand_xoshiro::Xoshiro256PlusPlus;
+use rand::RngExt;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use shaping::{Alignment, Shaping};
 
 use crate::error::check_len;
 use crate::noise::standard_normals;
-use crate::{BoxWorldConfig, BoxWorldError, Dynamics, TaskConfig};
+use crate::rng::{self, Group, LANES, RngState};
+use crate::{BoxWorldConfig, BoxWorldError, Dynamics, Kernel, TaskConfig};
 
 /// Environments per rayon task. Chunks are fixed, so the work split — and with one
-/// RNG per environment, every number — is the same on any thread count.
+/// RNG per environment, every number — is the same on any thread count. A multiple
+/// of the RNG's group of eight lanes.
 pub const ENV_CHUNK: usize = 1024;
+const _: () = assert!(ENV_CHUNK.is_multiple_of(LANES));
 
 /// Statistics of one finished episode.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -44,8 +46,13 @@ pub struct EpisodeStats {
 /// The RNG of environment `index` of a batch seeded with `seed`. `index ↦ index·φ`
 /// is injective modulo 2⁶⁴, so the environments of a batch get distinct streams;
 /// `seed_from_u64` expands the 64 bits with SplitMix64.
-fn env_rng(seed: u64, index: usize) -> Xoshiro256PlusPlus {
-    Xoshiro256PlusPlus::seed_from_u64(seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+fn env_rng(seed: u64, index: usize) -> RngState {
+    RngState::seed_from_u64(seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// The stream of a lane past the last environment (computed, never read).
+fn pad_rng(index: usize) -> RngState {
+    env_rng(0, index)
 }
 
 /// Everything a batch carries from one step to the next: positions, the oracle
@@ -65,8 +72,8 @@ pub struct BatchState {
     pub gy: Vec<f32>,
     /// Steps into the current episode.
     pub t: Vec<u32>,
-    /// Each environment's random stream.
-    pub rng: Vec<Xoshiro256PlusPlus>,
+    /// Each environment's random stream (xoshiro256++).
+    pub rng: Vec<RngState>,
     /// The running episode statistics.
     pub episode: Vec<EpisodeStats>,
     /// `N × obs_dim` observations.
@@ -82,7 +89,9 @@ struct Envs<'a> {
     gx: &'a mut [f32],
     gy: &'a mut [f32],
     t: &'a mut [u32],
-    rng: &'a mut [Xoshiro256PlusPlus],
+    /// The streams of these environments, `LANES` per group (the last group may
+    /// hold lanes past the end).
+    rng: &'a mut [Group],
     episode: &'a mut [EpisodeStats],
     // Outputs of the last step.
     obs: &'a mut [f32],
@@ -143,7 +152,7 @@ impl<'a> Model<'a> {
     fn start(&self, e: &mut Envs<'_>, k: usize, s: Option<Vec2>) {
         let s = s.unwrap_or_else(|| {
             let (lo, hi) = (self.config.start_lo, self.config.start_hi);
-            let rng = &mut e.rng[k];
+            let mut rng = e.rng[k / LANES].lane(k % LANES);
             let x = if lo[0] < hi[0] { rng.random_range(lo[0]..hi[0]) } else { lo[0] };
             let y = if lo[1] < hi[1] { rng.random_range(lo[1]..hi[1]) } else { lo[1] };
             Vec2::new(x, y)
@@ -164,70 +173,113 @@ impl<'a> Model<'a> {
         }
     }
 
-    /// One step of a chunk of environments (`docs/design.md`).
-    fn step(&self, mut e: Envs<'_>, actions: &[f32]) {
-        SCRATCH.with_borrow_mut(|sc| {
-            let n = e.u.len();
-            let c = self.config;
-            // 1. Noise: per environment, one draw for n and (real dynamics) one for ξ.
-            let (nx, ny, xix, xiy) = (&mut sc.nx[..n], &mut sc.ny[..n], &mut sc.xix[..n], &mut sc.xiy[..n]);
-            standard_normals(e.rng, nx, ny);
-            let real = c.dynamics == Dynamics::Real;
+    /// One step of a chunk of environments with the given kernel, which this CPU
+    /// must support (`Batch` only ever holds such a kernel).
+    fn step(&self, e: Envs<'_>, actions: &[f32], kernel: Kernel) {
+        debug_assert!(kernel.is_supported());
+        SCRATCH.with_borrow_mut(|sc| match kernel {
+            // SAFETY: the CPU supports the kernel's target features (checked when the
+            // batch's kernel was set).
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.step_avx512(e, actions, sc) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { self.step_avx2(e, actions, sc) },
+            _ => self.step_body(e, actions, sc),
+        });
+    }
+
+    /// [`Model::step_body`] compiled for `x86-64-v4`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,f16c,lzcnt,movbe,avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
+    fn step_avx512(&self, e: Envs<'_>, actions: &[f32], sc: &mut Scratch) {
+        self.step_body(e, actions, sc);
+    }
+
+    /// [`Model::step_body`] compiled for `x86-64-v3`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,f16c,lzcnt,movbe")]
+    fn step_avx2(&self, e: Envs<'_>, actions: &[f32], sc: &mut Scratch) {
+        self.step_body(e, actions, sc);
+    }
+
+    /// One step of a chunk of environments (`docs/design.md`). Everything it calls in
+    /// its loops is inlined into it (no closure bodies of its own), so each kernel
+    /// compiles all of it for its target.
+    #[inline(always)]
+    fn step_body(&self, mut e: Envs<'_>, actions: &[f32], sc: &mut Scratch) {
+        let n = e.u.len();
+        let lanes = e.rng.len() * LANES;
+        let c = self.config;
+        // 0. The episodes the last step ended are reported no more: exactly the slots
+        // whose flags are set (after a reset none is), eight flags at a time.
+        clear_finished(&e.terminated[..n], &e.truncated[..n], &mut e.episodes[..n]);
+        // 1. Noise: per environment, one draw for n and (real dynamics) one for ξ
+        // (for every lane of the streams' groups; lanes past `n` are not read).
+        let (nx, ny, xix, xiy) = (&mut sc.nx[..lanes], &mut sc.ny[..lanes], &mut sc.xix[..lanes], &mut sc.xiy[..lanes]);
+        standard_normals(e.rng, nx, ny);
+        let real = c.dynamics == Dynamics::Real;
+        if real {
+            standard_normals(e.rng, xix, xiy);
+        }
+        // 2. Dynamics: s' = clip(s + clip(a) + σn [+ κ·U(s)/A_max·ξ]). The slices are
+        // cut to their exact lengths first so that the loops carry no bounds checks.
+        let next = &mut sc.next[..2 * n];
+        let (pos, u, actions) = (&e.pos[..2 * n], &e.u[..n], &actions[..2 * n]);
+        let (nx, ny, xix, xiy) = (&nx[..n], &ny[..n], &xix[..n], &xiy[..n]);
+        let (lim, sigma, kappa) =
+            (c.action_limit, c.noise_std, if real { c.real_noise_kappa * self.inv_scale } else { 0.0 });
+        for k in 0..n {
+            let a = Vec2::new(actions[2 * k], actions[2 * k + 1]).clamp(Vec2::splat(-lim), Vec2::splat(lim));
+            let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
+            let mut sn = s + a + Vec2::new(nx[k], ny[k]) * sigma;
             if real {
-                standard_normals(e.rng, xix, xiy);
+                sn += Vec2::new(xix[k], xiy[k]) * (kappa * u[k]);
             }
-            // 2. Dynamics: s' = clip(s + clip(a) + σn [+ κ·U(s)/A_max·ξ]). The slices are
-            // cut to their exact lengths first so that the loops carry no bounds checks.
-            let next = &mut sc.next[..2 * n];
-            let (pos, u, actions) = (&e.pos[..2 * n], &e.u[..n], &actions[..2 * n]);
-            let (lim, sigma, kappa) =
-                (c.action_limit, c.noise_std, if real { c.real_noise_kappa * self.inv_scale } else { 0.0 });
-            for k in 0..n {
-                let a = Vec2::new(actions[2 * k], actions[2 * k + 1]).clamp(Vec2::splat(-lim), Vec2::splat(lim));
-                let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
-                let mut sn = s + a + Vec2::new(nx[k], ny[k]) * sigma;
-                if real {
-                    sn += Vec2::new(xix[k], xiy[k]) * (kappa * u[k]);
-                }
-                let sn = sn.clamp(Vec2::ZERO, Vec2::ONE);
-                (next[2 * k], next[2 * k + 1]) = (sn.x, sn.y);
+            let sn = sn.clamp(Vec2::ZERO, Vec2::ONE);
+            (next[2 * k], next[2 * k + 1]) = (sn.x, sn.y);
+        }
+        // 3. U(s') and ∇U(s') with the oracle's vectorised kernel.
+        let (u_next, gx_next, gy_next) = (&mut sc.u_next[..n], &mut sc.gx_next[..n], &mut sc.gy_next[..n]);
+        self.oracle.value_grad_2d_chunk(next, u_next, gx_next, gy_next);
+        // 4. Rewards, flags and statistics, one monomorphic loop per task × reward.
+        let tr = Transitions { next, u_next };
+        match c.task {
+            TaskConfig::PureExploration => self.rewards(&mut e, &tr, |_, _| (0.0, false)),
+            task @ TaskConfig::GoalDirected { .. } => self.rewards(&mut e, &tr, move |s, sn| task.base_reward(s, sn)),
+        }
+        // 5. Every environment moves to s' and observes it (block copies), …
+        let od = self.obs_dim;
+        if od == 2 {
+            e.final_obs.copy_from_slice(next);
+        } else {
+            for (k, (out, sn)) in e.final_obs.chunks_exact_mut(od).zip(next.chunks_exact(2)).enumerate() {
+                self.write_obs(Vec2::new(sn[0], sn[1]), e.t[k] + 1, out);
             }
-            // 3. U(s') and ∇U(s') with the oracle's vectorised kernel.
-            let (u_next, gx_next, gy_next) = (&mut sc.u_next[..n], &mut sc.gx_next[..n], &mut sc.gy_next[..n]);
-            self.oracle.value_grad_2d_chunk(next, u_next, gx_next, gy_next);
-            // 4. Rewards, flags and statistics, one monomorphic loop per task × reward.
-            let tr = Transitions { next, u_next };
-            match c.task {
-                TaskConfig::PureExploration => self.rewards(&mut e, &tr, |_, _| (0.0, false)),
-                task @ TaskConfig::GoalDirected { .. } => {
-                    self.rewards(&mut e, &tr, move |s, sn| task.base_reward(s, sn))
-                }
+        }
+        e.pos.copy_from_slice(next);
+        e.u.copy_from_slice(u_next);
+        e.gx.copy_from_slice(gx_next);
+        e.gy.copy_from_slice(gy_next);
+        for t in &mut e.t[..n] {
+            *t += 1;
+        }
+        e.obs.copy_from_slice(e.final_obs);
+        // … then the environments whose episode ended start the next one (same-step
+        // autoreset); `final_obs` keeps where they ended. About one in `H` ends per
+        // step, so the flags are scanned eight at a time and most blocks skipped.
+        for block in (0..n).step_by(8) {
+            let end = (block + 8).min(n);
+            if !any_set(&e.terminated[block..end], &e.truncated[block..end]) {
+                continue;
             }
-            // 5. Every environment moves to s' and observes it (block copies), …
-            let od = self.obs_dim;
-            if od == 2 {
-                e.final_obs.copy_from_slice(next);
-            } else {
-                for (k, (out, sn)) in e.final_obs.chunks_exact_mut(od).zip(next.chunks_exact(2)).enumerate() {
-                    self.write_obs(Vec2::new(sn[0], sn[1]), e.t[k] + 1, out);
-                }
-            }
-            e.pos.copy_from_slice(next);
-            e.u.copy_from_slice(u_next);
-            e.gx.copy_from_slice(gx_next);
-            e.gy.copy_from_slice(gy_next);
-            e.t.iter_mut().for_each(|t| *t += 1);
-            e.obs.copy_from_slice(e.final_obs);
-            // … then the environments whose episode ended start the next one (same-step
-            // autoreset); `final_obs` keeps where they ended.
-            for k in 0..n {
-                let done = e.terminated[k] || e.truncated[k];
-                e.episodes[k] = done.then(|| EpisodeStats { terminated: e.terminated[k], ..e.episode[k] });
-                if done {
+            for k in block..end {
+                if e.terminated[k] | e.truncated[k] {
+                    e.episodes[k] = Some(EpisodeStats { terminated: e.terminated[k], ..e.episode[k] });
                     self.start(&mut e, k, None);
                 }
             }
-        });
+        }
     }
 
     /// Chooses the shaping kernel once per chunk, then runs the reward loop.
@@ -282,6 +334,24 @@ impl<'a> Model<'a> {
     }
 }
 
+/// Whether any flag of a short block is set, in either array.
+#[inline(always)]
+fn any_set(a: &[bool], b: &[bool]) -> bool {
+    a.iter().zip(b).fold(false, |acc, (&x, &y)| acc | x | y)
+}
+
+/// Clears the finished-episode slots whose flags are set (the slots the step that set
+/// the flags filled).
+#[inline(always)]
+fn clear_finished(terminated: &[bool], truncated: &[bool], episodes: &mut [Option<EpisodeStats>]) {
+    for block in (0..episodes.len()).step_by(8) {
+        let end = (block + 8).min(episodes.len());
+        if any_set(&terminated[block..end], &truncated[block..end]) {
+            episodes[block..end].fill(None);
+        }
+    }
+}
+
 /// The next states of a chunk and `U` there.
 struct Transitions<'a> {
     next: &'a [f32],
@@ -304,7 +374,8 @@ pub struct Batch {
     gx: Vec<f32>,
     gy: Vec<f32>,
     t: Vec<u32>,
-    rng: Vec<Xoshiro256PlusPlus>,
+    rng: Vec<Group>,
+    kernel: Kernel,
     episode: Vec<EpisodeStats>,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
@@ -350,7 +421,8 @@ impl Batch {
             gx: vec![0.0; n],
             gy: vec![0.0; n],
             t: vec![0; n],
-            rng: (0..n).map(|i| env_rng(seed, i)).collect(),
+            rng: rng::groups(&(0..n).map(|i| env_rng(seed, i)).collect::<Vec<_>>(), pad_rng),
+            kernel: Kernel::preferred(),
             episode: vec![EpisodeStats::default(); n],
             obs: vec![0.0; n * od],
             final_obs: vec![0.0; n * od],
@@ -425,7 +497,7 @@ impl Batch {
             gx: self.gx.clone(),
             gy: self.gy.clone(),
             t: self.t.clone(),
-            rng: self.rng.clone(),
+            rng: rng::states(&self.rng, self.len()),
             episode: self.episode.clone(),
             obs: self.obs.clone(),
         }
@@ -448,13 +520,21 @@ impl Batch {
             check_len(name, len, n)?;
         }
         check_len("state.obs", state.obs.len(), n * self.obs_dim())?;
+        if let Some(k) = state.rng.iter().position(|r| !r.is_valid()) {
+            return Err(BoxWorldError::field(
+                format!("state.rng[{k}]"),
+                "a xoshiro256++ state other than all zeros",
+                state.rng[k],
+            ));
+        }
+        self.rng = rng::groups(&state.rng, pad_rng);
         BatchState {
             pos: self.pos,
             u: self.u,
             gx: self.gx,
             gy: self.gy,
             t: self.t,
-            rng: self.rng,
+            rng: _,
             episode: self.episode,
             obs: self.obs,
         } = state;
@@ -481,10 +561,11 @@ impl Batch {
             return Err(BoxWorldError::InvalidAction { env: k / 2, component: k % 2, value: actions[k] });
         }
         let od = self.obs_dim();
+        let kernel = self.kernel;
         let (model, e) = self.parts();
         if n <= ENV_CHUNK {
             // One chunk: no need to go through the thread pool.
-            model.step(e, actions);
+            model.step(e, actions, kernel);
             return Ok(());
         }
         let c = ENV_CHUNK;
@@ -494,7 +575,7 @@ impl Batch {
             .zip(e.gx.par_chunks_mut(c))
             .zip(e.gy.par_chunks_mut(c))
             .zip(e.t.par_chunks_mut(c))
-            .zip(e.rng.par_chunks_mut(c))
+            .zip(e.rng.par_chunks_mut(c / LANES))
             .zip(e.episode.par_chunks_mut(c))
             .zip(e.obs.par_chunks_mut(c * od))
             .zip(e.final_obs.par_chunks_mut(c * od))
@@ -543,9 +624,30 @@ impl Batch {
                         truncated,
                         episodes,
                     };
-                    model.step(chunk, actions);
+                    model.step(chunk, actions, kernel);
                 },
             );
+        Ok(())
+    }
+
+    /// The SIMD kernel the batch steps with: at first [`Kernel::preferred`]. Every
+    /// kernel gives the same trajectories, bit for bit.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Steps with `kernel` from now on (to compare kernels, or to rule one out); an
+    /// error if this CPU cannot run it, and then nothing changes.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), BoxWorldError> {
+        if !kernel.is_supported() {
+            let supported: Vec<_> = Kernel::supported().iter().map(|k| k.name()).collect();
+            return Err(BoxWorldError::field(
+                "kernel",
+                format!("a kernel this CPU supports ({})", supported.join(", ")),
+                kernel.name(),
+            ));
+        }
+        self.kernel = kernel;
         Ok(())
     }
 

@@ -5,13 +5,17 @@ mod behaviour;
 mod config;
 mod dataset;
 mod error;
+mod kernel;
 mod noise;
+mod rng;
 
 pub use batch::{Batch, BatchState, ENV_CHUNK, EpisodeStats};
 pub use behaviour::{Rect, RegionWalk};
 pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MonitorConfig, TaskConfig, TimeEmbedding};
 pub use dataset::{DatasetError, Transitions};
 pub use error::BoxWorldError;
+pub use kernel::Kernel;
+pub use rng::RngState;
 
 #[cfg(test)]
 mod tests;

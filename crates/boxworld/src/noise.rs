@@ -1,57 +1,131 @@
 //! Standard normal noise for a chunk of environments, one RNG stream each.
 //!
-//! Box–Muller, vectorised: each environment draws one `u64` from its own stream
-//! (so the numbers do not depend on the thread count), its two 32-bit halves give
-//! `u₁ ∈ (0, 1]` and `u₂ ∈ [0, 1)` with 24 bits each, and
-//! `(z₁, z₂) = √(−2 ln u₁)·(cos 2πu₂, sin 2πu₂)` is evaluated eight lanes at a time
-//! with `wide`. With 24-bit uniforms the largest `|z|` is `√(48 ln 2) ≈ 5.77`: the
-//! tails beyond 5.77σ (probability 8e-9) are cut off.
+//! Box–Muller: each environment draws one `u64` from its own stream (so the numbers
+//! do not depend on the thread count), its two 32-bit halves give `u₁ ∈ (0, 1]` and
+//! `u₂ ∈ [0, 1)` with 24 bits each, and `(z₁, z₂) = √(−2 ln u₁)·(cos 2πu₂, sin 2πu₂)`.
+//! With 24-bit uniforms the largest `|z|` is `√(48 ln 2) ≈ 5.77`: the tails beyond
+//! 5.77σ (probability 8e-9) are cut off.
+//!
+//! Everything here is a loop over lanes with no calls and no branches (the `ln` and
+//! `sin`/`cos` are polynomials, written out below), so the compiler vectorises it at
+//! whatever width the kernel it is compiled into allows (`crate::Kernel`). Only
+//! IEEE-754 additions, multiplications, square roots and bit operations are used,
+//! never a fused multiply-add, so every kernel gives the same bits.
 //!
 //! Ziggurat sampling (`rand_distr::StandardNormal`) cost ≈ 57 instructions per
 //! normal and cannot be vectorised; this costs ≈ 10.
 
-use rand::Rng;
-use rand_xoshiro::Xoshiro256PlusPlus;
-use wide::f32x8;
+use crate::rng::{Group, LANES};
 
 const TWO_POW_M24: f32 = 1.0 / 16_777_216.0;
 
-/// Fills `zx[k]`, `zy[k]` with two independent standard normals from `rngs[k]`.
-pub(crate) fn standard_normals(rngs: &mut [Xoshiro256PlusPlus], zx: &mut [f32], zy: &mut [f32]) {
-    debug_assert!(rngs.len() == zx.len() && rngs.len() == zy.len());
-    // Uniforms first (one draw per stream), in place.
-    for (rng, (a, b)) in rngs.iter_mut().zip(zx.iter_mut().zip(zy.iter_mut())) {
-        let bits = rng.next_u64();
-        *a = (((bits >> 40) + 1) as f32) * TWO_POW_M24; // (0, 1]
-        *b = (((bits >> 8) & 0xFF_FFFF) as f32) * TWO_POW_M24; // [0, 1)
+/// Fills `zx[k]`, `zy[k]` with two independent standard normals from lane `k` of
+/// `groups` (`zx` and `zy` have one entry per lane, `LANES` per group).
+#[inline(always)]
+pub(crate) fn standard_normals(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32]) {
+    let n = groups.len() * LANES;
+    assert!(zx.len() == n && zy.len() == n);
+    // Indexed loops (no iterator adapters), so that they are whole wherever this is
+    // inlined. Uniforms first (one draw per stream), in place.
+    for (g, group) in groups.iter_mut().enumerate() {
+        let bits = group.next();
+        for l in 0..LANES {
+            // Both halves are below 2²⁵, so the conversion through `i32` is exact.
+            zx[g * LANES + l] = (((bits[l] >> 40) as i32) + 1) as f32 * TWO_POW_M24; // (0, 1]
+            zy[g * LANES + l] = (((bits[l] >> 8) & 0xFF_FFFF) as i32) as f32 * TWO_POW_M24; // [0, 1)
+        }
     }
-    // Then Box–Muller, eight lanes at a time; a short tail is padded to eight.
-    let mut chunks_x = zx.chunks_mut(8);
-    let mut chunks_y = zy.chunks_mut(8);
-    while let (Some(cx), Some(cy)) = (chunks_x.next(), chunks_y.next()) {
-        let (mut u1, mut u2) = ([1.0_f32; 8], [0.0_f32; 8]);
-        u1[..cx.len()].copy_from_slice(cx);
-        u2[..cy.len()].copy_from_slice(cy);
-        let (u1, u2) = (f32x8::from(u1), f32x8::from(u2));
-        let r = (f32x8::splat(-2.0) * u1.ln()).sqrt();
-        let (sin, cos) = (f32x8::splat(std::f32::consts::TAU) * u2).sin_cos();
-        let (x, y) = ((r * cos).to_array(), (r * sin).to_array());
-        let len = cx.len();
-        cx.copy_from_slice(&x[..len]);
-        cy.copy_from_slice(&y[..len]);
+    // Then Box–Muller.
+    for k in 0..n {
+        let r = (-2.0 * ln_unit(zx[k])).sqrt();
+        let (sin, cos) = sin_cos_turn(std::f32::consts::TAU * zy[k]);
+        (zx[k], zy[k]) = (r * cos, r * sin);
     }
+}
+
+/// `ln x` for a normal `x ∈ (0, 1]` (Cephes' `logf`: `x = m·2^e` with
+/// `m ∈ [√½, √2)`, a degree-8 polynomial in `m − 1`, `e·ln 2` in two parts). The
+/// operations and constants are those of `wide::f32x8::ln`, in the same order.
+#[inline(always)]
+#[allow(clippy::excessive_precision, reason = "the constants as wide writes them, so they round to the same floats")]
+fn ln_unit(x: f32) -> f32 {
+    const P: [f32; 9] = [
+        3.333_333_117_4e-1,
+        -2.499_999_399_3e-1,
+        2.000_071_476_5e-1,
+        -1.666_805_766_5e-1,
+        1.424_932_278_7e-1,
+        -1.242_014_084_6e-1,
+        1.167_699_874e-1,
+        -1.151_461_031e-1,
+        7.037_683_629_2e-2,
+    ];
+    const LN2_HI: f32 = 0.693_359_375;
+    const LN2_LO: f32 = -2.121_944_40e-4;
+    let bits = x.to_bits();
+    // m ∈ [½, 1) and the exponent e with x = m·2^(e+1).
+    let m = f32::from_bits((bits & 0x007F_FFFF) | 0x3F00_0000);
+    let e = ((bits >> 23) as i32 - 127) as f32;
+    let big = m > std::f32::consts::SQRT_2 * 0.5;
+    let m = if big { m } else { m + m };
+    let e = if big { e + 1.0 } else { e };
+    let t = m - 1.0;
+    // Estrin's scheme, as wide's `polynomial_8!`.
+    let (t2, t4) = (t * t, t * t * (t * t));
+    let t8 = t4 * t4;
+    let hi = t2 * (P[7] * t + P[6]) + (t * P[5] + P[4]);
+    let lo = t8 * P[8] + (t2 * (t * P[3] + P[2]) + (t * P[1] + P[0]));
+    let poly = t4 * hi + lo;
+    let res = t2 * t * poly;
+    let res = e * LN2_LO + res;
+    let res = res + (t - t2 * 0.5);
+    e * LN2_HI + res
+}
+
+/// `(sin x, cos x)` for `x ∈ [0, 2π)` (Cephes' `sinf`/`cosf`: the quadrant
+/// `q = round(x·2/π)`, `x − q·π/2` in three parts, degree-7 and degree-8
+/// polynomials). The operations and constants are those of `wide::f32x8::sin_cos`,
+/// in the same order.
+#[inline(always)]
+#[allow(clippy::excessive_precision, reason = "the constants as wide writes them, so they round to the same floats")]
+fn sin_cos_turn(x: f32) -> (f32, f32) {
+    const DP1: f32 = 0.785_156_25 * 2.0;
+    const DP2: f32 = 2.418_756_484_985_351_562_5e-4 * 2.0;
+    const DP3: f32 = 3.774_894_977_445_941_08e-8 * 2.0;
+    const S: [f32; 3] = [-1.666_665_461_1e-1, 8.332_160_873_6e-3, -1.951_529_589_1e-4];
+    const C: [f32; 3] = [4.166_664_568_298_827e-2, -1.388_731_625_493_765e-3, 2.443_315_711_809_948e-5];
+    // Adding 1.5·2²³ rounds to the nearest integer, ties to even.
+    const ROUND: f32 = 12_582_912.0;
+    let q = x * (2.0 / std::f32::consts::PI) + ROUND - ROUND;
+    let qi = q as i32;
+    let r = ((x - q * DP1) - q * DP2) - q * DP3;
+    let r2 = r * r;
+    let s = (r2 * r2 * S[2] + (r2 * S[1] + S[0])) * (r * r2) + r;
+    let c = (r2 * r2 * C[2] + (r2 * C[1] + C[0])) * (r2 * r2) + (1.0 - 0.5 * r2);
+    let swap = qi & 1 != 0;
+    let (sin, cos) = if swap { (c, s) } else { (s, c) };
+    // sin changes sign in quadrants 2 and 3, cos in quadrants 1 and 2.
+    let sin = f32::from_bits(sin.to_bits() ^ (((qi as u32) & 2) << 30));
+    let cos = f32::from_bits(cos.to_bits() ^ ((((qi + 1) as u32) & 2) << 30));
+    (sin, cos)
 }
 
 #[cfg(test)]
 mod tests {
     use rand::SeedableRng;
+    use wide::f32x8;
 
     use super::*;
+    use crate::rng::{RngState, groups};
+
+    fn streams(n: usize) -> Vec<Group> {
+        groups(&(0..n as u64).map(RngState::seed_from_u64).collect::<Vec<_>>(), |k| RngState::seed_from_u64(k as u64))
+    }
 
     #[test]
     fn moments_of_a_standard_normal() {
         let n = 1 << 20;
-        let mut rngs: Vec<_> = (0..1000).map(Xoshiro256PlusPlus::seed_from_u64).collect();
+        let mut rngs = streams(1000);
         let (mut zx, mut zy) = (vec![0.0; 1000], vec![0.0; 1000]);
         let (mut m1, mut m2, mut m4, mut cross, mut count) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
         let mut beyond_3 = 0usize;
@@ -78,11 +152,45 @@ mod tests {
         assert!((tail - 0.0027).abs() < 3e-4, "tail {tail}");
     }
 
+    /// The polynomials are wide's `ln` and `sin_cos` (which the noise was drawn with
+    /// before it ran in every kernel), bit for bit, on a fine grid of the 24-bit
+    /// uniforms and at both ends.
     #[test]
-    fn short_chunks_are_padded_not_dropped() {
-        let mut rngs: Vec<_> = (0..13).map(Xoshiro256PlusPlus::seed_from_u64).collect();
-        let (mut zx, mut zy) = (vec![f32::NAN; 13], vec![f32::NAN; 13]);
+    fn ln_and_sin_cos_are_wides_bit_for_bit() {
+        let mut ks: Vec<u32> = (0..1 << 24).step_by(61).collect();
+        ks.extend([0, 1, 2, (1 << 24) - 2, (1 << 24) - 1]);
+        for block in ks.chunks(8) {
+            let u1: [f32; 8] = std::array::from_fn(|l| (block.get(l).copied().unwrap_or(0) + 1) as f32 * TWO_POW_M24);
+            let u2: [f32; 8] = std::array::from_fn(|l| block.get(l).copied().unwrap_or(0) as f32 * TWO_POW_M24);
+            let ln = f32x8::from(u1).ln().to_array();
+            let (sin, cos) = (f32x8::splat(std::f32::consts::TAU) * f32x8::from(u2)).sin_cos();
+            let (sin, cos) = (sin.to_array(), cos.to_array());
+            for l in 0..8 {
+                assert_eq!(ln_unit(u1[l]).to_bits(), ln[l].to_bits(), "ln({})", u1[l]);
+                let (s, c) = sin_cos_turn(std::f32::consts::TAU * u2[l]);
+                assert_eq!(
+                    (s.to_bits(), c.to_bits()),
+                    (sin[l].to_bits(), cos[l].to_bits()),
+                    "sin_cos at u = {}",
+                    u2[l]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_streams_are_rand_xoshiros() {
+        let mut rngs = streams(16);
+        let mut reference: Vec<_> = (0..16).map(rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64).collect();
+        let (mut zx, mut zy) = (vec![0.0; 16], vec![0.0; 16]);
         standard_normals(&mut rngs, &mut zx, &mut zy);
-        assert!(zx.iter().chain(&zy).all(|z| z.is_finite() && z.abs() < 6.0));
+        for (k, r) in reference.iter_mut().enumerate() {
+            let bits = rand::Rng::next_u64(r);
+            let u1 = ((bits >> 40) + 1) as f32 * TWO_POW_M24;
+            let u2 = ((bits >> 8) & 0xFF_FFFF) as f32 * TWO_POW_M24;
+            let rad = (-2.0 * ln_unit(u1)).sqrt();
+            let (s, c) = sin_cos_turn(std::f32::consts::TAU * u2);
+            assert_eq!((zx[k], zy[k]), (rad * c, rad * s));
+        }
     }
 }

@@ -188,23 +188,20 @@ fn episode_statistics_count_band_and_unsafe_transitions() {
 }
 
 fn run_trajectory(threads: usize, dynamics: Dynamics) -> Vec<u32> {
+    run_with(threads, dynamics, TaskConfig::goal_directed(), ShapingConfig::vector_field(), Kernel::preferred())
+}
+
+fn run_with(threads: usize, dynamics: Dynamics, task: TaskConfig, shaping: ShapingConfig, kernel: Kernel) -> Vec<u32> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         let n = 3 * ENV_CHUNK + 17;
-        let config = BoxWorldConfig {
-            task: TaskConfig::goal_directed(),
-            dynamics,
-            time_embedding: TimeEmbedding::Fourier(2),
-            ..Default::default()
+        let oracle = match task {
+            TaskConfig::PureExploration => OracleConfig::pure_exploration(),
+            TaskConfig::GoalDirected { .. } => OracleConfig::goal_directed(),
         };
-        let mut b = Batch::new(
-            config,
-            OracleConfig::goal_directed().build().unwrap(),
-            ShapingConfig::vector_field().build(2).unwrap(),
-            n,
-            99,
-        )
-        .unwrap();
+        let config = BoxWorldConfig { task, dynamics, time_embedding: TimeEmbedding::Fourier(2), ..Default::default() };
+        let mut b = Batch::new(config, oracle.build().unwrap(), shaping.build(2).unwrap(), n, 99).unwrap();
+        b.set_kernel(kernel).unwrap();
         let mut record = Vec::new();
         for step in 0..130 {
             let actions: Vec<f32> =
@@ -221,6 +218,49 @@ fn run_trajectory(threads: usize, dynamics: Dynamics) -> Vec<u32> {
 fn identical_on_one_and_two_threads() {
     for dynamics in [Dynamics::Simulator, Dynamics::Real] {
         assert!(run_trajectory(1, dynamics) == run_trajectory(2, dynamics), "trajectories differ across thread counts");
+    }
+}
+
+/// Every SIMD kernel this CPU runs gives the same trajectories, bit for bit, for
+/// every task, dynamics and reward.
+#[test]
+fn every_kernel_gives_the_same_trajectories() {
+    let kernels = Kernel::supported();
+    eprintln!("kernels compared: {kernels:?}");
+    let shapings = [
+        ShapingConfig::vector_field(),
+        serde_json::from_str(r#"{"kind": "vector_field", "alignment": "potential_difference"}"#).unwrap(),
+        ShapingConfig::state_intrinsic(),
+        ShapingConfig::None,
+    ];
+    for task in [TaskConfig::PureExploration, TaskConfig::goal_directed()] {
+        for dynamics in [Dynamics::Simulator, Dynamics::Real] {
+            for shaping in &shapings {
+                let reference = run_with(1, dynamics, task, shaping.clone(), Kernel::Portable);
+                for &k in &kernels[1..] {
+                    assert!(
+                        run_with(1, dynamics, task, shaping.clone(), k) == reference,
+                        "{k} differs from portable: {task:?}, {dynamics:?}, {shaping:?}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_kernel_is_set_only_where_the_cpu_runs_it() {
+    let mut b = batch(BoxWorldConfig::default(), ShapingConfig::vector_field(), 4);
+    assert_eq!(b.kernel(), Kernel::preferred());
+    for k in Kernel::ALL {
+        let before = b.kernel();
+        match b.set_kernel(k) {
+            Ok(()) => assert!(k.is_supported() && b.kernel() == k),
+            Err(e) => {
+                assert!(!k.is_supported() && b.kernel() == before);
+                assert!(e.to_string().contains("`kernel`") && e.to_string().contains(k.name()), "{e}");
+            }
+        }
     }
 }
 
@@ -358,4 +398,11 @@ fn a_restored_batch_continues_exactly() {
     let small = batch(BoxWorldConfig::default(), ShapingConfig::default(), 2).state();
     let err = b.restore(small).unwrap_err().to_string();
     assert!(err.contains("state.pos"), "{err}");
+    // So is a random stream in xoshiro's one dead state.
+    let mut dead = b.state();
+    let mut json: serde_json::Value = serde_json::to_value(dead.rng[3]).unwrap();
+    json["s"] = serde_json::json!([0, 0, 0, 0]);
+    dead.rng[3] = serde_json::from_value(json).unwrap();
+    let err = b.restore(dead).unwrap_err().to_string();
+    assert!(err.contains("state.rng[3]"), "{err}");
 }

@@ -125,6 +125,9 @@ impl Oracle for AnyOracle {
     fn value_grad_2d(&self, s: Vec2) -> (f32, Vec2) {
         dispatch!(self, o => o.value_grad_2d(s))
     }
+    // Inlined into the box world's step, so that each of its SIMD kernels compiles
+    // the oracle's loop for its own target.
+    #[inline(always)]
     fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
         dispatch!(self, o => o.value_grad_2d_chunk(states, u, gx, gy))
     }

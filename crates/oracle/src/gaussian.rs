@@ -86,14 +86,18 @@ impl GaussianBump {
     #[inline(always)]
     fn chunk_2d<const ADD: bool>(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
         let (cx, cy, a, k, kv) = (self.center_2d.x, self.center_2d.y, self.amplitude, self.inv_two_var, self.inv_var);
-        for (((s, u), gx), gy) in states.chunks_exact(2).zip(u.iter_mut()).zip(gx.iter_mut()).zip(gy.iter_mut()) {
-            let (rx, ry) = (s[0] - cx, s[1] - cy);
+        // Indexed over slices cut to one length (no bounds checks, no iterator
+        // adapters), so the loop is whole wherever it is inlined.
+        let n = u.len().min(gx.len()).min(gy.len()).min(states.len() / 2);
+        let (states, u, gx, gy) = (&states[..2 * n], &mut u[..n], &mut gx[..n], &mut gy[..n]);
+        for i in 0..n {
+            let (rx, ry) = (states[2 * i] - cx, states[2 * i + 1] - cy);
             let ub = a * exp(-(rx * rx + ry * ry) * k);
             let m = -ub * kv;
             if ADD {
-                (*u, *gx, *gy) = (*u + ub, *gx + rx * m, *gy + ry * m);
+                (u[i], gx[i], gy[i]) = (u[i] + ub, gx[i] + rx * m, gy[i] + ry * m);
             } else {
-                (*u, *gx, *gy) = (ub, rx * m, ry * m);
+                (u[i], gx[i], gy[i]) = (ub, rx * m, ry * m);
             }
         }
     }
@@ -170,6 +174,7 @@ impl Oracle for GaussianBump {
         self.eval_2d(s)
     }
 
+    #[inline(always)]
     fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
         self.chunk_2d::<false>(states, u, gx, gy);
     }
@@ -248,6 +253,7 @@ impl Oracle for BumpSum {
         })
     }
 
+    #[inline(always)]
     fn value_grad_2d_chunk(&self, states: &[f32], u: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
         let (first, rest) = self.bumps.split_first().expect("a sum has at least one bump");
         first.chunk_2d::<false>(states, u, gx, gy);
