@@ -26,6 +26,8 @@ enum Task {
     /// the simulator and the "real" dynamics, write `runs/<scenario>/<reward>/seed-<k>/`
     /// (metrics, trajectories, checkpoints, figures, a Rerun recording).
     /// The arguments go to `frontier-reproduce` (`cargo xtask reproduce --help`).
+    /// `reproduce frontier-loop [--task T] …` runs the deploy → collect → retrain
+    /// loop instead (`frontier-loop`, `cargo xtask reproduce frontier-loop --help`).
     #[command(disable_help_flag = true)]
     Reproduce {
         /// `<scenario> [--profile P] [--seeds N] [--first-seed K] [--design D] [--out DIR]
@@ -143,16 +145,13 @@ fn main() -> Result<()> {
             // Run from the user's folder, so that `--out` is relative to it.
             let mut cmd = cargo_with_libtorch()?;
             cmd.current_dir(std::env::current_dir()?);
-            cmd.args([
-                "run",
-                "--release",
-                "--locked",
-                "--package",
-                "experiments",
-                "--bin",
-                "frontier-reproduce",
-                "--manifest-path",
-            ]);
+            // `frontier-loop` is the loop's own binary; any other scenario is a folder
+            // of the profile, for `frontier-reproduce`.
+            let (bin, args) = match args.split_first() {
+                Some((scenario, rest)) if scenario == "frontier-loop" => ("frontier-loop", rest.to_vec()),
+                _ => ("frontier-reproduce", args.clone()),
+            };
+            cmd.args(["run", "--release", "--locked", "--package", "experiments", "--bin", bin, "--manifest-path"]);
             cmd.arg(root().join("Cargo.toml")).arg("--").args(&args);
             // The repository's configs, unless the user points at their own.
             if !args.iter().any(|a| a == "--configs" || a.starts_with("--configs=")) {

@@ -18,7 +18,7 @@ use shaping::{Alignment, Shaping};
 use crate::error::check_len;
 use crate::noise::standard_normals;
 use crate::rng::{self, Group, LANES, RngState};
-use crate::{BoxWorldConfig, BoxWorldError, Dynamics, Kernel, TaskConfig};
+use crate::{BoxWorldConfig, BoxWorldError, Drift, Dynamics, Kernel, TaskConfig};
 
 /// Environments per rayon task. Chunks are fixed, so the work split — and with one
 /// RNG per environment, every number — is the same on any thread count. A multiple
@@ -111,6 +111,9 @@ struct Scratch {
     ny: Vec<f32>,
     xix: Vec<f32>,
     xiy: Vec<f32>,
+    /// The drift `d(s)`, where the batch has one.
+    drift_x: Vec<f32>,
+    drift_y: Vec<f32>,
     /// Next states `s'` (`[x, y, …]`), `U(s')`, `∇U(s')`.
     next: Vec<f32>,
     u_next: Vec<f32>,
@@ -124,6 +127,8 @@ thread_local! {
         ny: vec![0.0; ENV_CHUNK],
         xix: vec![0.0; ENV_CHUNK],
         xiy: vec![0.0; ENV_CHUNK],
+        drift_x: vec![0.0; ENV_CHUNK],
+        drift_y: vec![0.0; ENV_CHUNK],
         next: vec![0.0; 2 * ENV_CHUNK],
         u_next: vec![0.0; ENV_CHUNK],
         gx_next: vec![0.0; ENV_CHUNK],
@@ -136,6 +141,7 @@ struct Model<'a> {
     config: &'a BoxWorldConfig,
     oracle: &'a AnyOracle,
     shaping: &'a Shaping,
+    drift: Option<&'a Drift>,
     inv_scale: f32,
     obs_dim: usize,
 }
@@ -143,8 +149,8 @@ struct Model<'a> {
 impl<'a> Model<'a> {
     /// Borrows the parts of a batch that every environment reads (a free constructor,
     /// so that the batch's buffers stay free to borrow mutably beside it).
-    fn new(config: &'a BoxWorldConfig, oracle: &'a AnyOracle, shaping: &'a Shaping) -> Self {
-        Self { config, oracle, shaping, inv_scale: 1.0 / oracle.scale(), obs_dim: config.obs_dim() }
+    fn new(config: &'a BoxWorldConfig, oracle: &'a AnyOracle, shaping: &'a Shaping, drift: Option<&'a Drift>) -> Self {
+        Self { config, oracle, shaping, drift, inv_scale: 1.0 / oracle.scale(), obs_dim: config.obs_dim() }
     }
 
     /// Puts environment `k` at the start of an episode at `s` (or a uniform draw from
@@ -222,8 +228,17 @@ impl<'a> Model<'a> {
         if real {
             standard_normals(e.rng, xix, xiy);
         }
-        // 2. Dynamics: s' = clip(s + clip(a) + σn [+ κ·U(s)/A_max·ξ]). The slices are
-        // cut to their exact lengths first so that the loops carry no bounds checks.
+        // 2. Dynamics: s' = clip(s + clip(a) [+ d(s)] + σn [+ κ·U(s)/A_max·ξ]). The
+        // slices are cut to their exact lengths first so that the loops carry no bounds
+        // checks; the drift, where there is one, is read first into the scratch.
+        if let Some(d) = self.drift {
+            for k in 0..n {
+                let v = d.at(Vec2::new(e.pos[2 * k], e.pos[2 * k + 1]));
+                (sc.drift_x[k], sc.drift_y[k]) = (v.x, v.y);
+            }
+        }
+        let drifting = self.drift.is_some();
+        let (drift_x, drift_y) = (&sc.drift_x[..n], &sc.drift_y[..n]);
         let next = &mut sc.next[..2 * n];
         let (pos, u, actions) = (&e.pos[..2 * n], &e.u[..n], &actions[..2 * n]);
         let (nx, ny, xix, xiy) = (&nx[..n], &ny[..n], &xix[..n], &xiy[..n]);
@@ -232,7 +247,11 @@ impl<'a> Model<'a> {
         for k in 0..n {
             let a = Vec2::new(actions[2 * k], actions[2 * k + 1]).clamp(Vec2::splat(-lim), Vec2::splat(lim));
             let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
-            let mut sn = s + a + Vec2::new(nx[k], ny[k]) * sigma;
+            let mut sn = s + a;
+            if drifting {
+                sn += Vec2::new(drift_x[k], drift_y[k]);
+            }
+            sn += Vec2::new(nx[k], ny[k]) * sigma;
             if real {
                 sn += Vec2::new(xix[k], xiy[k]) * (kappa * u[k]);
             }
@@ -297,6 +316,7 @@ impl<'a> Model<'a> {
                 }
             }
             Shaping::StateIntrinsic(b) => self.reward_loop(e, tr, &base, |_, _, un, _| b.reward(un)),
+            Shaping::Pessimistic(p) => self.reward_loop(e, tr, &base, |_, _, un, _| p.reward(un)),
             Shaping::None => self.reward_loop(e, tr, &base, |_, _, _, _| 0.0),
         }
     }
@@ -369,6 +389,7 @@ pub struct Batch {
     config: BoxWorldConfig,
     oracle: AnyOracle,
     shaping: Shaping,
+    drift: Option<Drift>,
     pos: Vec<f32>,
     u: Vec<f32>,
     gx: Vec<f32>,
@@ -435,6 +456,7 @@ impl Batch {
             config,
             oracle,
             shaping,
+            drift: None,
         };
         batch.reset();
         Ok(batch)
@@ -443,7 +465,7 @@ impl Batch {
     /// The model and every buffer, split so they can be borrowed together.
     fn parts(&mut self) -> (Model<'_>, Envs<'_>) {
         (
-            Model::new(&self.config, &self.oracle, &self.shaping),
+            Model::new(&self.config, &self.oracle, &self.shaping, self.drift.as_ref()),
             Envs {
                 pos: &mut self.pos,
                 u: &mut self.u,
@@ -679,6 +701,18 @@ impl Batch {
     /// The shaping reward.
     pub fn shaping(&self) -> &Shaping {
         &self.shaping
+    }
+
+    /// Adds the drift `d(s)` to every step from now on (`None`: no drift, the
+    /// default): a world the simulator does not know, or a simulator's learned
+    /// correction.
+    pub fn set_drift(&mut self, drift: Option<Drift>) {
+        self.drift = drift;
+    }
+
+    /// The drift added to every step, if any.
+    pub fn drift(&self) -> Option<&Drift> {
+        self.drift.as_ref()
     }
 
     /// Switches between simulator and real dynamics (for evaluation).

@@ -406,3 +406,21 @@ fn a_restored_batch_continues_exactly() {
     let err = b.restore(dead).unwrap_err().to_string();
     assert!(err.contains("state.rng[3]"), "{err}");
 }
+
+#[test]
+fn a_drift_moves_every_step_and_can_be_removed() {
+    let mut b = batch(quiet(TaskConfig::PureExploration), ShapingConfig::None, 2);
+    b.set_drift(Some(Drift::sample(8, |s| Vec2::new(0.02, -0.01) * (1.0 + s.x)).unwrap()));
+    b.reset_to(&[0.5, 0.5, 0.95, 0.2]).unwrap();
+    b.step(&[0.05, 0.0, 0.1, 0.0]).unwrap();
+    // d(0.5, 0.5) = (0.03, −0.015); the second reaches the wall at x = 1 (where the
+    // table's edge bends the interpolated field a little: compared with it).
+    let p = b.positions().to_vec();
+    assert!((p[0] - 0.58).abs() < 1e-5 && (p[1] - 0.485).abs() < 1e-5, "{p:?}");
+    let d = b.drift().unwrap().at(Vec2::new(0.95, 0.2));
+    assert!((d.y + 0.0195).abs() < 2e-4);
+    assert!((p[2] - 1.0).abs() < 1e-6 && (p[3] - (0.2 + d.y)).abs() < 1e-6, "{p:?}");
+    b.set_drift(None);
+    b.step(&[0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert!((b.positions()[0] - 0.58).abs() < 1e-5);
+}

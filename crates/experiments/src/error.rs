@@ -119,6 +119,9 @@ pub enum RunError {
     /// The box world.
     #[error(transparent)]
     Env(#[from] BoxWorldError),
+    /// A dataset of transitions.
+    #[error(transparent)]
+    Dataset(#[from] boxworld::DatasetError),
     /// The learner.
     #[error(transparent)]
     Learner(#[from] SacError),

@@ -247,3 +247,129 @@ pub fn comparison(path: &Path, title: &str, panels: &[Panel<'_>], goal_directed:
         root.present().map_err(err)
     })
 }
+
+/// One quantity of a round (none where the round does not have it).
+type RoundValue = fn(&crate::frontier::RoundMetrics) -> Option<f64>;
+
+/// Side of one round's panel in [`frontier_rounds`], in pixels.
+const ROUND: u32 = 300;
+
+/// The frontier loop round by round: one row per design, one panel per round,
+/// each the simulator's true error `‖d(s) − ĝ_k(s)‖` (viridis, the same scale in
+/// every panel), the edge of the known region `U_k = U_mid` (white) and the
+/// round's deployed episodes (red); below, the known area and the unsafe fraction
+/// of every design over the rounds.
+pub fn frontier_rounds(
+    path: &Path,
+    title: &str,
+    config: &crate::frontier::LoopConfig,
+    designs: &[(&str, &[crate::frontier::Round])],
+) -> Result<(), RunError> {
+    use oracle::{LevelSetGrid, Oracle, extract_level_set};
+    atomic_png(path, |path| {
+        let cols = designs.iter().map(|(_, r)| r.len()).max().unwrap_or(1).max(2) as u32;
+        let rows = designs.len().max(1) as u32;
+        let root = BitMapBackend::new(path, (ROUND * cols, 40 + ROUND * rows + CURVE.1)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let root = root.titled(title, ("sans-serif", 24)).map_err(err)?;
+        let (maps, curves) = root.split_vertically(ROUND * rows);
+        let cells = 64;
+        let world = |s: Vec2| config.world.drift(s);
+        let top = (0..cells * cells)
+            .map(|k| {
+                world(Vec2::new(((k % cells) as f32 + 0.5) / cells as f32, ((k / cells) as f32 + 0.5) / cells as f32))
+                    .length()
+            })
+            .fold(f32::MIN_POSITIVE, f32::max);
+        let areas = maps.split_evenly((rows as usize, cols as usize));
+        for (row, (design, rounds)) in designs.iter().enumerate() {
+            for (col, round) in rounds.iter().enumerate() {
+                let area = &areas[row * cols as usize + col];
+                let m = &round.metrics;
+                let caption = format!("{design}, round {}: known {:.2}", m.round, m.known_area);
+                let mut chart = ChartBuilder::on(area)
+                    .caption(caption, ("sans-serif", 14))
+                    .margin(4)
+                    .x_label_area_size(18)
+                    .y_label_area_size(24)
+                    .build_cartesian_2d(0f32..1f32, 0f32..1f32)
+                    .map_err(err)?;
+                chart.configure_mesh().disable_mesh().x_labels(3).y_labels(3).draw().map_err(err)?;
+                let size = 1.0 / cells as f32;
+                chart
+                    .draw_series((0..cells * cells).map(|k| {
+                        let (x, y) = ((k % cells) as f32 * size, (k / cells) as f32 * size);
+                        let s = Vec2::new(x + 0.5 * size, y + 0.5 * size);
+                        let e = (world(s) - round.model.correction.at(s)).length();
+                        Rectangle::new(
+                            [(x, y), (x + size, y + size)],
+                            ViridisRGB.get_color_normalized(e, 0.0, top).filled(),
+                        )
+                    }))
+                    .map_err(err)?;
+                for path in &round.paths {
+                    chart
+                        .draw_series(LineSeries::new(
+                            path.iter().map(|v| (v.x, v.y)),
+                            RGBColor(230, 50, 50).mix(0.6).stroke_width(1),
+                        ))
+                        .map_err(err)?;
+                }
+                if let Ok(edge) = extract_level_set(&round.model.u, config.u_mid, &LevelSetGrid::unit_square(96)) {
+                    for c in &edge {
+                        chart
+                            .draw_series(LineSeries::new(
+                                drawn_points(c).into_iter().map(|v| (v.x, v.y)),
+                                WHITE.stroke_width(2),
+                            ))
+                            .map_err(err)?;
+                    }
+                }
+                debug_assert!(round.model.u.dim() == 2);
+            }
+        }
+        let halves = curves.split_evenly((1, 2));
+        let series: [(&str, RoundValue); 2] = [
+            ("known area (U < U_mid)", |m| Some(m.known_area)),
+            ("unsafe fraction of deployed steps", |m| (m.deployed_steps > 0).then_some(m.unsafe_fraction)),
+        ];
+        for (area, (label, value)) in halves.iter().zip(series) {
+            let points: Vec<Vec<(f32, f32)>> = designs
+                .iter()
+                .map(|(_, rounds)| {
+                    rounds
+                        .iter()
+                        .filter_map(|r| value(&r.metrics).map(|v| (r.metrics.round as f32, v as f32)))
+                        .collect()
+                })
+                .collect();
+            let top = points.iter().flatten().map(|p| p.1).fold(0.05_f32, f32::max) * 1.1;
+            let last = points.iter().flatten().map(|p| p.0).fold(1.0_f32, f32::max);
+            let mut chart = ChartBuilder::on(area)
+                .caption(label, ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(44)
+                .build_cartesian_2d(0f32..last, 0f32..top)
+                .map_err(err)?;
+            chart.configure_mesh().x_desc("round").x_labels(last as usize + 1).draw().map_err(err)?;
+            for (i, ((design, _), pts)) in designs.iter().zip(&points).enumerate() {
+                let color = SERIES[i % SERIES.len()];
+                chart
+                    .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+                    .map_err(err)?
+                    .label(*design)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+                chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled()))).map_err(err)?;
+            }
+            chart
+                .configure_series_labels()
+                .border_style(BLACK)
+                .background_style(WHITE.mix(0.8))
+                .position(SeriesLabelPosition::UpperLeft)
+                .draw()
+                .map_err(err)?;
+        }
+        root.present().map_err(err)
+    })
+}

@@ -11,6 +11,8 @@
 //! - [`rundir`]: a run directory's layout and the one atomic writer;
 //! - [`run`]: one run end to end into its directory (what `cargo xtask reproduce`
 //!   does per design and seed);
+//! - [`frontier`]: the deploy → collect → retrain loop on a learned simulator and
+//!   oracle;
 //! - [`ensemble`]: a learned oracle, an ensemble of small networks whose
 //!   disagreement about the real dynamics' correction is `U`.
 //!
@@ -34,6 +36,7 @@ pub mod config;
 pub mod ensemble;
 pub mod error;
 pub mod figures;
+pub mod frontier;
 pub mod metrics;
 pub mod record;
 pub mod run;

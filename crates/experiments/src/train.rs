@@ -2,7 +2,7 @@
 //! random warm-up, several gradient updates per batch step and periodic
 //! frozen-policy evaluation (`docs/design.md`, "The metrics").
 
-use boxworld::{Batch, BatchState, BoxWorldConfig, Dynamics};
+use boxworld::{Batch, BatchState, BoxWorldConfig, Drift, Dynamics};
 use glam::Vec2;
 use oracle::AnyOracle;
 use rand::{RngExt, SeedableRng};
@@ -186,6 +186,7 @@ pub fn train(
     let learner = &run.learner;
     let (oracle, shaping) = (experiment.oracle().clone(), experiment.shaping().clone());
     let mut batch = Batch::new(run.env.clone(), oracle, shaping, t.n_envs, stream_seed(t.seed, "envs", 0))?;
+    batch.set_drift(experiment.drift(Dynamics::Simulator));
     let od = batch.obs_dim();
     let (mut sac, mut replay, mut state) = match resume {
         Some(r) => {
@@ -318,6 +319,18 @@ pub struct Experiment {
     config: RunConfig,
     shaping: Shaping,
     metrics: Metrics<AnyOracle>,
+    world: World,
+}
+
+/// The drifts the two dynamics add to the nominal box world (none by default):
+/// the simulator's learned correction, and the structured part of the "real"
+/// world the learner never sees.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct World {
+    /// Added to every simulator step (training, and evaluation on the simulator).
+    pub simulator: Option<Drift>,
+    /// Added to every real step (evaluation on the real dynamics).
+    pub real: Option<Drift>,
 }
 
 impl Experiment {
@@ -326,7 +339,24 @@ impl Experiment {
         let config = run.clone().resolved_fields()?;
         let metrics = config.build_metrics(config.oracle.build()?)?;
         let shaping = config.shaping.build(2)?;
-        Ok(Self { config, shaping, metrics })
+        Ok(Self { config, shaping, metrics, world: World::default() })
+    }
+
+    /// The run of `run` on another oracle than its config's (a learned `U`, for
+    /// example), in `world`; `run.oracle` is not used.
+    pub fn with_world(run: &RunConfig, oracle: AnyOracle, world: World) -> Result<Self, RunError> {
+        let config = run.clone().resolved_fields()?;
+        let metrics = config.build_metrics(oracle)?;
+        let shaping = config.shaping.build(2)?;
+        Ok(Self { config, shaping, metrics, world })
+    }
+
+    /// The drift the given dynamics add.
+    pub fn drift(&self, dynamics: Dynamics) -> Option<Drift> {
+        match dynamics {
+            Dynamics::Simulator => self.world.simulator.clone(),
+            Dynamics::Real => self.world.real.clone(),
+        }
     }
 
     /// The resolved configuration: what the run saves as `config.json`.
@@ -357,6 +387,7 @@ impl Experiment {
         let env = BoxWorldConfig { dynamics, ..run.env.clone() };
         let mut batch =
             Batch::new(env, oracle.clone(), self.shaping.clone(), n, stream_seed(run.train.seed, "eval", 0))?;
+        batch.set_drift(self.drift(dynamics));
         let mut states: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
         let mut steps: Vec<Vec<Stepped>> = vec![Vec::new(); n];
         let mut ended: Vec<Option<bool>> = vec![None; n];

@@ -3,7 +3,7 @@
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
-use crate::{BumpSum, CurvatureBounds, GaussianBump, Oracle, OracleError};
+use crate::{BumpSum, CurvatureBounds, GaussianBump, GridOracle, Oracle, OracleError};
 
 fn one() -> f32 {
     1.0
@@ -90,13 +90,17 @@ impl Default for OracleConfig {
     }
 }
 
-/// An oracle built from an [`OracleConfig`]; dispatches statically to its variant.
+/// An oracle built from an [`OracleConfig`], or a tabulated one (a learned `U`
+/// sampled on a grid); dispatches statically to its variant.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AnyOracle {
     /// A single bump.
     Gaussian(GaussianBump),
     /// A sum of bumps.
     SumOfBumps(BumpSum),
+    /// A 2-D table read by bicubic interpolation (for example a
+    /// [`crate::GpOracle`] sampled once with [`GridOracle::sample`]).
+    Grid(GridOracle),
 }
 
 macro_rules! dispatch {
@@ -104,6 +108,7 @@ macro_rules! dispatch {
         match $self {
             AnyOracle::Gaussian($o) => $e,
             AnyOracle::SumOfBumps($o) => $e,
+            AnyOracle::Grid($o) => $e,
         }
     };
 }

@@ -1,5 +1,6 @@
 //! The state-intrinsic baseline of paper §5 (ii): reward high uncertainty directly,
-//! with a penalty for unsafe states.
+//! with a penalty for unsafe states; and the pessimistic reward that penalises
+//! uncertainty.
 
 use crate::ShapingError;
 
@@ -42,5 +43,29 @@ impl StateIntrinsic {
     #[inline(always)]
     pub fn reward(&self, u_next: f32) -> f32 {
         if self.is_unsafe(u_next) { u_next - self.lambda_unsafe } else { u_next }
+    }
+}
+
+/// The pessimistic reward of offline model-based RL: `r' = −λ·U(s')`, a penalty on
+/// the model's uncertainty that keeps a policy inside the data (the paper's
+/// Figure 1a, the behaviour the vector field is meant to escape).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pessimistic {
+    /// The penalty weight `λ`.
+    pub lambda: f32,
+}
+
+impl Pessimistic {
+    pub(crate) fn validated(self) -> Result<Self, ShapingError> {
+        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
+            return Err(ShapingError::field("lambda", "a finite number >= 0", self.lambda));
+        }
+        Ok(self)
+    }
+
+    /// The reward from `U(s')`.
+    #[inline(always)]
+    pub fn reward(&self, u_next: f32) -> f32 {
+        -self.lambda * u_next
     }
 }

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Alignment, Shaping, ShapingError, SkewMatrix, StateIntrinsic, VectorField};
+use crate::{Alignment, Pessimistic, Shaping, ShapingError, SkewMatrix, StateIntrinsic, VectorField};
 
 fn half() -> f32 {
     0.5
@@ -95,6 +95,7 @@ impl WConfig {
 /// {"kind": "vector_field"}
 /// {"kind": "vector_field", "k_rot": 3.0, "w": {"kind": "plane", "i": 0, "j": 1, "weight": -1.0}}
 /// {"kind": "state_intrinsic", "lambda_unsafe": 10.0, "epsilon": 0.1}
+/// {"kind": "pessimistic", "lambda": 1.0}
 /// {"kind": "none"}
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -133,6 +134,12 @@ pub enum ShapingConfig {
         #[serde(default = "tenth")]
         epsilon: f32,
     },
+    /// The pessimistic penalty `−λ·U(s')`, which keeps a policy inside the data.
+    Pessimistic {
+        /// The penalty weight `λ` (default 1).
+        #[serde(default = "one")]
+        lambda: f32,
+    },
     /// No shaping: `r' = 0`.
     None,
 }
@@ -165,7 +172,7 @@ impl ShapingConfig {
     pub fn u_mid(&self) -> Option<f32> {
         match self {
             Self::VectorField { u_mid, .. } | Self::StateIntrinsic { u_mid, .. } => Some(*u_mid),
-            Self::None => None,
+            Self::Pessimistic { .. } | Self::None => None,
         }
     }
 
@@ -182,6 +189,7 @@ impl ShapingConfig {
             Self::StateIntrinsic { u_mid, lambda_unsafe, epsilon } => Shaping::StateIntrinsic(
                 StateIntrinsic { u_mid: *u_mid, lambda_unsafe: *lambda_unsafe, epsilon: *epsilon }.validated()?,
             ),
+            Self::Pessimistic { lambda } => Shaping::Pessimistic(Pessimistic { lambda: *lambda }.validated()?),
             Self::None => Shaping::None,
         })
     }

@@ -6,7 +6,7 @@ mod error;
 mod skew;
 mod vector_field;
 
-pub use baseline::StateIntrinsic;
+pub use baseline::{Pessimistic, StateIntrinsic};
 pub use config::{PlaneConfig, ShapingConfig, WConfig};
 pub use error::ShapingError;
 pub use skew::SkewMatrix;
@@ -23,6 +23,8 @@ pub enum Shaping {
     VectorField(VectorField),
     /// The state-intrinsic baseline.
     StateIntrinsic(StateIntrinsic),
+    /// The pessimistic penalty `−λ·U(s')`.
+    Pessimistic(Pessimistic),
     /// No shaping.
     None,
 }
@@ -35,7 +37,7 @@ impl Shaping {
     pub fn needs_next_value(&self) -> bool {
         match self {
             Self::VectorField(v) => v.needs_next_value(),
-            Self::StateIntrinsic(_) => true,
+            Self::StateIntrinsic(_) | Self::Pessimistic(_) => true,
             Self::None => false,
         }
     }
@@ -63,6 +65,7 @@ impl Shaping {
                 v.terms_2d(u, grad, u_next, s_next - s).total()
             }
             Self::StateIntrinsic(b) => b.reward(oracle.value(&s_next.to_array())),
+            Self::Pessimistic(p) => p.reward(oracle.value(&s_next.to_array())),
             Self::None => 0.0,
         }
     }
@@ -100,6 +103,7 @@ impl Shaping {
                 let u_next = oracle.value(s_next);
                 Terms { alignment: u_next, rotation: b.reward(u_next) - u_next }
             }
+            Self::Pessimistic(p) => Terms { alignment: p.reward(oracle.value(s_next)), rotation: 0.0 },
             Self::None => Terms::default(),
         }
     }
@@ -225,6 +229,14 @@ impl Shaping {
                 (Self::StateIntrinsic(b), Some(second)) => {
                     for ((x, y), &un) in first.iter_mut().zip(second.iter_mut()).zip(u_next) {
                         (*x, *y) = (un, b.reward(un) - un);
+                    }
+                }
+                (Self::Pessimistic(p), second) => {
+                    for (out, &un) in first.iter_mut().zip(u_next) {
+                        *out = p.reward(un);
+                    }
+                    if let Some(second) = second {
+                        second.fill(0.0);
                     }
                 }
                 (Self::None, second) => {

@@ -97,6 +97,28 @@ fn hand_computed_baseline_rewards() {
 }
 
 #[test]
+fn the_pessimistic_reward_penalises_uncertainty_alone() {
+    let c: ShapingConfig = serde_json::from_str(r#"{"kind": "pessimistic", "lambda": 2.0}"#).unwrap();
+    assert_eq!(c.u_mid(), None);
+    let reward = c.build(2).unwrap();
+    let u = bump();
+    // Only U(s') counts: at the center U = 1.
+    assert!((reward.reward_2d(&u, Vec2::new(0.1, 0.1), Vec2::new(0.5, 0.5)) + 2.0).abs() < 1e-6);
+    let states = [0.1, 0.2, 0.4, 0.5, 0.9, 0.9];
+    let next = [0.12, 0.2, 0.45, 0.5, 0.88, 0.9];
+    let mut batched = [0.0; 3];
+    reward.fill(&u, &states, &next, &mut batched).unwrap();
+    for k in 0..3 {
+        let one = reward.reward(&u, &states[2 * k..2 * k + 2], &next[2 * k..2 * k + 2]);
+        assert_eq!(batched[k], one);
+        assert!((one + 2.0 * u.value(&next[2 * k..2 * k + 2])).abs() < 1e-6);
+    }
+    assert!(
+        serde_json::from_str::<ShapingConfig>(r#"{"kind": "pessimistic", "lambda": -1}"#).unwrap().build(2).is_err()
+    );
+}
+
+#[test]
 fn configs_have_spec_defaults_and_reject_unknown_fields() {
     let c: ShapingConfig = serde_json::from_str(r#"{"kind": "vector_field"}"#).unwrap();
     assert_eq!(c, ShapingConfig::vector_field());

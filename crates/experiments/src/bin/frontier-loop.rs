@@ -1,0 +1,168 @@
+//! `frontier-loop`: the deploy → collect → retrain loop of `docs/frontier-loop.md`
+//! for each design and seed, from the same first dataset per seed, with one
+//! folder per loop (`rounds.csv`, `summary.json`, the datasets) and a figure per
+//! seed. `cargo xtask reproduce frontier-loop` runs it with libtorch set up.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Parser;
+use experiments::frontier::{self, LoopConfig, LoopObserver, Round};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Parser)]
+#[command(about = "Run the deploy → collect → retrain loop for each design: the known region round by round")]
+struct Args {
+    /// `pure-exploration` or `goal-directed` (a folder of the profile's `frontier-loop/`).
+    #[arg(long, default_value = "pure-exploration")]
+    task: String,
+    /// Config profile: a folder of `configs/`.
+    #[arg(long, default_value = "default")]
+    profile: String,
+    /// Number of seeds.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// The first seed.
+    #[arg(long, default_value_t = 0)]
+    first_seed: u64,
+    /// Only this design (`vector-field`, `state-intrinsic` or `pessimistic`); all three by default.
+    #[arg(long)]
+    design: Option<String>,
+    /// Output folder.
+    #[arg(long, default_value = "runs")]
+    out: PathBuf,
+    /// `cpu`, `cuda`, `cuda:N` or `auto`.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Replace existing loop folders (each only once its replacement is complete).
+    #[arg(long)]
+    force: bool,
+    /// libtorch's CPU threads for the learner (1: the numbers do not depend on the core count).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
+    learner_threads: i32,
+    /// The repository's `configs/` folder.
+    #[arg(long, default_value = "configs")]
+    configs: PathBuf,
+}
+
+const DESIGNS: [&str; 3] = ["vector-field", "state-intrinsic", "pessimistic"];
+
+/// Progress of one loop on the terminal: lines above a bar of the current
+/// round's training.
+struct Terminal {
+    bar: ProgressBar,
+}
+
+impl LoopObserver for Terminal {
+    fn line(&mut self, line: &str) {
+        self.bar.suspend(|| eprintln!("   {line}"));
+        self.bar.reset();
+    }
+
+    fn train_step(&mut self, env_steps: usize, total: usize) {
+        self.bar.set_length(total as u64);
+        self.bar.set_position(env_steps as u64);
+    }
+}
+
+fn plain(flag: &str, name: &str) -> Result<()> {
+    if name.is_empty()
+        || name.starts_with('.')
+        || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        bail!("{flag}: expected a plain folder name (letters, digits, `-`, `_`), got `{name}`");
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    plain("--task", &args.task)?;
+    plain("--profile", &args.profile)?;
+    if args.seeds == 0 || args.seeds > 10_000 {
+        bail!("--seeds: expected 1 to 10000, got {}", args.seeds);
+    }
+    let seeds: Vec<u64> = (0..args.seeds)
+        .map(|i| args.first_seed.checked_add(i).ok_or_else(|| anyhow!("--first-seed: the last seed would overflow")))
+        .collect::<Result<_>>()?;
+    let device = sac_flow::parse_device(&args.device)?;
+    tch::set_num_threads(args.learner_threads);
+    let dir = args.configs.join(&args.profile).join("frontier-loop").join(&args.task);
+    if !dir.is_dir() {
+        bail!(
+            "no frontier-loop configs for task `{}` in profile `{}`: {} does not exist",
+            args.task,
+            args.profile,
+            dir.display()
+        );
+    }
+    let designs: Vec<&str> = match &args.design {
+        None => DESIGNS.to_vec(),
+        Some(d) if DESIGNS.contains(&d.as_str()) => vec![d.as_str()],
+        Some(d) => bail!("--design: expected one of {DESIGNS:?}, got `{d}`"),
+    };
+    // Every config is read and checked, and every target folder, before any work.
+    let mut plan = Vec::new();
+    for design in &designs {
+        let config = LoopConfig::from_profile(&dir, design).map_err(|e| anyhow!(e))?;
+        for &seed in &seeds {
+            let target = args.out.join("frontier-loop").join(&args.task).join(design).join(format!("seed-{seed}"));
+            if target.exists() && !args.force {
+                bail!("{} exists: pass --force to replace it", target.display());
+            }
+            plan.push((seed, *design, config.clone(), target));
+        }
+    }
+    let start = Instant::now();
+    for &seed in &seeds {
+        let mut done: Vec<(&str, Vec<Round>)> = Vec::new();
+        for (_, design, config, target) in plan.iter().filter(|p| p.0 == seed) {
+            let name = format!("frontier-loop/{}/{design}/seed-{seed}", args.task);
+            eprintln!("== {name} → {}", target.display());
+            let bar = ProgressBar::new(0);
+            bar.set_style(
+                ProgressStyle::with_template("   [{elapsed_precise}] {wide_bar:.cyan/blue} {human_pos}/{human_len} env steps ({per_sec}, ETA {eta})")
+                    .expect("the progress template is valid"),
+            );
+            let mut terminal = Terminal { bar };
+            // A replaced loop stays until its replacement is complete.
+            let partial = target.with_file_name(format!("seed-{seed}.partial"));
+            if partial.exists() {
+                std::fs::remove_dir_all(&partial).with_context(|| format!("cannot remove {}", partial.display()))?;
+            }
+            let t0 = Instant::now();
+            let rounds = frontier::run_loop(config, seed, device, &partial, &mut terminal)
+                .map_err(|e| anyhow!(e))
+                .with_context(|| format!("loop {}", partial.display()))?;
+            terminal.bar.finish_and_clear();
+            experiments::figures::frontier_rounds(&partial.join("rounds.png"), &name, config, &[(design, &rounds[..])])
+                .map_err(|e| anyhow!(e))?;
+            if target.exists() {
+                experiments::rundir::exchange(&partial, target).map_err(|e| anyhow!(e))?;
+                std::fs::remove_dir_all(&partial)
+                    .with_context(|| format!("cannot remove the replaced {}", partial.display()))?;
+            } else {
+                std::fs::rename(&partial, target)
+                    .with_context(|| format!("cannot move {} into place", partial.display()))?;
+            }
+            eprintln!("   done in {:.0} s", t0.elapsed().as_secs_f64());
+            done.push((design, rounds));
+        }
+        if done.len() == DESIGNS.len() {
+            let config = &plan.iter().find(|p| p.0 == seed).expect("a planned loop").2;
+            let path = args.out.join("frontier-loop").join(&args.task).join(format!("rounds-seed-{seed}.png"));
+            let panels: Vec<(&str, &[Round])> = done.iter().map(|(d, r)| (*d, r.as_slice())).collect();
+            experiments::figures::frontier_rounds(
+                &path,
+                &format!("frontier loop, {}, seed {seed}", args.task),
+                config,
+                &panels,
+            )
+            .map_err(|e| anyhow!(e))?;
+            eprintln!("== figure: {}", path.display());
+        }
+    }
+    eprintln!("== all loops done in {:.0} s", start.elapsed().as_secs_f64());
+    Ok(())
+}

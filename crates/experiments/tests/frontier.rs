@@ -1,0 +1,146 @@
+//! The deploy → collect → retrain loop: the real world's drift by hand, a fitted
+//! model that learns the drift where the data are and knows where they are not,
+//! a bound that holds where it was calibrated, the configs that ship, refused
+//! configs, and a whole (tiny) loop that writes its rounds.
+
+use std::path::Path;
+
+use boxworld::{Batch, BoxWorldConfig, Drift, Rect, RegionWalk, TimeEmbedding, Transitions};
+use experiments::frontier::{self, LoopConfig, LoopObserver, Swirl, WorldConfig};
+use glam::Vec2;
+use oracle::{Oracle, OracleConfig};
+use shaping::Shaping;
+
+fn configs() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default/frontier-loop/pure-exploration")
+}
+
+fn shipped(design: &str) -> LoopConfig {
+    LoopConfig::from_profile(&configs(), design).unwrap()
+}
+
+#[test]
+fn a_swirl_turns_about_its_center_and_fades() {
+    let world =
+        WorldConfig { swirls: vec![Swirl { center: [0.5, 0.5], radius: 0.1, strength: 0.02 }], wind: [0.01, 0.0] };
+    // At s − c = (0.1, 0): R₉₀ gives (0, 0.1)/r = (0, 1), faded by e^{−½}.
+    let d = world.drift(Vec2::new(0.6, 0.5));
+    assert!((d - Vec2::new(0.01, 0.02 * (-0.5_f32).exp())).length() < 1e-7, "{d}");
+    assert_eq!(world.drift(Vec2::new(0.5, 0.5)), Vec2::new(0.01, 0.0));
+    assert!((world.drift(Vec2::new(0.0, 0.0)) - Vec2::new(0.01, 0.0)).length() < 1e-6);
+}
+
+/// `D_0` of the shipped config on a world with a uniform wind, for the fit.
+fn windy_data(wind: [f32; 2]) -> (LoopConfig, Transitions, Drift) {
+    let mut config = shipped("vector-field");
+    config.world = WorldConfig { swirls: Vec::new(), wind };
+    let world = Drift::sample(16, |s| config.world.drift(s)).unwrap();
+    let data = frontier::first_dataset(&config, &world, 3).unwrap();
+    (config, data, world)
+}
+
+#[test]
+fn the_fit_learns_the_drift_where_the_data_are_and_knows_where_they_are_not() {
+    let (config, data, _) = windy_data([0.02, -0.01]);
+    let model = frontier::fit(&config, &data, 0.1).unwrap();
+    // Inside the data the correction is the wind; far from them it shrinks to zero.
+    for s in [Vec2::new(0.1, 0.1), Vec2::new(0.6, 0.07)] {
+        let g = model.correction.at(s);
+        assert!((g - Vec2::new(0.02, -0.01)).length() < 0.004, "ĝ{s} = {g}");
+        assert!(model.u.value(&s.to_array()) < 0.2, "U{s} = {}", model.u.value(&s.to_array()));
+    }
+    let far = Vec2::new(0.8, 0.85);
+    assert!(model.correction.at(far).length() < 0.002, "ĝ far = {}", model.correction.at(far));
+    assert!(model.u.value(&far.to_array()) > 0.95);
+    // The bound's scale is positive and finite, and U_mid = 0.5 has a level set.
+    assert!(model.bound_scale > 0.0 && model.bound_scale.is_finite());
+    assert!(oracle::extract_level_set(&model.u, 0.5, &oracle::LevelSetGrid::unit_square(64)).is_ok());
+}
+
+#[test]
+fn the_calibrated_bound_holds_on_fresh_transitions_from_the_data_region() {
+    let (config, data, world) = windy_data([0.015, 0.0]);
+    let model = frontier::fit(&config, &data, 0.1).unwrap();
+    // Fresh real transitions in the same region, from other streams.
+    let env = BoxWorldConfig { time_embedding: TimeEmbedding::None, ..Default::default() };
+    let mut batch = Batch::new(env, OracleConfig::default().build().unwrap(), Shaping::None, 32, 99).unwrap();
+    batch.set_drift(Some(world));
+    let fresh = RegionWalk::new(config.dataset.region.clone(), 0.1, 98).unwrap().collect(&mut batch, 100).unwrap();
+    let held = (0..fresh.len())
+        .filter(|&k| {
+            let at = |v: &[f32]| Vec2::new(v[2 * k], v[2 * k + 1]);
+            let (s, a, sn) = (at(fresh.states()), at(fresh.actions()), at(fresh.next_states()));
+            let predicted = (s + a.clamp(Vec2::splat(-0.1), Vec2::splat(0.1)) + model.correction.at(s))
+                .clamp(Vec2::ZERO, Vec2::ONE);
+            (sn - predicted).length() <= model.bound_scale * model.u.value(&s.to_array())
+        })
+        .count();
+    let rate = held as f64 / fresh.len() as f64;
+    assert!(rate >= 0.93, "the 95 % bound held on {:.1} % of {} fresh transitions", 100.0 * rate, fresh.len());
+}
+
+#[test]
+fn the_shipped_loops_parse_and_bad_ones_are_refused_by_name() {
+    for design in ["vector-field", "state-intrinsic", "pessimistic"] {
+        let c = shipped(design);
+        let run = c.run_config(0, 0).unwrap();
+        assert_eq!(run.u_mid(), c.u_mid, "{design}");
+        assert_eq!(run.env.monitor.u_mid, c.u_mid);
+    }
+    let refused = |edit: &dyn Fn(&mut LoopConfig), field: &str| {
+        let mut c = shipped("vector-field");
+        edit(&mut c);
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains(field), "expected an error naming {field}: {err}");
+    };
+    refused(&|c| c.rounds = 0, "rounds");
+    refused(&|c| c.u_mid = 1.5, "u_mid");
+    refused(&|c| c.coverage = 0.0, "coverage");
+    refused(&|c| c.gp.prior_std = 2.0, "gp.prior_std");
+    refused(&|c| c.world.swirls[0].radius = -1.0, "world.swirls[0].radius");
+    refused(&|c| c.dataset.region = vec![Rect { lo: [0.5, 0.5], hi: [0.4, 0.9] }], "dataset.region");
+    refused(&|c| c.policy["oracle"] = serde_json::json!({"kind": "gaussian"}), "policy.oracle");
+    refused(&|c| c.policy["train"]["n_envs"] = serde_json::json!(0), "train.n_envs");
+    let err = LoopConfig::from_profile(&configs(), "no-such-design").unwrap_err().to_string();
+    assert!(err.contains("no-such-design.json"), "{err}");
+}
+
+struct Lines(Vec<String>);
+
+impl LoopObserver for Lines {
+    fn line(&mut self, line: &str) {
+        self.0.push(line.to_string());
+    }
+}
+
+#[test]
+fn a_tiny_loop_writes_every_round() {
+    tch::set_num_threads(1);
+    let mut c = shipped("vector-field");
+    c.rounds = 1;
+    c.deploy_episodes = 4;
+    c.dataset.steps = 60;
+    c.policy["train"] = serde_json::json!({"n_envs": 4, "env_steps": 400, "warmup_steps": 200, "updates_per_step": 1, "eval_every_updates": 0, "eval_episodes": 4, "checkpoint_every_updates": 0});
+    c.policy["learner"] =
+        serde_json::json!({"actor": {"kind": "gaussian", "hidden": 16}, "critic_hidden": 16, "batch_size": 32});
+    let dir = tempfile::tempdir().unwrap();
+    let mut lines = Lines(Vec::new());
+    let rounds = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut lines).unwrap();
+    assert_eq!(rounds.len(), 2, "round 0 deployed, round 1 fitted on what it collected");
+    assert_eq!(rounds[0].metrics.deployed_steps, 4 * 60);
+    assert_eq!(rounds[1].metrics.transitions, rounds[0].metrics.transitions + 4 * 60);
+    assert_eq!(rounds[0].paths.len(), 4);
+    assert!(rounds.iter().all(|r| (0.0..=1.0).contains(&r.metrics.known_area) && r.metrics.bound_hit_rate > 0.5));
+    let csv = std::fs::read_to_string(dir.path().join("rounds.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(csv.starts_with("round,transitions,known_area,"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["rounds"].as_array().unwrap().len(), 2);
+    let d1 = Transitions::load(&dir.path().join("data/D_1.csv")).unwrap();
+    assert_eq!(d1.len(), rounds[1].metrics.transitions);
+    assert!(lines.0.iter().any(|l| l.starts_with("round 0: deployed 4 episodes")), "{:?}", lines.0);
+    experiments::figures::frontier_rounds(&dir.path().join("rounds.png"), "test", &c, &[("vector-field", &rounds[..])])
+        .unwrap();
+    assert!(std::fs::metadata(dir.path().join("rounds.png")).unwrap().len() > 10_000);
+}
