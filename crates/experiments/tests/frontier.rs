@@ -11,12 +11,12 @@ use glam::Vec2;
 use oracle::{Oracle, OracleConfig};
 use shaping::Shaping;
 
-fn configs() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default/frontier-loop/pure-exploration")
+fn configs(task: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default/frontier-loop").join(task)
 }
 
 fn shipped(design: &str) -> LoopConfig {
-    LoopConfig::from_profile(&configs(), design).unwrap()
+    LoopConfig::from_profile(&configs("pure-exploration"), design).unwrap()
 }
 
 #[test]
@@ -81,11 +81,15 @@ fn the_calibrated_bound_holds_on_fresh_transitions_from_the_data_region() {
 
 #[test]
 fn the_shipped_loops_parse_and_bad_ones_are_refused_by_name() {
-    for design in ["vector-field", "state-intrinsic", "pessimistic"] {
-        let c = shipped(design);
-        let run = c.run_config(0, 0).unwrap();
-        assert_eq!(run.u_mid(), c.u_mid, "{design}");
-        assert_eq!(run.env.monitor.u_mid, c.u_mid);
+    for task in ["pure-exploration", "goal-directed"] {
+        for design in ["vector-field", "state-intrinsic", "pessimistic"] {
+            let c = LoopConfig::from_profile(&configs(task), design).unwrap();
+            let run = c.run_config(0, 0).unwrap();
+            assert_eq!(run.u_mid(), c.u_mid, "{task}/{design}");
+            assert_eq!(run.env.monitor.u_mid, c.u_mid);
+            let goal = matches!(run.env.task, boxworld::TaskConfig::GoalDirected { .. });
+            assert_eq!(goal, task == "goal-directed");
+        }
     }
     let refused = |edit: &dyn Fn(&mut LoopConfig), field: &str| {
         let mut c = shipped("vector-field");
@@ -101,7 +105,7 @@ fn the_shipped_loops_parse_and_bad_ones_are_refused_by_name() {
     refused(&|c| c.dataset.region = vec![Rect { lo: [0.5, 0.5], hi: [0.4, 0.9] }], "dataset.region");
     refused(&|c| c.policy["oracle"] = serde_json::json!({"kind": "gaussian"}), "policy.oracle");
     refused(&|c| c.policy["train"]["n_envs"] = serde_json::json!(0), "train.n_envs");
-    let err = LoopConfig::from_profile(&configs(), "no-such-design").unwrap_err().to_string();
+    let err = LoopConfig::from_profile(&configs("pure-exploration"), "no-such-design").unwrap_err().to_string();
     assert!(err.contains("no-such-design.json"), "{err}");
 }
 

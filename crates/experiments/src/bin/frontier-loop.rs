@@ -1,7 +1,7 @@
 //! `frontier-loop`: the deploy → collect → retrain loop of `docs/frontier-loop.md`
 //! for each design and seed, from the same first dataset per seed, with one
-//! folder per loop (`rounds.csv`, `summary.json`, the datasets) and a figure per
-//! seed. `cargo xtask reproduce frontier-loop` runs it with libtorch set up.
+//! folder per loop (`rounds.csv`, `summary.json`, the datasets, a figure and a
+//! Rerun recording) and a figure and a recording of the three designs per seed. `cargo xtask reproduce frontier-loop` runs it with libtorch set up.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -138,6 +138,13 @@ fn main() -> Result<()> {
             terminal.bar.finish_and_clear();
             experiments::figures::frontier_rounds(&partial.join("rounds.png"), &name, config, &[(design, &rounds[..])])
                 .map_err(|e| anyhow!(e))?;
+            experiments::record::frontier_recording(
+                &partial.join("recording.rrd"),
+                &name,
+                config,
+                &[(design, &rounds[..])],
+            )
+            .map_err(|e| anyhow!(e))?;
             if target.exists() {
                 experiments::rundir::exchange(&partial, target).map_err(|e| anyhow!(e))?;
                 std::fs::remove_dir_all(&partial)
@@ -160,7 +167,15 @@ fn main() -> Result<()> {
                 &panels,
             )
             .map_err(|e| anyhow!(e))?;
-            eprintln!("== figure: {}", path.display());
+            let recording = path.with_file_name(format!("recording-seed-{seed}.rrd"));
+            experiments::record::frontier_recording(
+                &recording,
+                &format!("frontier loop, {}, seed {seed}", args.task),
+                config,
+                &panels,
+            )
+            .map_err(|e| anyhow!(e))?;
+            eprintln!("== figure: {}\n== recording: {}", path.display(), recording.display());
         }
     }
     eprintln!("== all loops done in {:.0} s", start.elapsed().as_secs_f64());
