@@ -562,33 +562,6 @@ pub fn summary_scalars(s: &Summary, goal_directed: bool) -> Vec<(&'static str, f
     all.into_iter().filter(|(name, _)| wanted.contains(name)).filter_map(|(name, x)| Some((name, x?))).collect()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_visitation_density_is_the_share_of_states_per_cell() {
-        let states = vec![
-            vec![Vec2::new(0.1, 0.1), Vec2::new(0.9, 0.9)],
-            // An upper edge counts in the last cell; outside the box is clamped in.
-            vec![Vec2::new(1.0, 1.0), Vec2::new(0.9, 0.2), Vec2::new(-0.5, 0.7)],
-        ];
-        let d = visit_density(&states, 2);
-        // Row-major, `y` increasing: (x < ½, y < ½), (x ≥ ½, y < ½), (x < ½, y ≥ ½), (x ≥ ½, y ≥ ½).
-        assert_eq!(d, vec![0.2, 0.2, 0.2, 0.4]);
-        assert_eq!(visit_density(&[], 3), vec![0.0; 9]);
-    }
-
-    #[test]
-    fn only_the_scenarios_own_metrics_are_plotted() {
-        let s = crate::metrics::summarize(&[]);
-        let names = |gd| summary_scalars(&s, gd).into_iter().map(|(n, _)| n).collect::<Vec<_>>();
-        assert!(names(true).iter().all(|n| scenario_metrics(true).contains(n)));
-        assert!(names(false).iter().all(|n| scenario_metrics(false).contains(n)));
-        assert!(!names(false).contains(&"success_rate") && !names(true).contains(&"coverage"));
-    }
-}
-
 /// The frontier loop's recording (`docs/frontier-loop.md`): on the `round`
 /// timeline, for each design, the simulator's true error `‖d − ĝ_k‖` as an image,
 /// the edge of the known region `U_k = U_mid` (white) and the round's deployed
@@ -705,4 +678,31 @@ pub fn frontier_recording(
     rec.flush_blocking().map_err(|e| RunError::Record(e.to_string()))?;
     drop(rec);
     crate::rundir::persist(tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_visitation_density_is_the_share_of_states_per_cell() {
+        let states = vec![
+            vec![Vec2::new(0.1, 0.1), Vec2::new(0.9, 0.9)],
+            // An upper edge counts in the last cell; outside the box is clamped in.
+            vec![Vec2::new(1.0, 1.0), Vec2::new(0.9, 0.2), Vec2::new(-0.5, 0.7)],
+        ];
+        let d = visit_density(&states, 2);
+        // Row-major, `y` increasing: (x < ½, y < ½), (x ≥ ½, y < ½), (x < ½, y ≥ ½), (x ≥ ½, y ≥ ½).
+        assert_eq!(d, vec![0.2, 0.2, 0.2, 0.4]);
+        assert_eq!(visit_density(&[], 3), vec![0.0; 9]);
+    }
+
+    #[test]
+    fn only_the_scenarios_own_metrics_are_plotted() {
+        let s = crate::metrics::summarize(&[]);
+        let names = |gd| summary_scalars(&s, gd).into_iter().map(|(n, _)| n).collect::<Vec<_>>();
+        assert!(names(true).iter().all(|n| scenario_metrics(true).contains(n)));
+        assert!(names(false).iter().all(|n| scenario_metrics(false).contains(n)));
+        assert!(!names(false).contains(&"success_rate") && !names(true).contains(&"coverage"));
+    }
 }
