@@ -244,6 +244,10 @@ pub struct RoundMetrics {
     /// Fraction of held-out real transitions (a grid of starts over the box, random
     /// actions) where the bound held.
     pub bound_hit_rate: f64,
+    /// Assumption 1 on the learned `U_k`: the smallest `‖∇U_k‖` on the level set
+    /// `U_k = U_mid` (none if the level set is empty). Positive: `U_mid` is a
+    /// regular value, and the level set a union of smooth curves.
+    pub level_set_min_grad: Option<f32>,
     /// Fraction of the area grid's cells the round's deployment visited and `D_k`
     /// had not (none in the last round, which is not deployed).
     pub new_area: f64,
@@ -445,6 +449,8 @@ fn measure(
         known += (model.u.value(&s.to_array()) < config.u_mid) as usize;
         error += f64::from((world.drift(s) - model.correction.at(s)).length());
     }
+    // Assumption 1, checked with g0 = 0: the report's smallest gradient is the number.
+    let regular = oracle::check_regularity(&model.u, config.u_mid, 0.0, &oracle::LevelSetGrid::unit_square(128)).ok();
     RoundMetrics {
         round,
         transitions: data.len(),
@@ -452,6 +458,7 @@ fn measure(
         sim_error: error / (m * m) as f64,
         bound_scale: model.bound_scale,
         bound_hit_rate: hit,
+        level_set_min_grad: regular.map(|r| r.min_grad_norm),
         new_area: 0.0,
         unsafe_fraction: 0.0,
         success: None,
@@ -526,12 +533,13 @@ pub fn run_loop(
         let hit = bound_hit_rate(config, &model, &world, &run.env, stream_seed(seed, "check", k as u64))?;
         let mut metrics = measure(config, k, &data, &model, &config.world, hit);
         observer.line(&format!(
-            "round {k}: {} transitions, known area {:.3}, simulator error {:.4}, bound c = {:.3} (holds on {:.1} % of held-out real steps)",
+            "round {k}: {} transitions, known area {:.3}, simulator error {:.4}, bound c = {:.3} (holds on {:.1} % of held-out real steps), min ‖∇U‖ on the level set {}",
             data.len(),
             metrics.known_area,
             metrics.sim_error,
             metrics.bound_scale,
-            100.0 * hit
+            100.0 * hit,
+            metrics.level_set_min_grad.map_or("- (empty)".into(), |g| format!("{g:.3}"))
         ));
         let mut paths = Vec::new();
         if k < config.rounds {
@@ -577,17 +585,18 @@ pub fn run_loop(
 /// `rounds.csv` and `summary.json` of the rounds so far, each written whole.
 fn write_rounds(dir: &Path, rounds: &[Round]) -> Result<(), RunError> {
     let mut csv = String::from(
-        "round,transitions,known_area,sim_error,bound_scale,bound_hit_rate,new_area,unsafe_fraction,success,deployed_steps\n",
+        "round,transitions,known_area,sim_error,bound_scale,bound_hit_rate,level_set_min_grad,new_area,unsafe_fraction,success,deployed_steps\n",
     );
     for r in rounds.iter().map(|r| &r.metrics) {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{}\n",
             r.round,
             r.transitions,
             r.known_area,
             r.sim_error,
             r.bound_scale,
             r.bound_hit_rate,
+            r.level_set_min_grad.map(|g| g.to_string()).unwrap_or_default(),
             r.new_area,
             r.unsafe_fraction,
             r.success.map(|s| s.to_string()).unwrap_or_default(),

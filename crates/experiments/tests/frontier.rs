@@ -138,6 +138,10 @@ fn a_tiny_loop_writes_every_round() {
     let csv = std::fs::read_to_string(dir.path().join("rounds.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
     assert!(csv.starts_with("round,transitions,known_area,"));
+    assert!(
+        rounds.iter().all(|r| r.metrics.level_set_min_grad.is_some_and(|g| g > 0.0)),
+        "Assumption 1 on the learned U"
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["rounds"].as_array().unwrap().len(), 2);
