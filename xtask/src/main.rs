@@ -506,6 +506,7 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
 }
 
 mod libtorch;
+mod loop_results;
 mod packages;
 mod python;
 mod results;

@@ -22,6 +22,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde_json::Value;
 
+use crate::loop_results::{self, LoopRun};
+
 /// The scenarios, as named in run folders.
 pub const SCENARIOS: [&str; 2] = ["goal-directed", "pure-exploration"];
 /// The line that opens a generated block; the set and scenario follow it.
@@ -65,7 +67,9 @@ impl Run {
 /// Every finished run under `dir`, sorted by set, scenario, design and seed.
 /// Interrupted runs (whose `summary.json` says `"interrupted": true`) are
 /// returned apart, as paths, so that a table never mixes them in silently.
-pub fn collect(dir: &Path) -> Result<(Vec<Run>, Vec<PathBuf>)> {
+/// The frontier loop's runs (a `summary.json` with `rounds`) are returned apart too
+/// ([`crate::loop_results`]).
+pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)> {
     if !dir.is_dir() {
         bail!(
             "results folder {}: not a folder (expected runs as [<set>/]<scenario>/<design>/seed-<k>/)",
@@ -74,9 +78,17 @@ pub fn collect(dir: &Path) -> Result<(Vec<Run>, Vec<PathBuf>)> {
     }
     let mut summaries = Vec::new();
     find_summaries(dir, &mut summaries)?;
-    let (mut runs, mut interrupted) = (Vec::new(), Vec::new());
+    let (mut runs, mut loops, mut interrupted) = (Vec::new(), Vec::new(), Vec::new());
     for path in summaries {
         let rel = path.strip_prefix(dir).expect("found under dir");
+        let summary = read_json(&path)?;
+        if loop_results::is_loop(&summary) {
+            let run = loop_results::from_summary(rel, summary).with_context(|| {
+                format!("{}: expected [<set>/]<task>/<design>/seed-<k>/summary.json", path.display())
+            })?;
+            loops.push(run);
+            continue;
+        }
         let parts: Vec<String> = rel.iter().map(|p| p.to_string_lossy().into_owned()).collect();
         let n = parts.len();
         let layout = || {
@@ -90,7 +102,6 @@ pub fn collect(dir: &Path) -> Result<(Vec<Run>, Vec<PathBuf>)> {
         }
         let seed = parts[n - 2].strip_prefix("seed-").and_then(|k| k.parse().ok()).with_context(layout)?;
         let run_dir = path.parent().expect("a file has a parent");
-        let summary = read_json(&path)?;
         if summary["interrupted"].as_bool() == Some(true) {
             interrupted.push(run_dir.to_path_buf());
             continue;
@@ -121,7 +132,7 @@ pub fn collect(dir: &Path) -> Result<(Vec<Run>, Vec<PathBuf>)> {
         ))
     });
     interrupted.sort();
-    Ok((runs, interrupted))
+    Ok((runs, loops, interrupted))
 }
 
 /// The vector field first, then the baseline, then any other design.
@@ -497,7 +508,7 @@ pub fn groups(runs: &[Run]) -> Vec<(String, String)> {
 
 /// `text` with every generated block replaced by the block of its set and
 /// scenario from `runs`.
-pub fn regenerate(text: &str, runs: &[Run]) -> Result<String> {
+pub fn regenerate(text: &str, runs: &[Run], loops: &[LoopRun]) -> Result<String> {
     let mut out = String::with_capacity(text.len());
     let mut lines = text.lines().enumerate();
     while let Some((n, line)) = lines.next() {
@@ -508,7 +519,12 @@ pub fn regenerate(text: &str, runs: &[Run]) -> Result<String> {
             .strip_suffix(" -->")
             .with_context(|| format!("line {}: expected `{BLOCK_START}<set>/<scenario> -->`", n + 1))?;
         let (set, scenario) = name.rsplit_once('/').unwrap_or(("", name));
-        out.push_str(&block(runs, set, scenario).with_context(|| format!("line {}", n + 1))?);
+        let generated = if loop_results::has_block(loops, set, scenario) {
+            loop_results::block(loops, set, scenario)
+        } else {
+            block(runs, set, scenario)
+        };
+        out.push_str(&generated.with_context(|| format!("line {}", n + 1))?);
         loop {
             match lines.next() {
                 Some((_, l)) if l == BLOCK_END => break,
@@ -524,11 +540,11 @@ pub fn regenerate(text: &str, runs: &[Run]) -> Result<String> {
 
 /// `cargo xtask results`: prints every set's tables, or rewrites `write`'s blocks.
 pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
-    let (runs, interrupted) = collect(dir)?;
+    let (runs, loops, interrupted) = collect_all(dir)?;
     for p in &interrupted {
         eprintln!("left out, interrupted: {}", p.display());
     }
-    if runs.is_empty() {
+    if runs.is_empty() && loops.is_empty() {
         bail!("no finished runs under {} (expected [<set>/]<scenario>/<design>/seed-<k>/summary.json)", dir.display());
     }
     match write {
@@ -537,13 +553,19 @@ pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
                 let title = if set.is_empty() { scenario.clone() } else { format!("{set}/{scenario}") };
                 println!("## {title}\n\n{}", block(&runs, &set, &scenario)?);
             }
+            let loop_groups: BTreeSet<(String, String)> =
+                loops.iter().map(|r| (r.set.clone(), r.task.clone())).collect();
+            for (set, task) in loop_groups {
+                let title = if set.is_empty() { task.clone() } else { format!("{set}/{task}") };
+                println!("## {title} (frontier loop)\n\n{}", loop_results::block(&loops, &set, &task)?);
+            }
         }
         Some(file) => {
             let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
             if !text.lines().any(|l| l.starts_with(BLOCK_START)) {
                 bail!("{}: no generated block (a line `{BLOCK_START}<set>/<scenario> -->`) to fill", file.display());
             }
-            let new = regenerate(&text, &runs)?;
+            let new = regenerate(&text, &runs, &loops)?;
             crate::write_atomic(file, new.as_bytes())?;
             eprintln!("{}: {} generated blocks rewritten", file.display(), new.matches(BLOCK_START).count());
         }
@@ -589,7 +611,7 @@ mod tests {
         write_run(p, "default/goal-directed/state-intrinsic/seed-0", &summary(0.0, 1.0, 12.0, 0.0));
         write_run(p, "default/goal-directed/state-intrinsic/seed-1", &summary(0.15, 1.0, 12.0, 0.0));
         write_run(p, "default/goal-directed/vector-field/seed-2", &json!({"interrupted": true}));
-        let (runs, interrupted) = collect(p).unwrap();
+        let (runs, _, interrupted) = collect_all(p).unwrap();
         assert_eq!(runs.len(), 4);
         assert_eq!(interrupted, vec![p.join("default/goal-directed/vector-field/seed-2")]);
         let text = block(&runs, "default", "goal-directed").unwrap();
@@ -615,9 +637,9 @@ mod tests {
     fn a_folder_outside_the_layout_is_named() {
         let tmp = tempfile::tempdir().unwrap();
         write_run(tmp.path(), "goal-directed/seed-0", &summary(0.4, 1.0, 50.0, 0.02));
-        let e = format!("{:#}", collect(tmp.path()).unwrap_err());
+        let e = format!("{:#}", collect_all(tmp.path()).unwrap_err());
         assert!(e.contains("goal-directed/seed-0/summary.json") && e.contains("<scenario>/<design>/seed-<k>"), "{e}");
-        let e = format!("{:#}", collect(&tmp.path().join("absent")).unwrap_err());
+        let e = format!("{:#}", collect_all(&tmp.path().join("absent")).unwrap_err());
         assert!(e.contains("absent") && e.contains("not a folder"), "{e}");
     }
 
@@ -634,7 +656,7 @@ mod tests {
         let ck = tmp.path().join("pure-exploration/vector-field/seed-3/checkpoints/final");
         std::fs::create_dir_all(&ck).unwrap();
         std::fs::write(ck.join("alpha.safetensors"), bytes).unwrap();
-        let (runs, _) = collect(tmp.path()).unwrap();
+        let (runs, _, _) = collect_all(tmp.path()).unwrap();
         assert_eq!((runs[0].set.as_str(), runs[0].seed), ("", 3));
         assert!((runs[0].alpha.unwrap() - 0.5).abs() < 1e-6);
     }
@@ -643,32 +665,32 @@ mod tests {
     fn only_the_generated_blocks_are_rewritten() {
         let tmp = tempfile::tempdir().unwrap();
         write_run(tmp.path(), "default/goal-directed/vector-field/seed-0", &summary(0.4, 1.0, 50.0, 0.02));
-        let (runs, _) = collect(tmp.path()).unwrap();
+        let (runs, _, _) = collect_all(tmp.path()).unwrap();
         let text =
             format!("# Title\n\nprose\n{BLOCK_START}default/goal-directed -->\nold table\n{BLOCK_END}\nmore prose\n");
-        let new = regenerate(&text, &runs).unwrap();
+        let new = regenerate(&text, &runs, &[]).unwrap();
         assert!(new.starts_with("# Title\n\nprose\n<!-- cargo xtask results: default/goal-directed -->\nRuns: "));
         assert!(new.ends_with(&format!("{BLOCK_END}\nmore prose\n")) && !new.contains("old table"));
-        assert_eq!(regenerate(&new, &runs).unwrap(), new, "regenerating is stable");
+        assert_eq!(regenerate(&new, &runs, &[]).unwrap(), new, "regenerating is stable");
         let unclosed = format!("{BLOCK_START}default/goal-directed -->\nold\n");
         assert!(
-            format!("{:#}", regenerate(&unclosed, &runs).unwrap_err())
+            format!("{:#}", regenerate(&unclosed, &runs, &[]).unwrap_err())
                 .contains("no `<!-- end of generated tables -->`")
         );
         let unknown = format!("{BLOCK_START}ablation/goal-directed -->\n{BLOCK_END}\n");
-        assert!(format!("{:#}", regenerate(&unknown, &runs).unwrap_err()).contains("line 1"));
+        assert!(format!("{:#}", regenerate(&unknown, &runs, &[]).unwrap_err()).contains("line 1"));
     }
 
     /// Every published table is what the committed runs give.
     #[test]
     fn docs_results_md_is_generated_from_docs_results() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-        let (runs, interrupted) = collect(&root.join("docs/results")).unwrap();
+        let (runs, _, interrupted) = collect_all(&root.join("docs/results")).unwrap();
         assert!(interrupted.is_empty(), "{interrupted:?}");
         let text = std::fs::read_to_string(root.join("docs/results.md")).unwrap();
         assert!(text.contains(BLOCK_START));
         assert!(
-            regenerate(&text, &runs).unwrap() == text,
+            regenerate(&text, &runs, &[]).unwrap() == text,
             "docs/results.md is out of date: run `cargo xtask results --write docs/results.md`"
         );
     }
