@@ -685,12 +685,12 @@ mod tests {
     #[test]
     fn docs_results_md_is_generated_from_docs_results() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-        let (runs, _, interrupted) = collect_all(&root.join("docs/results")).unwrap();
+        let (runs, loops, interrupted) = collect_all(&root.join("docs/results")).unwrap();
         assert!(interrupted.is_empty(), "{interrupted:?}");
         let text = std::fs::read_to_string(root.join("docs/results.md")).unwrap();
         assert!(text.contains(BLOCK_START));
         assert!(
-            regenerate(&text, &runs, &[]).unwrap() == text,
+            regenerate(&text, &runs, &loops).unwrap() == text,
             "docs/results.md is out of date: run `cargo xtask results --write docs/results.md`"
         );
     }
