@@ -261,6 +261,7 @@ pub struct RoundMetrics {
 }
 
 /// The fitted model of one round.
+#[derive(Debug, Clone)]
 pub struct Model {
     /// `U_k`, tabulated.
     pub u: GridOracle,
@@ -467,6 +468,7 @@ fn measure(
 }
 
 /// One round's record: its metrics and, where it was deployed, the paths.
+#[derive(Debug, Clone)]
 pub struct Round {
     /// The metrics.
     pub metrics: RoundMetrics,
@@ -510,25 +512,70 @@ pub fn first_dataset(config: &LoopConfig, world: &Drift, seed: u64) -> Result<Tr
     Ok(walk.collect(&mut batch, config.dataset.steps)?)
 }
 
+/// What a finished round leaves for a resumed loop: its metrics and deployed
+/// paths (its model is fitted again from its dataset, which gives the same one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RoundRecord {
+    metrics: RoundMetrics,
+    paths: Vec<Vec<[f32; 2]>>,
+}
+
 /// Runs the loop of one design and seed into `dir` (`rounds.csv`,
-/// `summary.json`, the datasets `data/D_k.csv`), returning its rounds.
+/// `summary.json`, the datasets `data/D_k.csv` and each finished round's
+/// `data/round-k.json`), returning its rounds.
+///
+/// Round `k` is finished once `D_{k+1}` and then `round-k.json` are written. With
+/// `resume`, the finished rounds of a loop already in `dir` (made with this same
+/// config) are read back, their models fitted again from their datasets, and the
+/// loop goes on from the first unfinished round: every round's policy is trained
+/// from seeds of its own, so the numbers are those of the uninterrupted loop. A
+/// crash therefore loses at most the round it happened in.
 pub fn run_loop(
     config: &LoopConfig,
     seed: u64,
     device: tch::Device,
     dir: &Path,
     observer: &mut impl LoopObserver,
+    resume: bool,
 ) -> Result<Vec<Round>, RunError> {
     config.validate()?;
+    let config_json = serde_json::to_string_pretty(config)?;
+    let saved = dir.join("config.json");
+    if resume && saved.is_file() {
+        let old = std::fs::read_to_string(&saved).map_err(|e| RunError::io(&saved, e))?;
+        if old != config_json {
+            return Err(RunError::Resume {
+                dir: dir.to_path_buf(),
+                problem: "the loop there was made with another config (its config.json differs)".into(),
+            });
+        }
+    }
     std::fs::create_dir_all(dir.join("data")).map_err(|e| RunError::io(dir, e))?;
-    write_atomic(&dir.join("config.json"), serde_json::to_string_pretty(config)?)?;
+    write_atomic(&saved, &config_json)?;
     let world = Drift::sample(config.grid_cells, |s| config.world.drift(s))?;
-    let mut data = first_dataset(config, &world, seed)?;
+    let limit = config.run_config(seed, 0)?.env.action_limit;
     let mut rounds: Vec<Round> = Vec::new();
-    for k in 0..=config.rounds {
-        data.save(&dir.join(format!("data/D_{k}.csv")))?;
+    let record = |k: usize| dir.join(format!("data/round-{k}.json"));
+    let dataset = |k: usize| dir.join(format!("data/D_{k}.csv"));
+    if resume {
+        while rounds.len() <= config.rounds && record(rounds.len()).is_file() {
+            let k = rounds.len();
+            let text = std::fs::read_to_string(record(k)).map_err(|e| RunError::io(record(k), e))?;
+            let r: RoundRecord = serde_json::from_str(&text)?;
+            let model = fit(config, &Transitions::load(&dataset(k))?, limit)?;
+            let paths = r.paths.iter().map(|p| p.iter().map(|&v| Vec2::from_array(v)).collect()).collect();
+            observer.line(&format!("round {k}: finished before, kept (known area {:.3})", r.metrics.known_area));
+            rounds.push(Round { metrics: r.metrics, model, paths });
+        }
+    }
+    let mut data = match rounds.len() {
+        0 => first_dataset(config, &world, seed)?,
+        k => Transitions::load(&dataset(k))?,
+    };
+    for k in rounds.len()..=config.rounds {
+        data.save(&dataset(k))?;
         let run = config.run_config(seed, k)?;
-        let limit = run.env.action_limit;
         let model = fit(config, &data, limit)?;
         let hit = bound_hit_rate(config, &model, &world, &run.env, stream_seed(seed, "check", k as u64))?;
         let mut metrics = measure(config, k, &data, &model, &config.world, hit);
@@ -574,8 +621,12 @@ pub fn run_loop(
                 metrics.success.map(|s| format!(", success {s:.2}")).unwrap_or_default()
             ));
             data.extend(&deployed.data)?;
+            data.save(&dataset(k + 1))?;
             paths = deployed.paths;
         }
+        let saved =
+            RoundRecord { metrics, paths: paths.iter().map(|p| p.iter().map(|v| v.to_array()).collect()).collect() };
+        write_atomic(&record(k), serde_json::to_string(&saved)?)?;
         rounds.push(Round { metrics, model, paths });
         write_rounds(dir, &rounds)?;
     }

@@ -129,7 +129,7 @@ fn a_tiny_loop_writes_every_round() {
         serde_json::json!({"actor": {"kind": "gaussian", "hidden": 16}, "critic_hidden": 16, "batch_size": 32});
     let dir = tempfile::tempdir().unwrap();
     let mut lines = Lines(Vec::new());
-    let rounds = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut lines).unwrap();
+    let rounds = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut lines, false).unwrap();
     assert_eq!(rounds.len(), 2, "round 0 deployed, round 1 fitted on what it collected");
     assert_eq!(rounds[0].metrics.deployed_steps, 4 * 60);
     assert_eq!(rounds[1].metrics.transitions, rounds[0].metrics.transitions + 4 * 60);
@@ -151,4 +151,23 @@ fn a_tiny_loop_writes_every_round() {
     experiments::figures::frontier_rounds(&dir.path().join("rounds.png"), "test", &c, &[("vector-field", &rounds[..])])
         .unwrap();
     assert!(std::fs::metadata(dir.path().join("rounds.png")).unwrap().len() > 10_000);
+
+    // A loop stopped after its first round continues where it stopped, with the
+    // numbers of the uninterrupted loop.
+    std::fs::remove_file(dir.path().join("data/round-1.json")).unwrap();
+    let mut again = Lines(Vec::new());
+    let resumed = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut again, true).unwrap();
+    assert!(again.0[0].starts_with("round 0: finished before, kept"), "{:?}", again.0);
+    assert_eq!(resumed.len(), 2);
+    for (a, b) in rounds.iter().zip(&resumed) {
+        assert_eq!(a.metrics, b.metrics);
+        assert_eq!(a.paths, b.paths);
+        assert_eq!(a.model.bound_scale, b.model.bound_scale);
+    }
+    assert_eq!(std::fs::read_to_string(dir.path().join("rounds.csv")).unwrap(), csv);
+    // … but not with another config.
+    let mut other = c.clone();
+    other.deploy_episodes = 5;
+    let err = frontier::run_loop(&other, 5, tch::Device::Cpu, dir.path(), &mut Lines(Vec::new()), true).unwrap_err();
+    assert!(err.to_string().contains("another config"), "{err}");
 }

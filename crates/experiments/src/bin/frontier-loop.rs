@@ -38,6 +38,11 @@ struct Args {
     /// Replace existing loop folders (each only once its replacement is complete).
     #[arg(long)]
     force: bool,
+    /// Continue every unfinished loop of the command from its last finished round
+    /// (a finished loop is kept, a missing one starts). Refused for a loop made with
+    /// another config.
+    #[arg(long, conflicts_with = "force")]
+    resume: bool,
     /// libtorch's CPU threads for the learner (1: the numbers do not depend on the core count).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
     learner_threads: i32,
@@ -108,8 +113,11 @@ fn main() -> Result<()> {
         let config = LoopConfig::from_profile(&dir, design).map_err(|e| anyhow!(e))?;
         for &seed in &seeds {
             let target = args.out.join("frontier-loop").join(&args.task).join(design).join(format!("seed-{seed}"));
-            if target.exists() && !args.force {
-                bail!("{} exists: pass --force to replace it", target.display());
+            if target.exists() && !args.force && !args.resume {
+                bail!(
+                    "{} exists: pass --resume to continue it from its last finished round, or --force to replace it",
+                    target.display()
+                );
             }
             plan.push((seed, *design, config.clone(), target));
         }
@@ -126,13 +134,23 @@ fn main() -> Result<()> {
                     .expect("the progress template is valid"),
             );
             let mut terminal = Terminal { bar };
-            // A replaced loop stays until its replacement is complete.
+            // A loop runs in `seed-<k>.partial` and moves into place when complete, so a
+            // replaced loop stays until its replacement is.
             let partial = target.with_file_name(format!("seed-{seed}.partial"));
-            if partial.exists() {
+            if args.resume && target.join("summary.json").is_file() && !partial.exists() {
+                eprintln!("   finished in {}, kept", target.display());
+                // Read back (every round is finished) for the seed's figure.
+                let rounds = frontier::run_loop(config, seed, device, target, &mut terminal, true)
+                    .map_err(|e| anyhow!(e))
+                    .with_context(|| format!("loop {}", target.display()))?;
+                done.push((design, rounds));
+                continue;
+            }
+            if partial.exists() && !args.resume {
                 std::fs::remove_dir_all(&partial).with_context(|| format!("cannot remove {}", partial.display()))?;
             }
             let t0 = Instant::now();
-            let rounds = frontier::run_loop(config, seed, device, &partial, &mut terminal)
+            let rounds = frontier::run_loop(config, seed, device, &partial, &mut terminal, args.resume)
                 .map_err(|e| anyhow!(e))
                 .with_context(|| format!("loop {}", partial.display()))?;
             terminal.bar.finish_and_clear();
