@@ -159,7 +159,8 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
             match (v, o) {
                 (Some(v), Some(o)) => {
                     let met = v > 0.0 && v >= factor * o;
-                    let text = if o > 0.0 { format!("{:.1}×", v / o) } else { format!("{v:.3} against {o:.3}") };
+                    // A ratio to a growth of almost nothing says little: the two growths then.
+                    let text = if o >= 0.01 { format!("{:.1}×", v / o) } else { format!("{v:.3} against {o:.3}") };
                     (text, met)
                 }
                 _ => ("–".into(), false),
