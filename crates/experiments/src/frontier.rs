@@ -11,9 +11,10 @@
 //!    the oracle `U_k(s) = σ_k(s)/σ_f`, the posterior standard deviation of a
 //!    Gaussian process over the fitted states, normalised to `[0, 1]`: 0 where the
 //!    data are dense, 1 far from them. Both are tabulated on a grid.
-//! 2. **Calibrate.** The smallest `c_k` with `‖s' − clip(s + a + ĝ_k(s))‖ ≤ c_k·U_k(s)`
+//! 2. **Calibrate.** The smallest `c_k` with `‖(s' − clip(s + a)) − ĝ_k(s)‖ ≤ c_k·U_k(s)`
 //!    on a fraction `coverage` of the held-out transitions: `c_k·U_k` is the bound on
-//!    the simulator's error.
+//!    the simulator's error. (Deployments measure the error as
+//!    `‖s' − clip(s + a + ĝ_k(s))‖`, which differs only where a wall clips the step.)
 //! 3. **Train** a policy in the simulator (nominal step plus `ĝ_k`) with the design's
 //!    reward on `U_k`, at the level `U_mid` (the rule: halfway between known, 0, and
 //!    unknown, 1).
