@@ -382,6 +382,14 @@ fn package_libraries(packages: &[packages::Package]) -> Result<()> {
     // `--allow-dirty`: this checks what would be published from the working tree,
     // committed or not.
     cmd.args(["package", "--locked", "--allow-dirty"]);
+    // Cargo takes a registry package of a given version to be immutable: it reuses
+    // the sources it extracted and the build it made of it in an earlier run. The
+    // crates packaged here keep their version while their code changes, so each run
+    // packages and verifies them in a target folder of its own (a new path, so a
+    // new local registry too), removed afterwards.
+    std::fs::create_dir_all(target_dir())?;
+    let verify = tempfile::Builder::new().prefix("package-verify-").tempdir_in(target_dir())?;
+    cmd.env("CARGO_TARGET_DIR", verify.path());
     for p in &libraries {
         cmd.args(["--package", &p.name]);
     }
