@@ -9,6 +9,8 @@
 //! - [`scene`], [`figures`], [`record`]: the static picture of a run, drawn as PNG
 //!   figures (plotters) and as a Rerun recording;
 //! - [`rundir`]: a run directory's layout and the one atomic writer;
+//! - [`cli`]: the binaries' argument checks and how they move a finished run into
+//!   place;
 //! - [`run`]: one run end to end into its directory (what `cargo xtask reproduce`
 //!   does per design and seed);
 //! - [`frontier`]: the deploy → collect → retrain loop on a learned simulator and
@@ -32,6 +34,7 @@
 //! ```
 
 pub mod checkpoint;
+pub mod cli;
 pub mod config;
 pub mod ensemble;
 pub mod error;

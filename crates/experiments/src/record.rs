@@ -452,18 +452,23 @@ pub fn blueprint(goal_directed: bool) -> (Blueprint, Vec<String>) {
     ]);
     let root =
         Horizontal::new([world.into(), maps.into(), Vertical::new(views).into()]).with_column_shares([2.0, 1.0, 1.4]);
-    let layout = Blueprint::new(root)
+    // At the end: the final policy, and the whole training curve.
+    (opening_at_the_end(root, "update"), charts)
+}
+
+/// A layout of exactly `root` (no automatic views, the side panels and the time
+/// panel collapsed) that opens at the end of `timeline`.
+fn opening_at_the_end(root: impl Into<ContainerLike>, timeline: &str) -> Blueprint {
+    Blueprint::new(root)
         .with_auto_views(false)
         .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
         .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
         .with_time_panel(
             TimePanel::new()
                 .with_state(PanelState::Collapsed)
-                .with_timeline("update")
-                // At the end: the final policy, and the whole training curve.
+                .with_timeline(timeline)
                 .with_play_state(PlayState::Following),
-        );
-    (layout, charts)
+        )
 }
 
 /// An image of `cells`² pixels with the scale that makes it cover the unit
@@ -604,16 +609,7 @@ pub fn frontier_recording(
         series("bound's hit rate on held-out real steps", "bound_hit_rate"),
     ];
     let root = Vertical::new([Horizontal::new(maps).into(), Horizontal::new(views).into()]).with_row_shares([2.0, 1.0]);
-    let layout = Blueprint::new(root)
-        .with_auto_views(false)
-        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
-        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
-        .with_time_panel(
-            TimePanel::new()
-                .with_state(PanelState::Collapsed)
-                .with_timeline("round")
-                .with_play_state(PlayState::Following),
-        );
+    let layout = opening_at_the_end(root, "round");
     send_layout(&rec, layout, &charts)?;
     let cells = 64;
     let center =

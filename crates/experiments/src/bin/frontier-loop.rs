@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
+use experiments::cli::{check_name, partial_dir, replace_run, seed_range};
 use experiments::frontier::{self, LoopConfig, LoopObserver, Round};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -71,26 +72,11 @@ impl LoopObserver for Terminal {
     }
 }
 
-fn plain(flag: &str, name: &str) -> Result<()> {
-    if name.is_empty()
-        || name.starts_with('.')
-        || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-    {
-        bail!("{flag}: expected a plain folder name (letters, digits, `-`, `_`), got `{name}`");
-    }
-    Ok(())
-}
-
 fn main() -> Result<()> {
     let args = Args::parse();
-    plain("--task", &args.task)?;
-    plain("--profile", &args.profile)?;
-    if args.seeds == 0 || args.seeds > 10_000 {
-        bail!("--seeds: expected 1 to 10000, got {}", args.seeds);
-    }
-    let seeds: Vec<u64> = (0..args.seeds)
-        .map(|i| args.first_seed.checked_add(i).ok_or_else(|| anyhow!("--first-seed: the last seed would overflow")))
-        .collect::<Result<_>>()?;
+    check_name("--task", &args.task)?;
+    check_name("--profile", &args.profile)?;
+    let seeds: Vec<u64> = seed_range(args.first_seed, args.seeds)?.collect();
     let device = sac_flow::parse_device(&args.device)?;
     tch::set_num_threads(args.learner_threads);
     let dir = args.configs.join(&args.profile).join("frontier-loop").join(&args.task);
@@ -136,7 +122,7 @@ fn main() -> Result<()> {
             let mut terminal = Terminal { bar };
             // A loop runs in `seed-<k>.partial` and moves into place when complete, so a
             // replaced loop stays until its replacement is.
-            let partial = target.with_file_name(format!("seed-{seed}.partial"));
+            let partial = partial_dir(target);
             if args.resume && target.join("summary.json").is_file() && !partial.exists() {
                 eprintln!("   finished in {}, kept", target.display());
                 // Read back (every round is finished) for the seed's figure.
@@ -163,14 +149,7 @@ fn main() -> Result<()> {
                 &[(design, &rounds[..])],
             )
             .map_err(|e| anyhow!(e))?;
-            if target.exists() {
-                experiments::rundir::exchange(&partial, target).map_err(|e| anyhow!(e))?;
-                std::fs::remove_dir_all(&partial)
-                    .with_context(|| format!("cannot remove the replaced {}", partial.display()))?;
-            } else {
-                std::fs::rename(&partial, target)
-                    .with_context(|| format!("cannot move {} into place", partial.display()))?;
-            }
+            replace_run(&partial, target)?;
             eprintln!("   done in {:.0} s", t0.elapsed().as_secs_f64());
             done.push((design, rounds));
         }

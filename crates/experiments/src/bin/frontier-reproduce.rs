@@ -11,6 +11,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use boxworld::TaskConfig;
 use clap::Parser;
+use experiments::cli::{check_name, partial_dir, replace_run, seed_range};
 use experiments::figures::{self, Panel};
 use experiments::record::{self, Viewer};
 use experiments::run::{Outcome, Progress, Report, RunOptions, run_to_dir};
@@ -115,42 +116,9 @@ impl Report for Terminal {
 
 const DESIGNS: [&str; 2] = ["vector-field", "state-intrinsic"];
 
-/// The most seeds one command runs.
-const MAX_SEEDS: u64 = 10_000;
-
-/// A scenario or profile name becomes part of paths: it must be one plain folder
-/// name, never a way out of `--configs` or `--out`.
-fn check_name(flag: &str, name: &str) -> Result<()> {
-    let plain = !name.is_empty()
-        && !name.starts_with('.')
-        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-    if !plain {
-        bail!("{flag}: expected a plain folder name (letters, digits, `-`, `_`), got `{name}`");
-    }
-    Ok(())
-}
-
-/// The seeds `first, …, first + count − 1`, refused when they would overflow.
-fn seed_range(first: u64, count: u64) -> Result<std::ops::Range<u64>> {
-    if count == 0 || count > MAX_SEEDS {
-        bail!("--seeds: expected 1 to {MAX_SEEDS}, got {count}");
-    }
-    let end = first
-        .checked_add(count)
-        .ok_or_else(|| anyhow!("--first-seed {first} --seeds {count}: the last seed would pass {}", u64::MAX))?;
-    Ok(first..end)
-}
-
 /// Where the run of `design` and `seed` goes.
 fn run_dir(args: &Args, design: &str, seed: u64) -> PathBuf {
     args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"))
-}
-
-/// The sibling a run is trained in when `--force` replaces an existing one: the
-/// old run stays in place until the new one is complete.
-fn partial_dir(dir: &Path) -> PathBuf {
-    let name = dir.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
-    dir.with_file_name(format!("{name}.partial"))
 }
 
 /// Whether `dir` holds a finished run: a `summary.json` that is not the note of
@@ -160,17 +128,6 @@ fn finished(dir: &Path) -> bool {
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .is_some_and(|v| v.get("interrupted").is_none())
-}
-
-/// Swaps the finished run in `partial` with the old one in `dir` (in one step on
-/// Linux), then deletes the old one.
-fn replace_run(partial: &Path, dir: &Path) -> Result<()> {
-    if !dir.exists() {
-        return std::fs::rename(partial, dir).with_context(|| format!("cannot move {} into place", partial.display()));
-    }
-    experiments::rundir::exchange(partial, dir).map_err(|e| anyhow!(e))?;
-    std::fs::remove_dir_all(partial)
-        .with_context(|| format!("cannot remove the replaced run, now in {}", partial.display()))
 }
 
 fn main() -> Result<()> {
