@@ -80,6 +80,57 @@ pub struct BatchState {
     pub obs: Vec<f32>,
 }
 
+impl BatchState {
+    /// The environments of `parts`, one after another: the state of a batch made
+    /// of those batches side by side ([`Batch::with_seeds`]).
+    pub fn concat(parts: &[BatchState]) -> BatchState {
+        let mut all = BatchState {
+            pos: Vec::new(),
+            u: Vec::new(),
+            gx: Vec::new(),
+            gy: Vec::new(),
+            t: Vec::new(),
+            rng: Vec::new(),
+            episode: Vec::new(),
+            obs: Vec::new(),
+        };
+        for p in parts {
+            all.pos.extend_from_slice(&p.pos);
+            all.u.extend_from_slice(&p.u);
+            all.gx.extend_from_slice(&p.gx);
+            all.gy.extend_from_slice(&p.gy);
+            all.t.extend_from_slice(&p.t);
+            all.rng.extend_from_slice(&p.rng);
+            all.episode.extend_from_slice(&p.episode);
+            all.obs.extend_from_slice(&p.obs);
+        }
+        all
+    }
+
+    /// Environments `start..start + len` of this state, as the state of a batch of
+    /// `len` environments.
+    ///
+    /// # Panics
+    ///
+    /// When the range does not lie within the state's environments.
+    pub fn slice(&self, start: usize, len: usize) -> BatchState {
+        let n = self.u.len();
+        assert!(start + len <= n, "environments {start}..{} of a state of {n}", start + len);
+        let od = self.obs.len() / n.max(1);
+        let r = start..start + len;
+        BatchState {
+            pos: self.pos[2 * start..2 * (start + len)].to_vec(),
+            u: self.u[r.clone()].to_vec(),
+            gx: self.gx[r.clone()].to_vec(),
+            gy: self.gy[r.clone()].to_vec(),
+            t: self.t[r.clone()].to_vec(),
+            rng: self.rng[r.clone()].to_vec(),
+            episode: self.episode[r].to_vec(),
+            obs: self.obs[od * start..od * (start + len)].to_vec(),
+        }
+    }
+}
+
 /// The per-environment state and outputs of a contiguous run of environments (the
 /// whole batch, or one rayon task's chunk of it).
 struct Envs<'a> {
@@ -458,6 +509,27 @@ impl Batch {
             shaping,
             drift: None,
         };
+        batch.reset();
+        Ok(batch)
+    }
+
+    /// `n` environments for each of `seeds`, side by side: environments
+    /// `k·n .. (k + 1)·n` have the random streams, and so the trajectories under
+    /// the same actions, of `Batch::new(…, n, seeds[k])`'s environments. One
+    /// batch steps several seeds' environments at once.
+    pub fn with_seeds(
+        config: BoxWorldConfig,
+        oracle: AnyOracle,
+        shaping: Shaping,
+        n: usize,
+        seeds: &[u64],
+    ) -> Result<Self, BoxWorldError> {
+        if seeds.is_empty() {
+            return Err(BoxWorldError::field("seeds", "at least one seed", 0));
+        }
+        let mut batch = Self::new(config, oracle, shaping, n * seeds.len(), seeds[0])?;
+        let streams: Vec<RngState> = seeds.iter().flat_map(|&seed| (0..n).map(move |i| env_rng(seed, i))).collect();
+        batch.rng = rng::groups(&streams, pad_rng);
         batch.reset();
         Ok(batch)
     }

@@ -424,3 +424,35 @@ fn a_drift_moves_every_step_and_can_be_removed() {
     b.step(&[0.0, 0.0, 0.0, 0.0]).unwrap();
     assert!((b.positions()[0] - 0.58).abs() < 1e-5);
 }
+
+/// A batch of several seeds' environments side by side steps each seed's
+/// environments exactly as that seed's own batch does (odd sizes, so the seeds'
+/// environments straddle the kernels' groups of 8), and its state splits into
+/// theirs.
+#[test]
+fn a_batch_of_seeds_is_the_seeds_batches_side_by_side() {
+    let (config, n, seeds) = (BoxWorldConfig::default(), 11, [3_u64, 90, 4]);
+    let shaping = || ShapingConfig::vector_field().build(2).unwrap();
+    let mut together = Batch::with_seeds(config.clone(), bump(), shaping(), n, &seeds).unwrap();
+    let mut alone: Vec<Batch> =
+        seeds.iter().map(|&s| Batch::new(config.clone(), bump(), shaping(), n, s).unwrap()).collect();
+    for step in 0..130 {
+        let actions: Vec<f32> =
+            (0..2 * n * seeds.len()).map(|i| ((i * 7 + step * 13) % 21) as f32 / 100.0 - 0.1).collect();
+        together.step(&actions).unwrap();
+        for (k, b) in alone.iter_mut().enumerate() {
+            b.step(&actions[2 * n * k..2 * n * (k + 1)]).unwrap();
+            let od = b.obs_dim();
+            assert_eq!(&together.obs()[od * n * k..od * n * (k + 1)], b.obs(), "seed {k}, step {step}");
+            assert_eq!(&together.rewards()[n * k..n * (k + 1)], b.rewards());
+            assert_eq!(&together.truncated()[n * k..n * (k + 1)], b.truncated());
+        }
+    }
+    let state = together.state();
+    let parts: Vec<BatchState> = (0..seeds.len()).map(|k| state.slice(k * n, n)).collect();
+    for (part, b) in parts.iter().zip(&alone) {
+        assert_eq!(part, &b.state());
+    }
+    assert_eq!(BatchState::concat(&parts), state);
+    assert!(Batch::with_seeds(config, bump(), shaping(), n, &[]).is_err());
+}

@@ -47,7 +47,7 @@ struct StateRef<'a> {
 /// `history`, in one step.
 pub fn save(dir: &Path, snapshot: &Snapshot<'_>, history: &RecordHistory) -> Result<(), RunError> {
     replace_dir(dir, |tmp| {
-        snapshot.sac.save(tmp)?;
+        snapshot.sac.save_agent(snapshot.agent, tmp)?;
         snapshot.replay.save(tmp)?;
         let state = StateRef { envs: &snapshot.envs, driver: snapshot.state, recording: history };
         let path = tmp.join("state.json");

@@ -82,6 +82,9 @@ pub enum RunError {
         /// The operating system's error.
         source: std::io::Error,
     },
+    /// Runs that cannot be trained as one batch.
+    #[error("cannot train these runs as one batch: {0}")]
+    Batch(String),
     /// The learner's losses stopped being finite numbers.
     #[error(
         "training diverged at update {updates}: the {quantity} is {value}. Lower the reward's scale (shaping.k_align, shaping.k_rot) or the learning rates"

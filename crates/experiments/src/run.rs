@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use boxworld::{Dynamics, TaskConfig};
 use glam::Vec2;
-use sac_flow::{Sac, UpdateStats};
+use sac_flow::UpdateStats;
 
 use crate::checkpoint;
 use crate::figures::{self, Panel};
@@ -178,7 +178,7 @@ impl Observer for DirObserver<'_> {
         self.recorder.training(updates, stats)
     }
 
-    fn eval(&mut self, _sac: &Sac, point: &EvalPoint, states: &[Vec<Vec2>]) -> Result<(), RunError> {
+    fn eval(&mut self, point: &EvalPoint, states: &[Vec<Vec2>]) -> Result<(), RunError> {
         let density = visit_density(states, VISITATION_CELLS);
         self.recorder.eval_density(point, &density)?;
         self.history.evals.push((*point, density));
@@ -392,7 +392,7 @@ pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<
     figures::training_curves(&dir.figure("training.png"), &[panel], goal_directed)?;
 
     summaries.insert("updates".into(), sac.updates().into());
-    summaries.insert("alpha".into(), sac.alpha().into());
+    summaries.insert("alpha".into(), sac.alpha(0).into());
     summaries.insert("env_steps".into(), trained.env_steps.into());
     summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
     write_atomic(&dir.summary(), serde_json::to_string_pretty(&summaries)?)?;

@@ -1,13 +1,16 @@
 //! The training driver: a vectorised box-world batch feeding a SAC learner, with
 //! random warm-up, several gradient updates per batch step and periodic
-//! frozen-policy evaluation (`docs/design.md`, "The metrics").
+//! frozen-policy evaluation (`docs/design.md`, "The metrics"). [`train_batch`]
+//! trains several seeds of one configuration as one: one box-world batch holds
+//! every seed's environments and one learner every seed's agent, and each seed
+//! computes exactly what it computes alone ([`train`]).
 
 use boxworld::{Batch, BatchState, BoxWorldConfig, Drift, Dynamics};
 use glam::Vec2;
 use oracle::AnyOracle;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use sac_flow::{ReplayBuffer, Sac, UpdateStats, stream_seed};
+use sac_flow::{Minibatch, ReplayBuffer, Sac, UpdateStats, stream_seed};
 use serde::{Deserialize, Serialize};
 use shaping::Shaping;
 
@@ -50,7 +53,7 @@ pub trait Observer {
     }
     /// After every periodic evaluation (a good moment for a checkpoint), with
     /// each evaluation episode's visited states.
-    fn eval(&mut self, _sac: &Sac, _point: &EvalPoint, _states: &[Vec<Vec2>]) -> Result<(), RunError> {
+    fn eval(&mut self, _point: &EvalPoint, _states: &[Vec<Vec2>]) -> Result<(), RunError> {
         Ok(())
     }
     /// Whenever the run reaches a checkpoint (every `train.checkpoint_every_updates`
@@ -88,8 +91,10 @@ pub struct LoopState {
 /// temperature, counters), the replay buffer with its sampling stream, the
 /// environments with theirs, and the driver's state.
 pub struct Snapshot<'a> {
-    /// The learner.
+    /// The learner; the run's agent is [`Snapshot::agent`] of it.
     pub sac: &'a Sac,
+    /// Which of the learner's agents is this run's.
+    pub agent: usize,
     /// The replay buffer.
     pub replay: &'a ReplayBuffer,
     /// The training environments.
@@ -112,7 +117,7 @@ pub struct Resume {
 
 /// An [`Observer`] that only sees the evaluations.
 impl<F: FnMut(&EvalPoint)> Observer for F {
-    fn eval(&mut self, _sac: &Sac, point: &EvalPoint, _states: &[Vec<Vec2>]) -> Result<(), RunError> {
+    fn eval(&mut self, point: &EvalPoint, _states: &[Vec<Vec2>]) -> Result<(), RunError> {
         self(point);
         Ok(())
     }
@@ -181,85 +186,266 @@ pub fn train(
     observer: &mut impl Observer,
     resume: Option<Resume>,
 ) -> Result<Trained, RunError> {
-    let run = experiment.config();
+    let member = Member { experiment, observer, resume };
+    Ok(train_batch(vec![member], device)?.pop().expect("one member, one result"))
+}
+
+/// One run of a [`train_batch`]: its experiment, its observer and where it
+/// continues from.
+pub struct Member<'a> {
+    /// The run.
+    pub experiment: &'a Experiment,
+    /// What sees it.
+    pub observer: &'a mut dyn Observer,
+    /// Its checkpoint, or `None` to start it.
+    pub resume: Option<Resume>,
+}
+
+/// Trains several runs that differ only in their seeds as one batch: one
+/// box-world batch steps every run's environments ([`Batch::with_seeds`]) and
+/// one learner holds every run's agent ([`Sac::batch`]); each run keeps its own
+/// replay buffer, warm-up stream, statistics, curve, observer and checkpoint.
+/// Each run takes exactly the steps it takes alone in [`train`] (the learner's
+/// agents compute what single learners compute, and the environments' streams
+/// are the runs' own), so its files are the same either way.
+///
+/// The runs must have one configuration but for `train.seed` and
+/// `learner.seed`, one world, and start together: all from the start, or all
+/// from checkpoints at the same step. Anything else is an error, before any step.
+pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<Trained>, RunError> {
+    let Some(first) = members.first() else {
+        return Ok(Vec::new());
+    };
+    let head = first.experiment;
+    let run = head.config();
+    let at = |m: &Member<'_>| m.resume.as_ref().map(|r| (r.state.step, r.sac.updates()));
+    for (k, m) in members.iter().enumerate() {
+        let e = m.experiment;
+        let mut config = e.config().clone();
+        (config.train.seed, config.learner.seed) = (run.train.seed, run.learner.seed);
+        if &config != run || e.oracle() != head.oracle() || e.world != head.world {
+            return Err(RunError::Batch(format!(
+                "run {k} differs from run 0 in more than its seeds (its config, oracle or world); such runs train apart"
+            )));
+        }
+        if at(m) != at(first) {
+            return Err(RunError::Batch(format!(
+                "run {k} continues from {:?} and run 0 from {:?} (batch step, updates); the runs of a batch start together",
+                at(m),
+                at(first)
+            )));
+        }
+    }
     let t = &run.train;
     let learner = &run.learner;
-    let (oracle, shaping) = (experiment.oracle().clone(), experiment.shaping().clone());
-    let mut batch = Batch::new(run.env.clone(), oracle, shaping, t.n_envs, stream_seed(t.seed, "envs", 0))?;
-    batch.set_drift(experiment.drift(Dynamics::Simulator));
+    let n = t.n_envs;
+    let experiments: Vec<&Experiment> = members.iter().map(|m| m.experiment).collect();
+    let seed_of = |e: &Experiment| (e.config().train.seed, e.config().learner.seed);
+    let env_seeds: Vec<u64> = experiments.iter().map(|e| stream_seed(seed_of(e).0, "envs", 0)).collect();
+    let mut batch = Batch::with_seeds(run.env.clone(), head.oracle().clone(), head.shaping().clone(), n, &env_seeds)?;
+    batch.set_drift(head.drift(Dynamics::Simulator));
     let od = batch.obs_dim();
-    let (mut sac, mut replay, mut state) = match resume {
-        Some(r) => {
-            batch.restore(r.envs)?;
-            (r.sac, r.replay, r.state)
+    let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(members.len());
+    let (mut sacs, mut replays, mut states, mut envs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for m in members {
+        observers.push(m.observer);
+        let (train_seed, learner_seed) = seed_of(m.experiment);
+        match m.resume {
+            Some(r) => {
+                sacs.push(r.sac);
+                replays.push(r.replay);
+                envs.push(r.envs);
+                states.push(r.state);
+            }
+            None => {
+                replays.push(ReplayBuffer::new(
+                    learner.replay_capacity,
+                    od,
+                    2,
+                    stream_seed(learner_seed, "replay", 0),
+                )?);
+                states.push(LoopState {
+                    step: 0,
+                    env_steps: 0,
+                    next_eval: t.eval_every_updates as u64,
+                    next_checkpoint: t.checkpoint_every_updates as u64,
+                    stats: StatsMean::default(),
+                    curve: Vec::new(),
+                    warmup: Xoshiro256PlusPlus::seed_from_u64(stream_seed(train_seed, "warmup", 0)),
+                });
+            }
         }
-        None => (
-            Sac::new(learner.clone(), od, 2, device)?,
-            ReplayBuffer::new(learner.replay_capacity, od, 2, stream_seed(learner.seed, "replay", 0))?,
-            LoopState {
-                step: 0,
-                env_steps: 0,
-                next_eval: t.eval_every_updates as u64,
-                next_checkpoint: t.checkpoint_every_updates as u64,
-                stats: StatsMean::default(),
-                curve: Vec::new(),
-                warmup: Xoshiro256PlusPlus::seed_from_u64(stream_seed(t.seed, "warmup", 0)),
-            },
-        ),
+    }
+    let mut sac = if sacs.is_empty() {
+        let seeds: Vec<u64> = experiments.iter().map(|e| seed_of(e).1).collect();
+        Sac::batch(learner.clone(), &seeds, od, 2, device)?
+    } else {
+        batch.restore(BatchState::concat(&envs))?;
+        Sac::stack(&sacs)?
     };
+    drop(sacs);
     let lim = run.env.action_limit;
     let mut obs = batch.obs().to_vec();
-    let steps = t.env_steps.div_ceil(t.n_envs);
+    let steps = t.env_steps.div_ceil(n);
     let total_updates = total_updates(t);
     let every_checkpoint = t.checkpoint_every_updates as u64;
+    // The batch step and the counters are the same for every run; `states[0]`
+    // holds them for all.
     loop {
         // A checkpoint on the cadence, when stopped and at the end, taken between
         // two batch steps.
-        let (done, stopped) = (state.step >= steps, state.step < steps && observer.stop());
-        let due = every_checkpoint > 0 && sac.updates() >= state.next_checkpoint;
+        let step = states[0].step;
+        let (done, stopped) = (step >= steps, step < steps && observers.iter().any(|o| o.stop()));
+        let due = every_checkpoint > 0 && sac.updates() >= states[0].next_checkpoint;
         if due {
-            state.next_checkpoint = (sac.updates() / every_checkpoint + 1) * every_checkpoint;
+            let next = (sac.updates() / every_checkpoint + 1) * every_checkpoint;
+            states.iter_mut().for_each(|s| s.next_checkpoint = next);
         }
         if due || done || stopped {
-            observer.checkpoint(&Snapshot { sac: &sac, replay: &replay, envs: batch.state(), state: &state })?;
+            let all = batch.state();
+            for (k, observer) in observers.iter_mut().enumerate() {
+                let envs = all.slice(k * n, n);
+                observer.checkpoint(&Snapshot { sac: &sac, agent: k, replay: &replays[k], envs, state: &states[k] })?;
+            }
         }
         if done || stopped {
-            return Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped });
+            return states
+                .into_iter()
+                .enumerate()
+                .map(|(k, state)| {
+                    Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac: sac.agent(k)?, stopped })
+                })
+                .collect();
         }
-        let actions: Vec<f32> = if state.env_steps < t.warmup_steps {
-            (0..2 * t.n_envs).map(|_| state.warmup.random_range(-lim..=lim)).collect()
-        } else {
+        let learning = states[0].env_steps >= t.warmup_steps;
+        let actions: Vec<f32> = if learning {
             sac.act(&obs, false)?
+        } else {
+            states
+                .iter_mut()
+                .flat_map(|s| (0..2 * n).map(|_| s.warmup.random_range(-lim..=lim)).collect::<Vec<_>>())
+                .collect()
         };
         batch.step(&actions)?;
-        replay.push_batch(&obs, &actions, batch.rewards(), batch.final_obs(), batch.terminated(), batch.truncated())?;
+        for (k, replay) in replays.iter_mut().enumerate() {
+            let (a, b) = (k * n, (k + 1) * n);
+            replay.push_batch(
+                &obs[a * od..b * od],
+                &actions[2 * a..2 * b],
+                &batch.rewards()[a..b],
+                &batch.final_obs()[a * od..b * od],
+                &batch.terminated()[a..b],
+                &batch.truncated()[a..b],
+            )?;
+        }
         obs.copy_from_slice(batch.obs());
-        let learning = state.env_steps >= t.warmup_steps;
-        state.step += 1;
-        state.env_steps = state.step * t.n_envs;
+        for s in &mut states {
+            s.step += 1;
+            s.env_steps = s.step * n;
+        }
         if learning {
             for _ in 0..t.updates_per_step {
                 if t.lr_schedule == LrSchedule::Linear {
                     sac.set_learning_rate_scale(1.0 - sac.updates() as f64 / total_updates.max(1) as f64);
                 }
-                let b = replay.sample(learner.batch_size, device)?;
-                let s = sac.update(&b);
-                check_finite(sac.updates(), &s)?;
-                state.stats.add(&s);
+                let parts =
+                    replays.iter_mut().map(|r| r.sample(learner.batch_size, device)).collect::<Result<Vec<_>, _>>()?;
+                let stats = sac.update(&Minibatch::concat(&parts));
                 let every = run.record.log_every_updates as u64;
-                if every > 0 && sac.updates() % every == 0 {
-                    observer.stats(sac.updates(), &state.stats.take())?;
+                for ((s, state), observer) in stats.iter().zip(&mut states).zip(&mut observers) {
+                    check_finite(sac.updates(), s)?;
+                    state.stats.add(s);
+                    if every > 0 && sac.updates() % every == 0 {
+                        observer.stats(sac.updates(), &state.stats.take())?;
+                    }
                 }
             }
         }
-        observer.step(state.env_steps, sac.updates());
-        if t.eval_every_updates > 0 && sac.updates() >= state.next_eval {
-            state.next_eval += t.eval_every_updates as u64;
-            let evaluation = experiment.evaluate(&mut sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
-            let point = EvalPoint { updates: sac.updates(), env_steps: state.env_steps, summary: evaluation.summary };
-            observer.eval(&sac, &point, &evaluation.states)?;
-            state.curve.push(point);
+        for (observer, state) in observers.iter_mut().zip(&states) {
+            observer.step(state.env_steps, sac.updates());
         }
+        if t.eval_every_updates > 0 && sac.updates() >= states[0].next_eval {
+            let evaluations = evaluate_all(&experiments, &mut sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
+            for ((evaluation, state), observer) in evaluations.into_iter().zip(&mut states).zip(&mut observers) {
+                state.next_eval += t.eval_every_updates as u64;
+                let point =
+                    EvalPoint { updates: sac.updates(), env_steps: state.env_steps, summary: evaluation.summary };
+                observer.eval(&point, &evaluation.states)?;
+                state.curve.push(point);
+            }
+        }
+    }
+}
+
+/// Runs `eval_episodes` episodes of each agent's frozen policy on `dynamics`,
+/// agent `k` in experiment `k`'s evaluation (the same starts every time), all
+/// agents acting in one call per step.
+pub fn evaluate_all(
+    experiments: &[&Experiment],
+    sac: &mut Sac,
+    dynamics: Dynamics,
+    policy: EvalPolicy,
+) -> Result<Vec<Evaluation>, RunError> {
+    if experiments.len() != sac.agents() {
+        return Err(RunError::Batch(format!(
+            "{} evaluations for a learner of {} agents",
+            experiments.len(),
+            sac.agents()
+        )));
+    }
+    let mut runs: Vec<EvalRun> = experiments.iter().map(|e| e.eval_run(dynamics)).collect::<Result<_, _>>()?;
+    let horizon = experiments.iter().map(|e| e.config.env.horizon).max().unwrap_or(0);
+    let mut obs: Vec<f32> = Vec::new();
+    for _ in 0..horizon {
+        obs.clear();
+        runs.iter().for_each(|r| obs.extend_from_slice(&r.obs));
+        let actions = sac.act(&obs, policy == EvalPolicy::Deterministic)?;
+        let mut at = 0;
+        for r in &mut runs {
+            let len = r.obs.len() / r.batch.obs_dim() * 2;
+            r.step(&actions[at..at + len])?;
+            at += len;
+        }
+    }
+    Ok(runs.into_iter().zip(experiments).map(|(r, e)| r.finish(&e.metrics)).collect())
+}
+
+/// One experiment's evaluation in progress.
+struct EvalRun {
+    batch: Batch,
+    obs: Vec<f32>,
+    states: Vec<Vec<Vec2>>,
+    steps: Vec<Vec<Stepped>>,
+    ended: Vec<Option<bool>>,
+}
+
+impl EvalRun {
+    fn step(&mut self, actions: &[f32]) -> Result<(), RunError> {
+        let batch = &mut self.batch;
+        batch.step(actions)?;
+        for (k, fin) in batch.final_obs().chunks(batch.obs_dim()).enumerate() {
+            if self.ended[k].is_none() {
+                self.states[k].push(Vec2::new(fin[0], fin[1]));
+                let (terminated, truncated) = (batch.terminated()[k], batch.truncated()[k]);
+                self.steps[k].push(Stepped {
+                    base: batch.base_rewards()[k],
+                    shaping: batch.shaping_rewards()[k],
+                    terminated,
+                    truncated,
+                });
+                if terminated || truncated {
+                    self.ended[k] = Some(terminated);
+                }
+            }
+        }
+        self.obs.copy_from_slice(batch.obs());
+        Ok(())
+    }
+
+    fn finish(self, metrics: &Metrics<AnyOracle>) -> Evaluation {
+        let episodes: Vec<EpisodeMetrics> =
+            self.states.iter().zip(&self.ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
+        Evaluation { summary: summarize(&episodes), episodes, states: self.states, steps: self.steps }
     }
 }
 
@@ -379,41 +565,23 @@ impl Experiment {
         &self.metrics
     }
 
-    /// Runs `eval_episodes` episodes of the frozen policy on `dynamics`, from the
-    /// evaluation's own random stream (the same starts every time).
+    /// Runs `eval_episodes` episodes of the frozen policy (a one-agent learner) on
+    /// `dynamics`, from the evaluation's own random stream (the same starts every
+    /// time).
     pub fn evaluate(&self, sac: &mut Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
-        let (run, oracle, metrics) = (&self.config, self.oracle(), &self.metrics);
+        Ok(evaluate_all(&[self], sac, dynamics, policy)?.pop().expect("one evaluation"))
+    }
+
+    /// The evaluation's environments, reset, with nothing recorded yet.
+    fn eval_run(&self, dynamics: Dynamics) -> Result<EvalRun, RunError> {
+        let run = &self.config;
         let n = run.train.eval_episodes;
         let env = BoxWorldConfig { dynamics, ..run.env.clone() };
         let mut batch =
-            Batch::new(env, oracle.clone(), self.shaping.clone(), n, stream_seed(run.train.seed, "eval", 0))?;
+            Batch::new(env, self.oracle().clone(), self.shaping.clone(), n, stream_seed(run.train.seed, "eval", 0))?;
         batch.set_drift(self.drift(dynamics));
-        let mut states: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
-        let mut steps: Vec<Vec<Stepped>> = vec![Vec::new(); n];
-        let mut ended: Vec<Option<bool>> = vec![None; n];
-        let mut obs = batch.obs().to_vec();
-        for _ in 0..run.env.horizon {
-            let actions = sac.act(&obs, policy == EvalPolicy::Deterministic)?;
-            batch.step(&actions)?;
-            for (k, fin) in batch.final_obs().chunks(batch.obs_dim()).enumerate() {
-                if ended[k].is_none() {
-                    states[k].push(Vec2::new(fin[0], fin[1]));
-                    let (terminated, truncated) = (batch.terminated()[k], batch.truncated()[k]);
-                    steps[k].push(Stepped {
-                        base: batch.base_rewards()[k],
-                        shaping: batch.shaping_rewards()[k],
-                        terminated,
-                        truncated,
-                    });
-                    if terminated || truncated {
-                        ended[k] = Some(terminated);
-                    }
-                }
-            }
-            obs.copy_from_slice(batch.obs());
-        }
-        let episodes: Vec<EpisodeMetrics> =
-            states.iter().zip(&ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
-        Ok(Evaluation { summary: summarize(&episodes), episodes, states, steps })
+        let states: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
+        let obs = batch.obs().to_vec();
+        Ok(EvalRun { batch, obs, states, steps: vec![Vec::new(); n], ended: vec![None; n] })
     }
 }

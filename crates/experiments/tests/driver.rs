@@ -185,3 +185,63 @@ fn a_linear_learning_rate_schedule_takes_effect_and_is_deterministic() {
     assert_eq!(a, b, "the same seed gives the same policy");
     assert_ne!(a, constant, "the schedule changed the updates");
 }
+
+/// Several seeds trained as one batch are the seeds trained alone: the same
+/// curves, the same learners bit for bit (parameters, temperature, counters),
+/// and the same evaluation afterwards. Both designs, with periodic checkpoints
+/// and a learning-rate schedule, so every part of the driver's state takes part.
+#[test]
+fn a_batch_of_seeds_trains_each_seed_as_it_trains_alone() {
+    use experiments::train::{LrSchedule, Member, train_batch};
+    let _torch = torch();
+    for shaping in ["vector_field", "state_intrinsic"] {
+        let seeded = |seed: u64| {
+            let mut run = tiny(shaping);
+            (run.train.seed, run.learner.seed) = (seed, seed);
+            run.train.lr_schedule = LrSchedule::Linear;
+            run.train.eval_every_updates = 20;
+            Experiment::new(&run).unwrap()
+        };
+        let seeds = [5_u64, 0, 12];
+        let experiments: Vec<Experiment> = seeds.iter().map(|&s| seeded(s)).collect();
+        let mut seen = vec![Vec::new(); seeds.len()];
+        let mut observers: Vec<_> =
+            seen.iter_mut().map(|v: &mut Vec<EvalPoint>| move |p: &EvalPoint| v.push(*p)).collect();
+        let members = experiments
+            .iter()
+            .zip(&mut observers)
+            .map(|(experiment, observer)| Member { experiment, observer, resume: None })
+            .collect();
+        let batched = train_batch(members, tch::Device::Cpu).unwrap();
+        drop(observers);
+        for (k, (mut together, experiment)) in batched.into_iter().zip(&experiments).enumerate() {
+            let mut alone = train(experiment, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap();
+            assert_eq!(together.curve, alone.curve, "{shaping}, seed {}: the curves differ", seeds[k]);
+            assert_eq!(seen[k], alone.curve, "the observer saw the run's own evaluations");
+            assert_eq!((together.sac.updates(), together.sac.alpha(0)), (alone.sac.updates(), alone.sac.alpha(0)));
+            assert_eq!(together.sac.seeds(), &[seeds[k]]);
+            let policy = experiments::train::EvalPolicy::Stochastic;
+            let (a, b) = (
+                experiment.evaluate(&mut together.sac, Dynamics::Simulator, policy).unwrap(),
+                experiment.evaluate(&mut alone.sac, Dynamics::Simulator, policy).unwrap(),
+            );
+            assert_eq!(a.states, b.states, "{shaping}, seed {}: the trained policies act differently", seeds[k]);
+        }
+    }
+}
+
+/// Runs that differ in more than their seeds are refused before any step.
+#[test]
+fn a_batch_refuses_runs_that_differ_beyond_their_seeds() {
+    use experiments::train::{Member, train_batch};
+    let _torch = torch();
+    let a = Experiment::new(&tiny("vector_field")).unwrap();
+    let b = Experiment::new(&tiny("state_intrinsic")).unwrap();
+    let (mut oa, mut ob) = (|_: &EvalPoint| {}, |_: &EvalPoint| {});
+    let members = vec![
+        Member { experiment: &a, observer: &mut oa, resume: None },
+        Member { experiment: &b, observer: &mut ob, resume: None },
+    ];
+    let err = train_batch(members, tch::Device::Cpu).err().expect("refused").to_string();
+    assert!(err.contains("run 1") && err.contains("more than its seeds"), "{err}");
+}

@@ -79,7 +79,6 @@ fn the_recording_holds_the_scene_training_scalars_and_visitations() {
         }
         fn eval(
             &mut self,
-            _: &sac_flow::Sac,
             p: &experiments::train::EvalPoint,
             states: &[Vec<glam::Vec2>],
         ) -> Result<(), experiments::train::RunError> {

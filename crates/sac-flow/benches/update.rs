@@ -1,10 +1,13 @@
-//! Full SAC updates per second at batch 256: the tanh-Gaussian actor and
-//! the flow actor with 4, 32 and 64 blocks (width 256, embedding 64), 2-D
-//! observations and actions, on the CPU. `benches/sac_update.py` runs the identical
-//! update in PyTorch; `cargo xtask bench sac` runs both in one go.
+//! Full SAC updates per second at batch 256 per agent: the tanh-Gaussian actor
+//! and the flow actor with 4 blocks, for one agent and for a batch of 8 (one
+//! update of the batch updates all 8: seed-updates per second are 8 times its
+//! rate), and the flows with 32 and 64 blocks for one agent (width 256,
+//! embedding 64), 2-D observations and actions, on the CPU.
+//! `benches/sac_update.py` runs the identical update in PyTorch, batched the same
+//! way; `cargo xtask bench sac` runs both in one go.
 
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use sac_flow::{ActorConfig, FlowConfig, ReplayBuffer, Sac, SacConfig};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use sac_flow::{ActorConfig, FlowConfig, Minibatch, ReplayBuffer, Sac, SacConfig};
 use tch::Device;
 
 fn bench(c: &mut Criterion) {
@@ -19,19 +22,25 @@ fn bench(c: &mut Criterion) {
     let rewards: Vec<f32> = (0..n).map(|k| ((k % 13) as f32) / 13.0).collect();
     let next: Vec<f32> = obs.iter().map(|x| (x + 0.01).min(1.0)).collect();
     replay.push_batch(&obs, &actions, &rewards, &next, &vec![false; n], &vec![false; n]).unwrap();
-    let batch = replay.sample(256, Device::Cpu).unwrap();
 
     let mut group = c.benchmark_group("sac_update_batch256");
     group.sample_size(10);
     let flow = |blocks| ActorConfig::Flow(FlowConfig::with_blocks(blocks));
-    for (name, actor) in [
-        ("gaussian", ActorConfig::Gaussian { hidden: 256 }),
-        ("flow_k4", flow(4)),
-        ("flow_k32", flow(32)),
-        ("flow_k64", flow(64)),
+    for (name, agents, actor) in [
+        ("gaussian", 1, ActorConfig::Gaussian { hidden: 256 }),
+        ("gaussian", 8, ActorConfig::Gaussian { hidden: 256 }),
+        ("flow_k4", 1, flow(4)),
+        ("flow_k4", 8, flow(4)),
+        ("flow_k32", 1, flow(32)),
+        ("flow_k64", 1, flow(64)),
     ] {
-        let mut sac = Sac::new(SacConfig { actor, ..SacConfig::paper() }, 2, 2, Device::Cpu).unwrap();
-        group.bench_function(BenchmarkId::from_parameter(name), |b| b.iter(|| sac.update(&batch)));
+        let seeds: Vec<u64> = (0..agents).collect();
+        let batch =
+            Minibatch::concat(&seeds.iter().map(|_| replay.sample(256, Device::Cpu).unwrap()).collect::<Vec<_>>());
+        let mut sac = Sac::batch(SacConfig { actor, ..SacConfig::paper() }, &seeds, 2, 2, Device::Cpu).unwrap();
+        // Throughput in seed-updates: criterion's "elem/s" is seed-updates per second.
+        group.throughput(Throughput::Elements(agents));
+        group.bench_function(BenchmarkId::new(name, format!("S={agents}")), |b| b.iter(|| sac.update(&batch)));
     }
     group.finish();
 }

@@ -61,7 +61,7 @@ fn main() -> Result<(), sac_flow::SacError> {
             replay.push_batch(&obs, &actions, &rewards, &obs, &[true; BATCH], &[false; BATCH])?;
             let mut stats = None;
             for _ in 0..BATCH {
-                stats = Some(sac.update(&replay.sample(minibatch, Device::Cpu)?));
+                stats = Some(sac.update(&replay.sample(minibatch, Device::Cpu)?)[0]);
             }
             if round % 8 == 0 || round == 1 {
                 let acts = sac.act(&held_out, true)?;

@@ -11,6 +11,11 @@
 //! m ← β₁ m + (1 − β₁) g          v ← β₂ v + (1 − β₂) g²
 //! θ ← θ − lr / (1 − β₁ᵗ) · m / (√v / √(1 − β₂ᵗ) + ε)
 //! ```
+//!
+//! Every variable has the agents in front (see [`crate::Builder`]). The steps are
+//! elementwise, so each agent has its own moments; the gradient-norm clip is taken
+//! per agent, over that agent's slice of every variable. All agents step together,
+//! so they share the step count.
 
 use std::path::Path;
 
@@ -62,59 +67,45 @@ impl Adam {
         self.steps
     }
 
-    /// One descent step on `loss`: zero the gradients, back-propagate, clip their
-    /// joint norm to `max_grad_norm` if one is set, step.
-    pub fn minimize(&mut self, loss: &Tensor, max_grad_norm: Option<f64>) {
-        self.zero_grad();
-        loss.backward();
-        if let Some(max) = max_grad_norm {
-            self.clip_grad_norm(max);
-        }
-        self.step();
-    }
-
-    /// Zeroes every variable's gradient.
-    pub fn zero_grad(&mut self) {
-        for (_, p) in &mut self.params {
-            p.zero_grad();
-        }
-    }
-
-    /// Scales the gradients so that their joint L2 norm is at most `max`.
-    pub fn clip_grad_norm(&self, max: f64) {
+    /// Overwrites agent `j`'s moments with agent `k`'s of `src` (an optimiser of
+    /// the same variables), and takes its step count.
+    pub fn copy_agent(&mut self, j: i64, src: &Adam, k: i64) {
         tch::no_grad(|| {
-            let norms: Vec<Tensor> =
-                self.params.iter().map(|(_, p)| p.grad()).filter(Tensor::defined).map(|g| g.norm()).collect();
-            if norms.is_empty() {
-                return;
-            }
-            let total = Tensor::stack(&norms, 0).norm().double_value(&[]);
-            let coef = max / (total + 1e-6);
-            if coef < 1.0 {
-                for (_, p) in &self.params {
-                    let mut g = p.grad();
-                    if g.defined() {
-                        let _ = g.g_mul_scalar_(coef);
-                    }
-                }
+            for (dst, from) in self.m.iter_mut().zip(&src.m).chain(self.v.iter_mut().zip(&src.v)) {
+                dst.select(0, j).copy_(&from.select(0, k));
             }
         });
+        self.steps = src.steps;
     }
 
-    /// One Adam step on the current gradients (a variable without a gradient keeps
-    /// its value and its moments).
-    pub fn step(&mut self) {
+    /// One descent step on `loss`: back-propagate to this optimiser's variables
+    /// only (the gradients come back as tensors; nothing accumulates in the
+    /// variables' `.grad`, and no gradient is computed for the variables of other
+    /// networks the loss passes through), clip their joint norm per agent to
+    /// `max_grad_norm` if one is set, step.
+    pub fn minimize(&mut self, loss: &Tensor, max_grad_norm: Option<f64>) {
+        let params: Vec<&Tensor> = self.params.iter().map(|(_, p)| p).collect();
+        let grads = Tensor::run_backward(&[loss], &params, false, false);
+        if let Some(max) = max_grad_norm {
+            clip_grad_norm(&grads, max);
+        }
+        self.step(&grads);
+    }
+
+    /// One Adam step with `grads`, one per variable in the order of their names
+    /// (an undefined gradient leaves its variable and its moments as they are).
+    pub fn step(&mut self, grads: &[Tensor]) {
+        assert_eq!(grads.len(), self.params.len(), "one gradient per variable");
         self.steps += 1;
         let t = self.steps as f64;
         let (bias1, bias2) = (1.0 - BETA1.powf(t), 1.0 - BETA2.powf(t));
         let step_size = self.lr / bias1;
         tch::no_grad(|| {
-            for (((_, p), m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
-                let g = p.grad();
+            for ((((_, p), m), v), g) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v).zip(grads) {
                 if !g.defined() {
                     continue;
                 }
-                let _ = m.g_mul_scalar_(BETA1).g_add_(&(&g * (1.0 - BETA1)));
+                let _ = m.g_mul_scalar_(BETA1).g_add_(&(g * (1.0 - BETA1)));
                 let _ = v.g_mul_scalar_(BETA2).g_add_(&(g.square() * (1.0 - BETA2)));
                 let denom = (v.sqrt() / bias2.sqrt()).g_add_scalar_(EPS);
                 let _ = p.g_sub_(&(&*m / denom * step_size));
@@ -122,21 +113,22 @@ impl Adam {
         });
     }
 
-    /// Writes the moments to the safetensors file `path` (`m.<name>`, `v.<name>`;
-    /// the step count is the caller's to keep).
-    pub fn save(&self, path: &Path) -> Result<(), SacError> {
-        let mut named: Vec<(String, &Tensor)> = Vec::with_capacity(2 * self.params.len());
+    /// Writes agent `agent`'s moments to the safetensors file `path` (`m.<name>`,
+    /// `v.<name>`, without the agent dimension; the step count is the caller's to
+    /// keep).
+    pub fn save(&self, path: &Path, agent: usize) -> Result<(), SacError> {
+        let mut named: Vec<(String, Tensor)> = Vec::with_capacity(2 * self.params.len());
         for ((name, _), (m, v)) in self.params.iter().zip(self.m.iter().zip(&self.v)) {
-            named.push((format!("m.{name}"), m));
-            named.push((format!("v.{name}"), v));
+            named.push((format!("m.{name}"), m.select(0, agent as i64)));
+            named.push((format!("v.{name}"), v.select(0, agent as i64)));
         }
         Tensor::write_safetensors(&named, path)
             .map_err(|e| SacError::Checkpoint { path: path.into(), problem: e.to_string() })
     }
 
-    /// Reads moments written by [`Adam::save`] and sets the step count. Every
-    /// variable's moments must be there, with its shape.
-    pub fn load(&mut self, path: &Path, steps: u64) -> Result<(), SacError> {
+    /// Reads agent `agent`'s moments, written by [`Adam::save`], and sets the step
+    /// count. Every variable's moments must be there, with its shape.
+    pub fn load(&mut self, path: &Path, agent: usize, steps: u64) -> Result<(), SacError> {
         let bad = |problem: String| SacError::Checkpoint { path: path.into(), problem };
         let tensors: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(path)
             .map_err(|e| bad(format!("cannot read the optimiser state ({e})")))?
@@ -149,13 +141,39 @@ impl Adam {
             for (prefix, dst) in [("m", &mut *m), ("v", &mut *v)] {
                 let key = format!("{prefix}.{name}");
                 let src = tensors.get(&key).ok_or_else(|| bad(format!("`{key}` is missing")))?;
-                if src.size() != p.size() || src.kind() != Kind::Float {
-                    return Err(bad(format!("`{key}` has shape {:?}, expected {:?}", src.size(), p.size())));
+                let shape = &p.size()[1..];
+                if src.size() != shape || src.kind() != Kind::Float {
+                    return Err(bad(format!("`{key}` has shape {:?}, expected {shape:?}", src.size())));
                 }
-                tch::no_grad(|| dst.copy_(&src.to_device(p.device())));
+                tch::no_grad(|| dst.select(0, agent as i64).copy_(&src.to_device(p.device())));
             }
         }
         self.steps = steps;
         Ok(())
     }
+}
+
+/// Scales each agent's gradients (the agents are the first dimension) so that
+/// their joint L2 norm, over that agent's slice of every gradient, is at most `max`.
+pub fn clip_grad_norm(grads: &[Tensor], max: f64) {
+    tch::no_grad(|| {
+        let grads: Vec<&Tensor> = grads.iter().filter(|g| g.defined()).collect();
+        let Some(agents) = grads.first().map(|g| g.size()[0]) else {
+            return;
+        };
+        for k in 0..agents {
+            let slices: Vec<Tensor> = grads.iter().map(|g| g.select(0, k)).collect();
+            // In the variable's own layout (a gradient can come back as a transposed
+            // view): a norm sums in memory order, so this is the order in which a
+            // gradient accumulated into the variable's `.grad` would be summed.
+            let norms: Vec<Tensor> = slices.iter().map(|g| g.contiguous().norm()).collect();
+            let total = Tensor::stack(&norms, 0).norm().double_value(&[]);
+            let coef = max / (total + 1e-6);
+            if coef < 1.0 {
+                for mut g in slices {
+                    let _ = g.g_mul_scalar_(coef);
+                }
+            }
+        }
+    });
 }

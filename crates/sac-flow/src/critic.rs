@@ -1,31 +1,33 @@
 //! Twin Q-networks `Q_i(s, a) = MLP(concat(obs, a/a_max))` (ReLU, two hidden layers):
 //! they take actions as the environment sees them and scale them themselves.
+//! Every tensor has the agents in front (`[S, B, ·]`, see [`crate::Builder`]).
 
-use tch::Tensor;
-use tch::nn::{self, Module};
+use tch::{Tensor, nn};
+
+use crate::batched::{Builder, Linear};
 
 /// One Q-network.
 #[derive(Debug)]
 pub struct QNet {
-    l1: nn::Linear,
-    l2: nn::Linear,
-    out: nn::Linear,
+    l1: Linear,
+    l2: Linear,
+    out: Linear,
 }
 
 impl QNet {
-    /// Builds it under `p`.
-    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64) -> Self {
+    /// Builds its parameters with `b`.
+    pub fn new(b: &Builder<'_>, obs_dim: i64, act_dim: i64, hidden: i64) -> Self {
         Self {
-            l1: nn::linear(p / "l1", obs_dim + act_dim, hidden, Default::default()),
-            l2: nn::linear(p / "l2", hidden, hidden, Default::default()),
-            out: nn::linear(p / "out", hidden, 1, Default::default()),
+            l1: b.linear("l1", obs_dim + act_dim, hidden),
+            l2: b.linear("l2", hidden, hidden),
+            out: b.linear("out", hidden, 1),
         }
     }
 
-    /// `Q(s, a)` as `[B]`, with `a` already divided by the action limit.
+    /// `Q(s, a)` as `[S, B]`, with `a` already divided by the action limit.
     pub fn forward(&self, obs: &Tensor, scaled_action: &Tensor) -> Tensor {
-        let x = Tensor::cat(&[obs, scaled_action], 1);
-        self.out.forward(&self.l2.forward(&self.l1.forward(&x).relu()).relu()).squeeze_dim(1)
+        let x = Tensor::cat(&[obs, scaled_action], -1);
+        self.out.forward(&self.l2.forward(&self.l1.forward(&x).relu()).relu()).squeeze_dim(-1)
     }
 }
 
@@ -41,11 +43,12 @@ pub struct TwinQ {
 }
 
 impl TwinQ {
-    /// Builds both under `p`, for actions up to `action_limit` in each component.
-    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64, action_limit: f64) -> Self {
+    /// Builds both with `b` (as `q1.…` and `q2.…`), for actions up to
+    /// `action_limit` in each component.
+    pub fn new(b: &Builder<'_>, obs_dim: i64, act_dim: i64, hidden: i64, action_limit: f64) -> Self {
         Self {
-            q1: QNet::new(&(p / "q1"), obs_dim, act_dim, hidden),
-            q2: QNet::new(&(p / "q2"), obs_dim, act_dim, hidden),
+            q1: QNet::new(&b.sub("q1"), obs_dim, act_dim, hidden),
+            q2: QNet::new(&b.sub("q2"), obs_dim, act_dim, hidden),
             action_limit,
         }
     }
@@ -63,7 +66,8 @@ impl TwinQ {
     }
 }
 
-/// Polyak averaging `θ̄ ← τ·θ + (1 − τ)·θ̄` over variables matched by name.
+/// Polyak averaging `θ̄ ← τ·θ + (1 − τ)·θ̄` over variables matched by name
+/// (elementwise, so every agent averages its own).
 pub fn polyak(target: &nn::VarStore, online: &nn::VarStore, tau: f64) {
     let online = online.variables();
     tch::no_grad(|| {

@@ -1,4 +1,4 @@
-//! Device choice and the CPU's denormal mode.
+//! Device choice, the CPU's denormal mode and the allocator's reuse of freed memory.
 
 use tch::Device;
 
@@ -48,6 +48,30 @@ pub fn flush_denormals() {
             std::arch::asm!("stmxcsr [{}]", in(reg) &mut csr, options(nostack, preserves_flags));
             csr |= 0x8040;
             std::arch::asm!("ldmxcsr [{}]", in(reg) &csr, options(nostack, preserves_flags, readonly));
+        }
+    }
+}
+
+/// Tells glibc's allocator to keep the memory of freed tensors for the next ones,
+/// process-wide: blocks up to 32 MiB come from the heap rather than from fresh
+/// `mmap`s, and up to 512 MiB of freed heap stay mapped.
+///
+/// Every operation of an update allocates its result, and a batch of 8 agents'
+/// activations (`[8, 256, 256]` floats, 2 MiB) is above glibc's default `mmap`
+/// threshold: without this, each such tensor is a fresh mapping whose pages the
+/// kernel zeroes on first touch, and a batched update spends about a fifth of its
+/// time there (`docs/performance.md`). The numbers computed do not change. Called
+/// by [`crate::Sac::batch`]; a no-op outside glibc.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: mallopt only changes allocator parameters; these values are
+        // within glibc's documented ranges (the mmap threshold's maximum is 32 MiB
+        // on 64-bit systems).
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
+            libc::mallopt(libc::M_TOP_PAD, 64 << 20);
         }
     }
 }

@@ -1,10 +1,11 @@
 //! The tanh-Gaussian actor of CleanRL's `sac_continuous_action.py`: an MLP gives a
 //! mean and a log-std (squashed into `[−5, 2]`), `u ~ N(μ, σ²)`, `a = a_max·tanh(u)`.
+//! Every tensor has the agents in front (`[S, B, ·]`, see [`crate::Builder`]).
 
 use tch::Tensor;
-use tch::nn::{self, Module};
 
 use crate::Squash;
+use crate::batched::{Builder, Linear};
 use crate::squash::LN_2PI;
 
 const LOG_STD_MIN: f64 = -5.0;
@@ -13,26 +14,27 @@ const LOG_STD_MAX: f64 = 2.0;
 /// The tanh-Gaussian policy.
 #[derive(Debug)]
 pub struct GaussianActor {
-    l1: nn::Linear,
-    l2: nn::Linear,
-    mean: nn::Linear,
-    log_std: nn::Linear,
+    l1: Linear,
+    l2: Linear,
+    mean: Linear,
+    log_std: Linear,
     squash: Squash,
 }
 
 impl GaussianActor {
-    /// Builds the actor under `p`; `squash` sets the action limit and the units of `log π`.
-    pub fn new(p: &nn::Path<'_>, obs_dim: i64, act_dim: i64, hidden: i64, squash: Squash) -> Self {
+    /// Builds the actor's parameters with `b`; `squash` sets the action limit and the
+    /// units of `log π`.
+    pub fn new(b: &Builder<'_>, obs_dim: i64, act_dim: i64, hidden: i64, squash: Squash) -> Self {
         Self {
-            l1: nn::linear(p / "l1", obs_dim, hidden, Default::default()),
-            l2: nn::linear(p / "l2", hidden, hidden, Default::default()),
-            mean: nn::linear(p / "mean", hidden, act_dim, Default::default()),
-            log_std: nn::linear(p / "log_std", hidden, act_dim, Default::default()),
+            l1: b.linear("l1", obs_dim, hidden),
+            l2: b.linear("l2", hidden, hidden),
+            mean: b.linear("mean", hidden, act_dim),
+            log_std: b.linear("log_std", hidden, act_dim),
             squash,
         }
     }
 
-    /// Mean and log-std of the pre-squash Gaussian.
+    /// Mean and log-std of the pre-squash Gaussian, `[S, B, d]` each.
     pub fn distribution(&self, obs: &Tensor) -> (Tensor, Tensor) {
         let h = self.l2.forward(&self.l1.forward(obs).relu()).relu();
         let log_std = self.log_std.forward(&h).tanh();
@@ -47,18 +49,18 @@ impl GaussianActor {
         self.squashed(u, &mean, &log_std)
     }
 
-    /// A reparameterised sample `u = μ + σ·ε` with its log-probability, from one pass
-    /// of the network.
-    pub fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
+    /// The reparameterised sample `u = μ + σ·ε` for standard normal noise `ε`
+    /// (`[S, B, d]`), with its log-probability, from one pass of the network.
+    pub fn sample(&self, obs: &Tensor, noise: &Tensor) -> (Tensor, Tensor) {
         let (mean, log_std) = self.distribution(obs);
-        let u = &mean + log_std.exp() * mean.randn_like();
+        let u = &mean + log_std.exp() * noise;
         self.squashed(&u, &mean, &log_std)
     }
 
     /// The squashed action and its log-probability for `u` under `N(μ, σ²)`.
     fn squashed(&self, u: &Tensor, mean: &Tensor, log_std: &Tensor) -> (Tensor, Tensor) {
         let z = (u - mean) / log_std.exp();
-        let normal = (z.square() * -0.5 - log_std - 0.5 * LN_2PI).sum_dim_intlist([1].as_slice(), false, u.kind());
+        let normal = (z.square() * -0.5 - log_std - 0.5 * LN_2PI).sum_dim_intlist([-1].as_slice(), false, u.kind());
         let (a, log_det) = self.squash.forward(u);
         (a, normal - log_det)
     }

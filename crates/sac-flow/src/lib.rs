@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 mod adam;
+mod batched;
 mod config;
 mod critic;
 mod device;
@@ -11,10 +12,11 @@ mod replay;
 mod sac;
 mod squash;
 
-pub use adam::Adam;
+pub use adam::{Adam, clip_grad_norm};
+pub use batched::{Builder, LayerNorm, Linear};
 pub use config::{ActorConfig, FlowConfig, LinearInit, SacConfig, TemperatureLoss};
 pub use critic::{QNet, TwinQ, polyak};
-pub use device::{flush_denormals, parse_device};
+pub use device::{flush_denormals, keep_freed_memory, parse_device};
 pub use error::SacError;
 pub use flow::FlowActor;
 pub use gaussian::GaussianActor;

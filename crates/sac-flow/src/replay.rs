@@ -14,21 +14,43 @@ use tch::{Device, Tensor};
 use crate::SacError;
 use crate::error::{check_finite, check_len};
 
-/// A minibatch of transitions as tensors on one device.
+/// A minibatch of transitions for each of `S` agents, as tensors on one device.
 #[derive(Debug)]
 pub struct Minibatch {
-    /// `[B, obs_dim]`.
+    /// `[S, B, obs_dim]`.
     pub obs: Tensor,
-    /// `[B, act_dim]`.
+    /// `[S, B, act_dim]`.
     pub actions: Tensor,
-    /// `[B]`.
+    /// `[S, B]`.
     pub rewards: Tensor,
-    /// `[B, obs_dim]`: where each transition ended.
+    /// `[S, B, obs_dim]`: where each transition ended.
     pub next_obs: Tensor,
-    /// `[B]`, 1.0 where the episode terminated.
+    /// `[S, B]`, 1.0 where the episode terminated.
     pub terminated: Tensor,
-    /// `[B]`, 1.0 where it was truncated (the horizon).
+    /// `[S, B]`, 1.0 where it was truncated (the horizon).
     pub truncated: Tensor,
+}
+
+impl Minibatch {
+    /// The agents' minibatches side by side: agent `k` of the result is the `k`-th
+    /// agent of `parts`, in order. Every part must have the same batch size.
+    pub fn concat(parts: &[Minibatch]) -> Minibatch {
+        let cat = |f: fn(&Minibatch) -> &Tensor| Tensor::cat(&parts.iter().map(f).collect::<Vec<_>>(), 0);
+        Minibatch {
+            obs: cat(|b| &b.obs),
+            actions: cat(|b| &b.actions),
+            rewards: cat(|b| &b.rewards),
+            next_obs: cat(|b| &b.next_obs),
+            terminated: cat(|b| &b.terminated),
+            truncated: cat(|b| &b.truncated),
+        }
+    }
+
+    /// The number of agents `S` and the batch size `B`.
+    pub fn shape(&self) -> (i64, i64) {
+        let size = self.rewards.size();
+        (size[0], size.get(1).copied().unwrap_or(0))
+    }
 }
 
 /// The contents of `replay.json` in a checkpoint: everything but the transitions.
@@ -140,7 +162,8 @@ impl ReplayBuffer {
         Ok(())
     }
 
-    /// `batch` transitions drawn uniformly with replacement, as tensors on `device`.
+    /// `batch` transitions drawn uniformly with replacement, as tensors on `device`:
+    /// one agent's minibatch (`S = 1`; [`Minibatch::concat`] joins several).
     pub fn sample(&mut self, batch: usize, device: Device) -> Result<Minibatch, SacError> {
         if self.len == 0 {
             return Err(SacError::EmptyBuffer { len: 0 });
@@ -155,9 +178,9 @@ impl ReplayBuffer {
             for &i in &idx {
                 out.extend_from_slice(&src[i * width..(i + 1) * width]);
             }
-            Tensor::from_slice(&out).view([batch as i64, width as i64]).to_device(device)
+            Tensor::from_slice(&out).view([1, batch as i64, width as i64]).to_device(device)
         };
-        let flat = |src: &[f32]| gather(src, 1).view([batch as i64]);
+        let flat = |src: &[f32]| gather(src, 1).view([1, batch as i64]);
         Ok(Minibatch {
             obs: gather(&self.obs, od),
             actions: gather(&self.actions, ad),

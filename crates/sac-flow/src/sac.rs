@@ -3,13 +3,14 @@
 //! written top to bottom in the order of the paper (after CleanRL's
 //! `sac_continuous_action.py`).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 use crate::adam::Adam;
+use crate::batched::Builder;
 use crate::critic::{TwinQ, polyak};
 use crate::error::{check_finite, check_len};
 use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError, Squash, TemperatureLoss};
@@ -24,11 +25,25 @@ pub enum Policy {
 }
 
 impl Policy {
-    /// A reparameterised sample and its log-probability `[B]`.
-    pub fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
+    /// The policy of `config` with its parameters from `b`.
+    fn new(b: &Builder<'_>, config: &SacConfig, obs_dim: i64, act_dim: i64) -> Self {
+        let squash = Squash::new(config.action_limit, config.entropy_of);
+        match config.actor {
+            ActorConfig::Flow(shape) => {
+                Self::Flow(Box::new(FlowActor::new(b, obs_dim, act_dim, &shape, squash, config.base_std)))
+            }
+            ActorConfig::Gaussian { hidden } => {
+                Self::Gaussian(GaussianActor::new(b, obs_dim, act_dim, hidden as i64, squash))
+            }
+        }
+    }
+
+    /// The reparameterised sample for standard normal `noise` (`[S, B, d]`) and its
+    /// log-probability `[S, B]`.
+    pub fn sample(&self, obs: &Tensor, noise: &Tensor) -> (Tensor, Tensor) {
         match self {
-            Self::Flow(f) => f.sample(obs),
-            Self::Gaussian(g) => g.sample(obs),
+            Self::Flow(f) => f.sample(obs, noise),
+            Self::Gaussian(g) => g.sample(obs, noise),
         }
     }
 
@@ -58,7 +73,7 @@ pub struct UpdateStats {
     pub q_mean: f64,
 }
 
-/// The contents of `sac.json` in a checkpoint.
+/// The contents of `sac.json` in a checkpoint (of one agent).
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Manifest {
@@ -91,9 +106,14 @@ pub fn stream_seed(seed: u64, stream: &str, index: u64) -> u64 {
     mix(mix(mix(seed) ^ name) ^ index)
 }
 
-/// A SAC learner. tch objects never leave the thread that owns it.
+/// `S` independent SAC learners trained as one: every agent has its own
+/// parameters, optimiser moments, temperature and random streams (its own seed),
+/// held in tensors with the agents in front ([`crate::Builder`]), and one update
+/// updates all of them with batched products. `S = 1` is the single learner.
+/// tch objects never leave the thread that owns it.
 pub struct Sac {
     config: SacConfig,
+    seeds: Vec<u64>,
     obs_dim: usize,
     act_dim: usize,
     device: Device,
@@ -114,59 +134,89 @@ pub struct Sac {
 
 impl std::fmt::Debug for Sac {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Sac").field("config", &self.config).field("updates", &self.updates).finish_non_exhaustive()
+        f.debug_struct("Sac")
+            .field("config", &self.config)
+            .field("seeds", &self.seeds)
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
     }
 }
 
 impl Sac {
-    /// A fresh learner for `obs_dim`-dimensional observations and `act_dim`-dimensional
-    /// actions. Its initial parameters come from the stream `init` of `config.seed`.
+    /// A fresh learner (one agent, seeded with `config.seed`) for
+    /// `obs_dim`-dimensional observations and `act_dim`-dimensional actions.
     ///
     /// Randomness: libtorch draws from one global generator, whose state tch cannot
     /// save. The learner therefore reseeds it before each use, from a named stream
-    /// of `config.seed` ([`stream_seed`]): `init` for the parameters, `update` with
-    /// the update's number, `act` with the number of the stochastic [`Sac::act`]
-    /// call. The learner's randomness is then a function of its counters, which a
-    /// checkpoint holds, and a resumed run draws what the uninterrupted one would
-    /// have drawn.
+    /// of the agent's seed ([`stream_seed`]): `init` for the parameters, `update`
+    /// with the update's number, `act` with the number of the stochastic
+    /// [`Sac::act`] call. The learner's randomness is then a function of its
+    /// counters, which a checkpoint holds, and a resumed run draws what the
+    /// uninterrupted one would have drawn.
     pub fn new(config: SacConfig, obs_dim: usize, act_dim: usize, device: Device) -> Result<Self, SacError> {
-        tch::manual_seed(stream_seed(config.seed, "init", 0) as i64);
-        Self::build(config, obs_dim, act_dim, device)
+        let seed = config.seed;
+        Self::batch(config, &[seed], obs_dim, act_dim, device)
     }
 
-    /// The networks and optimisers, initialised from libtorch's generator as it is.
-    fn build(config: SacConfig, obs_dim: usize, act_dim: usize, device: Device) -> Result<Self, SacError> {
+    /// `seeds.len()` fresh agents of `config`, agent `k` with seed `seeds[k]` (in
+    /// place of `config.seed`). Agent `k` draws exactly what `Sac::new` with its
+    /// seed draws: the same initial parameters and, on the same minibatches, the
+    /// same noise.
+    pub fn batch(
+        config: SacConfig,
+        seeds: &[u64],
+        obs_dim: usize,
+        act_dim: usize,
+        device: Device,
+    ) -> Result<Self, SacError> {
         config.validate()?;
+        if seeds.is_empty() {
+            return Err(SacError::field("seeds", "at least one agent", 0));
+        }
         for (name, x) in [("obs_dim", obs_dim), ("act_dim", act_dim)] {
             if x == 0 {
                 return Err(SacError::field(name, "at least 1", x));
             }
         }
         crate::flush_denormals();
+        crate::keep_freed_memory();
         let (od, ad) = (obs_dim as i64, act_dim as i64);
-        let actor_vs = nn::VarStore::new(device);
-        let squash = Squash::new(config.action_limit, config.entropy_of);
-        let actor = match config.actor {
-            ActorConfig::Flow(shape) => {
-                Policy::Flow(Box::new(FlowActor::new(&actor_vs.root(), od, ad, &shape, squash, config.base_std)))
-            }
-            ActorConfig::Gaussian { hidden } => {
-                Policy::Gaussian(GaussianActor::new(&actor_vs.root(), od, ad, hidden as i64, squash))
-            }
+        let make = |actor: &Builder<'_>, critic: &Builder<'_>| {
+            let policy = Policy::new(actor, &config, od, ad);
+            let twin = TwinQ::new(critic, od, ad, config.critic_hidden as i64, config.action_limit);
+            (policy, twin)
         };
+        // Each agent's values in the order one agent creates them, from its seed.
+        let (mut actor_values, mut critic_values) = (Vec::new(), Vec::new());
+        for &seed in seeds {
+            tch::manual_seed(stream_seed(seed, "init", 0) as i64);
+            let (a, c) = (Builder::record(device), Builder::record(device));
+            make(&a, &c);
+            actor_values.push(a.recorded());
+            critic_values.push(c.recorded());
+        }
+        let actor_vs = nn::VarStore::new(device);
         let critic_vs = nn::VarStore::new(device);
-        let critic = TwinQ::new(&critic_vs.root(), od, ad, config.critic_hidden as i64, config.action_limit);
+        let (actor, critic) =
+            make(&Builder::stack(&actor_vs, actor_values), &Builder::stack(&critic_vs, shallow(&critic_values)));
         let mut target_vs = nn::VarStore::new(device);
-        let target = TwinQ::new(&target_vs.root(), od, ad, config.critic_hidden as i64, config.action_limit);
-        target_vs.copy(&critic_vs)?;
+        let target = TwinQ::new(
+            &Builder::stack(&target_vs, critic_values),
+            od,
+            ad,
+            config.critic_hidden as i64,
+            config.action_limit,
+        );
         target_vs.freeze();
         let alpha_vs = nn::VarStore::new(device);
-        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(config.initial_alpha.ln()));
+        let log_alpha =
+            alpha_vs.root().var("log_alpha", &[seeds.len() as i64, 1], nn::Init::Const(config.initial_alpha.ln()));
         let actor_opt = Adam::new(&actor_vs, config.actor_lr);
         let critic_opt = Adam::new(&critic_vs, config.critic_lr);
         let alpha_opt = Adam::new(&alpha_vs, config.alpha_lr);
         Ok(Self {
-            config,
+            config: SacConfig { seed: seeds[0], ..config },
+            seeds: seeds.to_vec(),
             obs_dim,
             act_dim,
             device,
@@ -186,12 +236,38 @@ impl Sac {
         })
     }
 
+    /// The number of agents `S`.
+    pub fn agents(&self) -> usize {
+        self.seeds.len()
+    }
+
+    /// Each agent's seed.
+    pub fn seeds(&self) -> &[u64] {
+        &self.seeds
+    }
+
+    /// `draws` tensors of standard normal noise `[S, rows, act_dim]`: agent `k`'s
+    /// rows are drawn, in order, from the stream `stream`, draw `index`, of its seed.
+    pub fn noise(&self, stream: &str, index: u64, rows: i64, draws: usize) -> Vec<Tensor> {
+        let opts = (Kind::Float, self.device);
+        let per_agent: Vec<Vec<Tensor>> = self
+            .seeds
+            .iter()
+            .map(|&seed| {
+                tch::manual_seed(stream_seed(seed, stream, index) as i64);
+                (0..draws).map(|_| Tensor::randn([rows, self.act_dim as i64], opts)).collect()
+            })
+            .collect();
+        (0..draws).map(|j| Tensor::stack(&per_agent.iter().map(|a| &a[j]).collect::<Vec<_>>(), 0)).collect()
+    }
+
     /// The critic target `y = r + γ(1 − done)(min_i Q̄_i(s', a') − α log π(a'|s'))`,
-    /// `a' ~ π(·|s')`, where `done` is `terminated`, or also `truncated` when the run
-    /// does not bootstrap at the horizon.
-    pub fn critic_target(&self, b: &Minibatch) -> Tensor {
+    /// `a' ~ π(·|s')` from the standard normal `noise`, where `done` is
+    /// `terminated`, or also `truncated` when the run does not bootstrap at the
+    /// horizon.
+    pub fn critic_target(&self, b: &Minibatch, noise: &Tensor) -> Tensor {
         tch::no_grad(|| {
-            let (next_a, next_logp) = self.actor.sample(&b.next_obs);
+            let (next_a, next_logp) = self.actor.sample(&b.next_obs, noise);
             let alpha = self.log_alpha.exp();
             let next_v = self.target.min(&b.next_obs, &next_a) - alpha * next_logp;
             let done = if self.config.bootstrap_at_horizon {
@@ -203,26 +279,41 @@ impl Sac {
         })
     }
 
-    /// One SAC update on a minibatch. Its noise is the stream `update`, draw
-    /// [`Sac::updates`].
-    pub fn update(&mut self, b: &Minibatch) -> UpdateStats {
-        tch::manual_seed(stream_seed(self.config.seed, "update", self.updates) as i64);
+    /// One SAC update of every agent, agent `k` on its own minibatch (`b` is
+    /// `[S, B, ·]`), and what it measured, per agent. Its noise is the stream
+    /// `update`, draw [`Sac::updates`], of each agent's seed.
+    ///
+    /// # Panics
+    ///
+    /// When `b` does not hold one minibatch per agent.
+    pub fn update(&mut self, b: &Minibatch) -> Vec<UpdateStats> {
+        let (agents, rows) = b.shape();
+        assert_eq!(
+            agents as usize,
+            self.agents(),
+            "the minibatch holds {agents} agents' transitions, the learner has {}",
+            self.agents()
+        );
+        let noise = self.noise("update", self.updates, rows, 2);
         let c = &self.config;
+        // Each agent's losses are means over its own minibatch, `[S]`; their sum has
+        // each agent's gradient in that agent's slice of the parameters.
+        let per_agent = |x: Tensor| x.mean_dim([1].as_slice(), false, Kind::Float);
 
         // 1. Critics: J_Q = Σ_i E[(Q_i(s, a) − y)²], y from the targets: SAC eq. 5
         //    without its ½, as in CleanRL (Adam's steps do not depend on the factor;
         //    the logged loss and a gradient-norm clip do).
-        let y = self.critic_target(b);
+        let y = self.critic_target(b, &noise[0]);
         let (q1, q2) = self.critic.both(&b.obs, &b.actions);
-        let critic_loss = (&q1 - &y).square().mean(Kind::Float) + (&q2 - &y).square().mean(Kind::Float);
-        self.critic_opt.minimize(&critic_loss, c.max_grad_norm);
+        let critic_loss = per_agent((&q1 - &y).square()) + per_agent((&q2 - &y).square());
+        self.critic_opt.minimize(&critic_loss.sum(Kind::Float), c.max_grad_norm);
 
         // 2. Actor: J_π = E[α·log π(ã|s) − min_i Q_i(s, ã)], ã reparameterised (SAC eq. 7).
         let alpha = self.log_alpha.exp().detach();
-        let (a_pi, logp) = self.actor.sample(&b.obs);
+        let (a_pi, logp) = self.actor.sample(&b.obs, &noise[1]);
         let q_pi = self.critic.min(&b.obs, &a_pi);
-        let actor_loss = (&alpha * &logp - q_pi).mean(Kind::Float);
-        self.actor_opt.minimize(&actor_loss, c.max_grad_norm);
+        let actor_loss = per_agent(&alpha * &logp - q_pi);
+        self.actor_opt.minimize(&actor_loss.sum(Kind::Float), c.max_grad_norm);
 
         // 3. Temperature: J(α) = E[−log α·(log π + H̄)], log π held fixed (SAC eq. 18);
         //    or CleanRL's E[−α·(log π + H̄)].
@@ -231,45 +322,63 @@ impl Sac {
             TemperatureLoss::LogAlpha => -&self.log_alpha,
             TemperatureLoss::Alpha => -self.log_alpha.exp(),
         };
-        let alpha_loss = (scale * (&logp + c.target_entropy)).mean(Kind::Float);
-        self.alpha_opt.minimize(&alpha_loss, c.max_grad_norm);
+        let alpha_loss = per_agent(scale * (&logp + c.target_entropy));
+        self.alpha_opt.minimize(&alpha_loss.sum(Kind::Float), c.max_grad_norm);
 
         // 4. Targets: θ̄ ← τ·θ + (1 − τ)·θ̄.
         polyak(&self.target_vs, &self.critic_vs, c.tau);
         self.updates += 1;
 
-        UpdateStats {
-            critic_loss: critic_loss.double_value(&[]),
-            actor_loss: actor_loss.double_value(&[]),
-            alpha_loss: alpha_loss.double_value(&[]),
-            alpha: self.alpha(),
-            entropy: -logp.mean(Kind::Float).double_value(&[]),
-            q_mean: q1.mean(Kind::Float).double_value(&[]),
-        }
+        let values = |t: Tensor| {
+            Vec::<f64>::try_from(t.detach().to_kind(Kind::Double).to_device(Device::Cpu)).expect("a [S] tensor")
+        };
+        let entropy = per_agent(-logp);
+        let q_mean = per_agent(q1.detach());
+        let columns = [critic_loss, actor_loss, alpha_loss, entropy, q_mean].map(values);
+        let alphas = self.alphas();
+        (0..self.agents())
+            .map(|k| UpdateStats {
+                critic_loss: columns[0][k],
+                actor_loss: columns[1][k],
+                alpha_loss: columns[2][k],
+                alpha: alphas[k],
+                entropy: columns[3][k],
+                q_mean: columns[4][k],
+            })
+            .collect()
     }
 
-    /// Actions for a batch of observations (`N × obs_dim` → `N × act_dim`), sampled or
-    /// deterministic, with no gradient: the boundary from plain numbers to tensors.
-    /// A sampled call's noise is the stream `act`, draw [`Sac::samples`].
+    /// Actions for a batch of observations of every agent (`S × N × obs_dim`, agent
+    /// by agent, → `S × N × act_dim`), sampled or deterministic, with no gradient:
+    /// the boundary from plain numbers to tensors. A sampled call's noise is the
+    /// stream `act`, draw [`Sac::samples`], of each agent's seed.
     pub fn act(&mut self, obs: &[f32], deterministic: bool) -> Result<Vec<f32>, SacError> {
-        let n = obs.len() / self.obs_dim;
-        check_len("obs", obs.len(), n * self.obs_dim)?;
+        let s = self.agents();
+        let n = obs.len() / (s * self.obs_dim);
+        check_len("obs", obs.len(), s * n * self.obs_dim)?;
         check_finite("obs", obs)?;
-        let t = Tensor::from_slice(obs).view([n as i64, self.obs_dim as i64]).to_device(self.device);
-        if !deterministic {
-            tch::manual_seed(stream_seed(self.config.seed, "act", self.samples) as i64);
+        let t = Tensor::from_slice(obs).view([s as i64, n as i64, self.obs_dim as i64]).to_device(self.device);
+        let a = if deterministic {
+            tch::no_grad(|| self.actor.deterministic(&t))
+        } else {
+            let noise = self.noise("act", self.samples, n as i64, 1);
             self.samples += 1;
-        }
-        let a = tch::no_grad(|| if deterministic { self.actor.deterministic(&t) } else { self.actor.sample(&t).0 });
+            tch::no_grad(|| self.actor.sample(&t, &noise[0]).0)
+        };
         Ok(Vec::<f32>::try_from(a.to_device(Device::Cpu).flatten(0, -1))?)
     }
 
-    /// The current temperature `α = exp(log α)`.
-    pub fn alpha(&self) -> f64 {
-        self.log_alpha.exp().double_value(&[0])
+    /// Agent `k`'s temperature `α = exp(log α)`.
+    pub fn alpha(&self, k: usize) -> f64 {
+        self.log_alpha.exp().double_value(&[k as i64, 0])
     }
 
-    /// The configuration.
+    /// Every agent's temperature.
+    pub fn alphas(&self) -> Vec<f64> {
+        (0..self.agents()).map(|k| self.alpha(k)).collect()
+    }
+
+    /// The configuration (its `seed` is agent 0's; [`Sac::seeds`] has them all).
     pub fn config(&self) -> &SacConfig {
         &self.config
     }
@@ -303,29 +412,105 @@ impl Sac {
         &self.actor
     }
 
-    /// The variables of the actor, critics, targets and temperature, by store.
+    /// The variables of the actor, critics, targets and temperature, by store
+    /// (agents in front).
     pub fn stores(&self) -> [&nn::VarStore; 4] {
         [&self.actor_vs, &self.critic_vs, &self.target_vs, &self.alpha_vs]
     }
 
-    /// Saves actor, critics, targets, `log α`, the three optimisers' moments
-    /// (safetensors) and the configuration and counters (`sac.json`) into the
-    /// directory `dir`, creating it: everything [`Sac::load`] needs to continue
-    /// exactly where this learner is. The files are written in place: to replace a
-    /// checkpoint safely, save into a fresh folder and swap it in (the
-    /// `experiments` crate does).
+    /// A one-agent learner holding agent `k`: its parameters, optimiser moments,
+    /// temperature, seed and the counters, continuing exactly as agent `k` would.
+    pub fn agent(&self, k: usize) -> Result<Sac, SacError> {
+        if k >= self.agents() {
+            return Err(SacError::field("agent", format!("below {}", self.agents()), k));
+        }
+        let config = SacConfig { seed: self.seeds[k], ..self.config.clone() };
+        let mut one = Self::batch(config, &[self.seeds[k]], self.obs_dim, self.act_dim, self.device)?;
+        one.copy_agent(0, self, k);
+        Ok(one)
+    }
+
+    /// The learners `agents` as the agents of one batch, in order. They must share
+    /// their configuration but for the seed, their shapes and their counters.
+    pub fn stack(agents: &[Sac]) -> Result<Sac, SacError> {
+        let Some(first) = agents.first() else {
+            return Err(SacError::field("agents", "at least one learner", 0));
+        };
+        let mut seeds = Vec::new();
+        for (k, a) in agents.iter().enumerate() {
+            if !same_learner(a, first) {
+                return Err(SacError::field(
+                    format!("agents[{k}]"),
+                    "the configuration (but for the seed), shapes and counters of agents[0]",
+                    format!("{:?}", a),
+                ));
+            }
+            seeds.extend_from_slice(&a.seeds);
+        }
+        let mut batch = Self::batch(first.config.clone(), &seeds, first.obs_dim, first.act_dim, first.device)?;
+        let mut j = 0;
+        for a in agents {
+            for k in 0..a.agents() {
+                batch.copy_agent(j, a, k);
+                j += 1;
+            }
+        }
+        Ok(batch)
+    }
+
+    /// Overwrites agent `j` with agent `k` of `src` (a learner of the same shapes):
+    /// every variable, every optimiser moment and the counters.
+    fn copy_agent(&mut self, j: usize, src: &Sac, k: usize) {
+        let (j, k) = (j as i64, k as i64);
+        tch::no_grad(|| {
+            for (dst, from) in self.stores().into_iter().zip(src.stores()) {
+                let from = from.variables();
+                for (name, var) in dst.variables() {
+                    var.select(0, j).copy_(&from[&name].select(0, k));
+                }
+            }
+        });
+        for (dst, from) in [&mut self.actor_opt, &mut self.critic_opt, &mut self.alpha_opt].into_iter().zip([
+            &src.actor_opt,
+            &src.critic_opt,
+            &src.alpha_opt,
+        ]) {
+            dst.copy_agent(j, from, k);
+        }
+        (self.updates, self.samples) = (src.updates, src.samples);
+    }
+
+    /// Saves a one-agent learner into `dir`, as [`Sac::save_agent`] does.
     pub fn save(&self, dir: &Path) -> Result<(), SacError> {
+        self.save_agent(0, dir)
+    }
+
+    /// Saves agent `k`'s actor, critics, targets, `log α`, the three optimisers'
+    /// moments (safetensors, each variable without the agent dimension) and its
+    /// configuration and counters (`sac.json`) into the directory `dir`, creating
+    /// it: everything [`Sac::load`] needs to continue exactly where this agent is.
+    /// A checkpoint of one agent is the same whatever batch it was trained in. The
+    /// files are written in place: to replace a checkpoint safely, save into a
+    /// fresh folder and swap it in (the `experiments` crate does).
+    pub fn save_agent(&self, k: usize, dir: &Path) -> Result<(), SacError> {
+        if k >= self.agents() {
+            return Err(SacError::field("agent", format!("below {}", self.agents()), k));
+        }
         let io = |path: &Path, e: std::io::Error| SacError::Checkpoint { path: path.into(), problem: e.to_string() };
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
         for (file, vs) in FILES.iter().zip(self.stores()) {
             let path = dir.join(file);
-            vs.save(&path).map_err(|e| SacError::Checkpoint { path, problem: e.to_string() })?;
+            let mut named: Vec<(String, Tensor)> =
+                vs.variables().into_iter().map(|(name, t)| (name, t.detach().select(0, k as i64))).collect();
+            named.sort_by(|a, b| a.0.cmp(&b.0));
+            Tensor::write_safetensors(&named, &path)
+                .map_err(|e| SacError::Checkpoint { path, problem: e.to_string() })?;
         }
         for (file, opt) in OPTIMIZER_FILES.iter().zip([&self.actor_opt, &self.critic_opt, &self.alpha_opt]) {
-            opt.save(&dir.join(file))?;
+            opt.save(&dir.join(file), k)?;
         }
         let manifest = Manifest {
-            config: self.config.clone(),
+            config: SacConfig { seed: self.seeds[k], ..self.config.clone() },
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             updates: self.updates,
@@ -335,11 +520,34 @@ impl Sac {
         std::fs::write(dir.join("sac.json"), json).map_err(|e| io(&dir.join("sac.json"), e))
     }
 
-    /// Loads a checkpoint written by [`Sac::save`] onto `device`, leaving libtorch's
-    /// generator unseeded. A missing, truncated or mismatched file is an error that
-    /// names it. A checkpoint without optimiser state (written before it was saved)
-    /// loads for evaluation, with fresh moments.
+    /// Loads a checkpoint written by [`Sac::save`] or [`Sac::save_agent`] onto
+    /// `device`, as a one-agent learner, leaving libtorch's generator unseeded. A
+    /// missing, truncated or mismatched file is an error that names it. A
+    /// checkpoint without optimiser state (written before it was saved) loads for
+    /// evaluation, with fresh moments.
     pub fn load(dir: &Path, device: Device) -> Result<Self, SacError> {
+        Self::load_batch(&[dir], device)
+    }
+
+    /// Loads one agent's checkpoint from each of `dirs` into one learner (agent `k`
+    /// from `dirs[k]`). The checkpoints must be of the same configuration but for
+    /// the seed, and at the same update and sample counts.
+    pub fn load_batch(dirs: &[&Path], device: Device) -> Result<Self, SacError> {
+        if dirs.is_empty() {
+            return Err(SacError::field("dirs", "at least one checkpoint", 0));
+        }
+        let agents = dirs.iter().map(|d| Self::load_one(d, device)).collect::<Result<Vec<_>, _>>()?;
+        Self::stack(&agents).map_err(|_| SacError::Checkpoint {
+            path: dirs[agents.iter().position(|a| !same_learner(a, &agents[0])).unwrap_or(0)].join("sac.json"),
+            problem: format!(
+                "not the same learner as {} (configurations differ beyond the seed, or the counters do)",
+                dirs[0].join("sac.json").display()
+            ),
+        })
+    }
+
+    /// Loads one agent's checkpoint.
+    fn load_one(dir: &Path, device: Device) -> Result<Self, SacError> {
         let manifest_path = dir.join("sac.json");
         let text = std::fs::read_to_string(&manifest_path)
             .map_err(|e| SacError::Checkpoint { path: manifest_path.clone(), problem: e.to_string() })?;
@@ -347,27 +555,57 @@ impl Sac {
             path: manifest_path.clone(),
             problem: format!("not a frontier SAC manifest: {e}"),
         })?;
-        let mut sac = Self::build(m.config, m.obs_dim, m.act_dim, device)?;
-        for (file, vs) in
-            FILES.iter().zip([&mut sac.actor_vs, &mut sac.critic_vs, &mut sac.target_vs, &mut sac.alpha_vs])
-        {
-            let path: PathBuf = dir.join(file);
-            if !path.exists() {
-                return Err(SacError::Checkpoint { path, problem: "missing".into() });
-            }
-            vs.load(&path).map_err(|e| SacError::Checkpoint {
-                path: path.clone(),
-                problem: format!("cannot load ({e}); truncated, or written for another network shape"),
-            })?;
+        let seed = m.config.seed;
+        let mut sac = Self::batch(m.config, &[seed], m.obs_dim, m.act_dim, device)?;
+        for (file, vs) in FILES.iter().zip(sac.stores()) {
+            load_variables(vs, &dir.join(file), 0)?;
         }
         for (file, opt) in OPTIMIZER_FILES.iter().zip([&mut sac.actor_opt, &mut sac.critic_opt, &mut sac.alpha_opt]) {
             let path = dir.join(file);
             if path.exists() {
-                opt.load(&path, m.updates)?;
+                opt.load(&path, 0, m.updates)?;
             }
         }
         sac.updates = m.updates;
         sac.samples = m.samples;
         Ok(sac)
     }
+}
+
+/// Whether two learners can be agents of one batch.
+fn same_learner(a: &Sac, b: &Sac) -> bool {
+    SacConfig { seed: b.config.seed, ..a.config.clone() } == b.config
+        && (a.obs_dim, a.act_dim, a.updates, a.samples) == (b.obs_dim, b.act_dim, b.updates, b.samples)
+}
+
+/// The same tensors, shared.
+fn shallow(values: &[Vec<Tensor>]) -> Vec<Vec<Tensor>> {
+    values.iter().map(|a| a.iter().map(Tensor::shallow_clone).collect()).collect()
+}
+
+/// Copies the variables of the safetensors file `path` into agent `k`'s slice of
+/// the store's variables; every variable must be there, with its shape.
+fn load_variables(vs: &nn::VarStore, path: &Path, k: usize) -> Result<(), SacError> {
+    let bad = |problem: String| SacError::Checkpoint { path: path.into(), problem };
+    if !path.exists() {
+        return Err(bad("missing".into()));
+    }
+    let tensors: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(path)
+        .map_err(|e| bad(format!("cannot load ({e}); truncated, or written for another network shape")))?
+        .into_iter()
+        .collect();
+    for (name, var) in vs.variables() {
+        let src = tensors
+            .get(&name)
+            .ok_or_else(|| bad(format!("cannot load (`{name}` is missing); written for another network shape")))?;
+        let shape = &var.size()[1..];
+        if src.size() != shape {
+            return Err(bad(format!(
+                "cannot load (`{name}` has shape {:?}, expected {shape:?}); written for another network shape",
+                src.size()
+            )));
+        }
+        tch::no_grad(|| var.select(0, k as i64).copy_(&src.to_device(var.device())));
+    }
+    Ok(())
 }

@@ -24,7 +24,7 @@ fn flow(vs: &VarStore, blocks: usize, init: LinearInit) -> FlowActor {
 
 fn flow_in(vs: &VarStore, blocks: usize, init: LinearInit, units: EntropyUnits) -> FlowActor {
     FlowActor::new(
-        &vs.root(),
+        &Builder::new(vs),
         3,
         2,
         &FlowConfig { blocks, hidden: 32, embed: 8, linear_init: init },
@@ -50,8 +50,8 @@ fn the_flow_starts_as_the_identity_before_the_squash() {
     tch::manual_seed(1);
     let vs = VarStore::new(Device::Cpu);
     let f = flow(&vs, 4, LinearInit::Identity);
-    let obs = Tensor::randn([64, 3], (Kind::Float, Device::Cpu));
-    let z = Tensor::randn([64, 2], (Kind::Float, Device::Cpu));
+    let obs = Tensor::randn([1, 64, 3], (Kind::Float, Device::Cpu));
+    let z = Tensor::randn([1, 64, 2], (Kind::Float, Device::Cpu));
     let (x, logdet) = f.transform(&obs, &z);
     assert!((x - &z).abs().max().double_value(&[]) < 1e-6);
     assert!(logdet.abs().max().double_value(&[]) < 1e-6);
@@ -68,25 +68,26 @@ fn the_flow_is_invertible() {
     perturb(&vs, 0.05);
     vs.double();
     let opts = (Kind::Double, Device::Cpu);
-    let obs = Tensor::randn([128, 3], opts);
-    let z = Tensor::randn([128, 2], opts) * 0.5;
+    let obs = Tensor::randn([1, 128, 3], opts);
+    let z = Tensor::randn([1, 128, 2], opts) * 0.5;
     let (a, _) = f.action_and_log_prob(&obs, &z);
     let back = f.inverse(&obs, &a);
     let err = (back - &z).abs().max().double_value(&[]);
     assert!(err < 1e-6, "z → a → z error {err}");
 }
 
-/// Central-difference Jacobian of `f: ℝ² → ℝ²` at `z` (`[1, 2]`, f64).
+/// Central-difference Jacobian of `f: ℝ² → ℝ²` at `z` (`[1, 1, 2]`: one agent,
+/// one row; f64).
 fn jacobian(f: impl Fn(&Tensor) -> Tensor, z: &Tensor) -> [[f64; 2]; 2] {
     let h = 1e-6;
     let mut jac = [[0.0_f64; 2]; 2];
     for j in 0..2_usize {
         let mut step = [0.0_f64; 2];
         step[j] = h;
-        let dz = Tensor::from_slice(&step).view([1, 2]);
+        let dz = Tensor::from_slice(&step).view([1, 1, 2]);
         let col = (f(&(z + &dz)) - f(&(z - &dz))) / (2.0 * h);
         for (i, row) in jac.iter_mut().enumerate() {
-            row[j] = col.double_value(&[0, i as i64]);
+            row[j] = col.double_value(&[0, 0, i as i64]);
         }
     }
     jac
@@ -112,15 +113,15 @@ fn flow_log_likelihood_matches_a_numerical_jacobian() {
         let opts = (Kind::Double, Device::Cpu);
         let mut checked_full = 0;
         for trial in 0..30 {
-            let obs = Tensor::randn([1, 3], opts);
-            let z = Tensor::randn([1, 2], opts) * 0.7;
+            let obs = Tensor::randn([1, 1, 3], opts);
+            let z = Tensor::randn([1, 1, 2], opts) * 0.7;
             // The flow's own log-determinant.
             let (x, logdet) = f.transform(&obs, &z);
             let numeric = log_abs_det(jacobian(|z| f.transform(&obs, z).0, &z));
             assert!(
-                (logdet.double_value(&[0]) - numeric).abs() < 1e-5,
+                (logdet.double_value(&[0, 0]) - numeric).abs() < 1e-5,
                 "trial {trial}: flow log-det {} vs {numeric}",
-                logdet.double_value(&[0])
+                logdet.double_value(&[0, 0])
             );
             // The whole policy, where tanh is not saturated (the squash term
             // carries a +1e-6 regulariser that only matters near |tanh x| = 1).
@@ -132,7 +133,7 @@ fn flow_log_likelihood_matches_a_numerical_jacobian() {
             let zz: Vec<f64> = Vec::try_from(z.flatten(0, -1)).unwrap();
             let log_n = -0.5 * (zz[0] * zz[0] + zz[1] * zz[1]) - (2.0 * std::f64::consts::PI).ln();
             let expected = log_n - log_abs_det(jacobian(|z| f.action_and_log_prob(&obs, z).0 / unit_of_a, &z));
-            let got = logp.double_value(&[0]);
+            let got = logp.double_value(&[0, 0]);
             assert!((got - expected).abs() < 1e-3, "{units:?}, trial {trial}: log π {got} vs numerical {expected}");
         }
         assert!(checked_full >= 10, "only {checked_full} unsaturated trials");
@@ -148,28 +149,29 @@ fn tanh_gaussian_log_probability_matches_the_closed_form() {
     for units in [EntropyUnits::Normalized, EntropyUnits::Scaled] {
         tch::manual_seed(4);
         let vs = VarStore::new(Device::Cpu);
-        let g = GaussianActor::new(&vs.root(), 3, 2, 32, Squash::new(0.1, units));
-        let obs = Tensor::randn([16, 3], (Kind::Float, Device::Cpu));
-        let u = Tensor::randn([16, 2], (Kind::Float, Device::Cpu));
+        let g = GaussianActor::new(&Builder::new(&vs), 3, 2, 32, Squash::new(0.1, units));
+        let obs = Tensor::randn([1, 16, 3], (Kind::Float, Device::Cpu));
+        let u = Tensor::randn([1, 16, 2], (Kind::Float, Device::Cpu));
         let (a, logp) = g.action_and_log_prob(&obs, &u);
         let (mean, log_std) = g.distribution(&obs);
         for k in 0..16 {
             let mut expected = 0.0;
             for i in 0..2 {
-                let (uu, m, ls) = (u.double_value(&[k, i]), mean.double_value(&[k, i]), log_std.double_value(&[k, i]));
+                let at = [0, k, i];
+                let (uu, m, ls) = (u.double_value(&at), mean.double_value(&at), log_std.double_value(&at));
                 let sd = ls.exp();
                 expected += -(uu - m).powi(2) / (2.0 * sd * sd) - sd.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
                 expected -= (1.0 - uu.tanh().powi(2) + 1e-6).ln();
                 if units == EntropyUnits::Scaled {
                     expected -= 0.1_f64.ln();
                 }
-                assert!((a.double_value(&[k, i]) - 0.1 * uu.tanh()).abs() < 1e-7);
+                assert!((a.double_value(&at) - 0.1 * uu.tanh()).abs() < 1e-7);
                 assert!((-5.0..=2.0).contains(&ls));
             }
             assert!(
-                (logp.double_value(&[k]) - expected).abs() < 1e-3,
+                (logp.double_value(&[0, k]) - expected).abs() < 1e-3,
                 "{units:?}: {} vs {expected}",
-                logp.double_value(&[k])
+                logp.double_value(&[0, k])
             );
         }
     }
@@ -182,19 +184,19 @@ fn the_two_entropy_units_differ_by_d_log_a_max() {
     let _g = lock();
     let a_max = 0.25;
     let opts = (Kind::Double, Device::Cpu);
-    let obs = Tensor::randn([32, 3], opts);
-    let noise = Tensor::randn([32, 2], opts);
+    let obs = Tensor::randn([1, 32, 3], opts);
+    let noise = Tensor::randn([1, 32, 2], opts);
     let mut per_units = Vec::new();
     for units in [EntropyUnits::Normalized, EntropyUnits::Scaled] {
         let squash = Squash::new(a_max, units);
         tch::manual_seed(5);
         let mut gvs = VarStore::new(Device::Cpu);
-        let g = GaussianActor::new(&gvs.root(), 3, 2, 32, squash);
+        let g = GaussianActor::new(&Builder::new(&gvs), 3, 2, 32, squash);
         gvs.double();
         tch::manual_seed(6);
         let mut fvs = VarStore::new(Device::Cpu);
         let f = FlowActor::new(
-            &fvs.root(),
+            &Builder::new(&fvs),
             3,
             2,
             &FlowConfig { blocks: 3, hidden: 32, embed: 8, linear_init: LinearInit::RandomOrthogonal },
@@ -237,30 +239,34 @@ fn small_flow() -> ActorConfig {
 fn minibatch(terminated: [f32; 3], truncated: [f32; 3]) -> Minibatch {
     let opts = (Kind::Float, Device::Cpu);
     Minibatch {
-        obs: Tensor::from_slice(&[0.1_f32, 0.2, 0.3, 0.4, 0.5, 0.6]).view([3, 2]),
-        actions: Tensor::from_slice(&[0.05_f32, -0.05, 0.0, 0.1, -0.1, 0.02]).view([3, 2]),
-        rewards: Tensor::from_slice(&[1.0_f32, 2.0, 3.0]),
-        next_obs: Tensor::from_slice(&[0.2_f32, 0.2, 0.3, 0.5, 0.5, 0.7]).view([3, 2]),
-        terminated: Tensor::from_slice(&terminated).to_kind(opts.0),
-        truncated: Tensor::from_slice(&truncated).to_kind(opts.0),
+        obs: Tensor::from_slice(&[0.1_f32, 0.2, 0.3, 0.4, 0.5, 0.6]).view([1, 3, 2]),
+        actions: Tensor::from_slice(&[0.05_f32, -0.05, 0.0, 0.1, -0.1, 0.02]).view([1, 3, 2]),
+        rewards: Tensor::from_slice(&[1.0_f32, 2.0, 3.0]).view([1, 3]),
+        next_obs: Tensor::from_slice(&[0.2_f32, 0.2, 0.3, 0.5, 0.5, 0.7]).view([1, 3, 2]),
+        terminated: Tensor::from_slice(&terminated).to_kind(opts.0).view([1, 3]),
+        truncated: Tensor::from_slice(&truncated).to_kind(opts.0).view([1, 3]),
     }
 }
 
 /// `y = r + γ(1 − done)(min_i Q̄_i(s', a') − α log π(a'|s'))`, recomputed by hand
 /// with the same noise.
 fn expected_target(sac: &Sac, b: &Minibatch, done: [f32; 3]) -> Vec<f32> {
-    tch::manual_seed(9);
-    let (next_a, next_logp) = tch::no_grad(|| sac.policy().sample(&b.next_obs));
-    let q: Vec<f32> = Vec::try_from(tch::no_grad(|| sac.target_critic().min(&b.next_obs, &next_a))).unwrap();
-    let lp: Vec<f32> = Vec::try_from(next_logp).unwrap();
-    let r: Vec<f32> = Vec::try_from(&b.rewards).unwrap();
-    let (gamma, alpha) = (sac.config().gamma as f32, sac.alpha() as f32);
+    let (next_a, next_logp) = tch::no_grad(|| sac.policy().sample(&b.next_obs, &noise()));
+    let q: Vec<f32> =
+        Vec::try_from(tch::no_grad(|| sac.target_critic().min(&b.next_obs, &next_a)).flatten(0, -1)).unwrap();
+    let lp: Vec<f32> = Vec::try_from(next_logp.flatten(0, -1)).unwrap();
+    let r: Vec<f32> = Vec::try_from(b.rewards.flatten(0, -1)).unwrap();
+    let (gamma, alpha) = (sac.config().gamma as f32, sac.alpha(0) as f32);
     (0..3).map(|k| r[k] + gamma * (1.0 - done[k]) * (q[k] - alpha * lp[k])).collect()
 }
 
+/// Fixed noise for the three next actions of [`minibatch`].
+fn noise() -> Tensor {
+    Tensor::from_slice(&[0.3_f32, -1.2, 0.7, 0.1, -0.4, 2.0]).view([1, 3, 2])
+}
+
 fn target_of(sac: &Sac, b: &Minibatch) -> Vec<f32> {
-    tch::manual_seed(9);
-    Vec::try_from(sac.critic_target(b)).unwrap()
+    Vec::try_from(sac.critic_target(b, &noise()).flatten(0, -1)).unwrap()
 }
 
 #[test]
@@ -297,8 +303,8 @@ fn both_temperature_losses_see_the_same_entropy_and_differ_by_their_factor() {
         let mut cfg = small(ActorConfig::Gaussian { hidden: 32 });
         cfg.temperature_loss = form;
         let mut sac = Sac::new(cfg, 2, 2, Device::Cpu).unwrap();
-        let alpha0 = sac.alpha();
-        let stats = sac.update(&b);
+        let alpha0 = sac.alpha(0);
+        let stats = sac.update(&b)[0];
         // E[log π + H̄] = −entropy + H̄; the loss is −log α₀ or −α₀ times it.
         let gap = -stats.entropy + sac.config().target_entropy;
         let factor = match form {
@@ -312,7 +318,7 @@ fn both_temperature_losses_see_the_same_entropy_and_differ_by_their_factor() {
             factor * gap
         );
         // Both step log α the same way: up when the entropy is below the target.
-        assert_eq!(sac.alpha() > alpha0, stats.entropy < sac.config().target_entropy, "{form:?}");
+        assert_eq!(sac.alpha(0) > alpha0, stats.entropy < sac.config().target_entropy, "{form:?}");
         losses.push(stats.alpha_loss);
     }
     let ratio = losses[1] / losses[0];
@@ -326,12 +332,12 @@ fn both_temperature_losses_see_the_same_entropy_and_differ_by_their_factor() {
 fn polyak_averaging_on_known_tensors() {
     let target = VarStore::new(Device::Cpu);
     let online = VarStore::new(Device::Cpu);
-    let t = target.root().var("w", &[3], nn::Init::Const(0.0));
-    let _o = online.root().var("w", &[3], nn::Init::Const(1.0));
+    let t = target.root().var("w", &[1, 3], nn::Init::Const(0.0));
+    let _o = online.root().var("w", &[1, 3], nn::Init::Const(1.0));
     polyak(&target, &online, 0.25);
-    assert_eq!(Vec::<f32>::try_from(&t).unwrap(), vec![0.25; 3]);
+    assert_eq!(Vec::<f32>::try_from(t.flatten(0, -1)).unwrap(), vec![0.25; 3]);
     polyak(&target, &online, 0.25);
-    assert_eq!(Vec::<f32>::try_from(&t).unwrap(), vec![0.4375; 3]);
+    assert_eq!(Vec::<f32>::try_from(t.flatten(0, -1)).unwrap(), vec![0.4375; 3]);
 }
 
 /// A one-step task with a known optimum: `r = −100·‖a − a*(s)‖²`,

@@ -1,4 +1,4 @@
-//! Checkpoints, determinism, the replay buffer and bad input.
+//! Checkpoints, determinism, batches of agents, the replay buffer and bad input.
 
 use std::sync::Mutex;
 
@@ -208,11 +208,10 @@ fn replay_keeps_terminated_and_truncated_apart_and_wraps() {
     }
     assert_eq!(replay.len(), 4, "capacity 4: the two oldest were overwritten");
     let b = replay.sample(256, Device::Cpu).unwrap();
-    let obs: Vec<f32> = Vec::try_from(b.obs.flatten(0, -1)).unwrap();
-    let rewards: Vec<f32> = Vec::try_from(&b.rewards).unwrap();
-    let next: Vec<f32> = Vec::try_from(b.next_obs.flatten(0, -1)).unwrap();
-    let term: Vec<f32> = Vec::try_from(&b.terminated).unwrap();
-    let trunc: Vec<f32> = Vec::try_from(&b.truncated).unwrap();
+    assert_eq!(b.shape(), (1, 256), "one agent's minibatch");
+    let flat = |t: &tch::Tensor| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap();
+    let (obs, rewards, next) = (flat(&b.obs), flat(&b.rewards), flat(&b.next_obs));
+    let (term, trunc) = (flat(&b.terminated), flat(&b.truncated));
     let mut seen = std::collections::BTreeSet::new();
     for k in 0..256 {
         assert!(obs[k] >= 2.0, "an overwritten transition was sampled");
@@ -316,4 +315,100 @@ fn denormals_are_flushed_on_the_learner_thread() {
     })
     .join()
     .unwrap();
+}
+
+/// The agents of a batch are the single learners of their seeds: agent `k` of
+/// `Sac::batch` starts from the parameters of `Sac::new` with its seed and, fed
+/// the same minibatches, takes the same updates and draws the same actions. Each
+/// agent samples its own replay buffer here, so this also checks that no agent's
+/// result depends on another's data. On the CPU the agreement is exact (the
+/// batched kernels compute each agent's slice as the single learner's kernels
+/// do); the assertion allows float tolerance, the bound the learner promises.
+#[test]
+fn each_agent_of_a_batch_is_the_single_learner_of_its_seed() {
+    let _g = lock();
+    let seeds = [4_u64, 9, 2];
+    for actor in [flow(), ActorConfig::Gaussian { hidden: 32 }] {
+        let mut cfg = config(actor);
+        cfg.max_grad_norm = Some(0.5);
+        let mut batch = Sac::batch(cfg.clone(), &seeds, 3, 2, Device::Cpu).unwrap();
+        let mut replays: Vec<ReplayBuffer> = seeds.iter().map(|&s| filled_replay(100 + s)).collect();
+        let obs: Vec<f32> = (0..3 * 10).map(|k| k as f32 / 30.0).collect();
+        let all_obs: Vec<f32> = obs.iter().copied().cycle().take(seeds.len() * obs.len()).collect();
+        let mut batch_stats = Vec::new();
+        let mut batch_actions = Vec::new();
+        for _ in 0..12 {
+            let parts: Vec<Minibatch> = replays.iter_mut().map(|r| r.sample(64, Device::Cpu).unwrap()).collect();
+            batch_stats.push(batch.update(&Minibatch::concat(&parts)));
+            batch_actions.push(batch.act(&all_obs, false).unwrap());
+        }
+        assert_eq!(batch.agents(), 3);
+        assert_eq!(batch.seeds(), &seeds);
+        let batched = parameters(&batch);
+        for (k, &seed) in seeds.iter().enumerate() {
+            let mut single = Sac::new(SacConfig { seed, ..cfg.clone() }, 3, 2, Device::Cpu).unwrap();
+            let mut replay = filled_replay(100 + seed);
+            for (stats, actions) in batch_stats.iter().zip(&batch_actions) {
+                let s = single.update(&replay.sample(64, Device::Cpu).unwrap())[0];
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * (1.0 + b.abs());
+                assert!(
+                    close(stats[k].critic_loss, s.critic_loss) && close(stats[k].alpha, s.alpha),
+                    "agent {k}: {:?} vs {s:?}",
+                    stats[k]
+                );
+                let a = single.act(&obs, false).unwrap();
+                let mine = &actions[k * a.len()..(k + 1) * a.len()];
+                assert!(mine.iter().zip(&a).all(|(x, y)| (x - y).abs() <= 1e-6), "agent {k}'s actions");
+            }
+            for ((name, all), (single_name, one)) in batched.iter().zip(parameters(&single)) {
+                assert_eq!(name, &single_name);
+                let mine = &all[k * one.len()..(k + 1) * one.len()];
+                let err = mine.iter().zip(&one).map(|(x, y)| (x - y).abs()).fold(0.0_f32, f32::max);
+                assert!(err <= 1e-6, "agent {k}, `{name}`: differs from its single learner by {err}");
+            }
+        }
+    }
+}
+
+/// A batch saves one checkpoint per agent, in the single learner's format:
+/// loading them one by one or as a batch continues every agent exactly.
+#[test]
+fn a_batch_checkpoints_agent_by_agent() {
+    let _g = lock();
+    let dir = tempfile::tempdir().unwrap();
+    let seeds = [3_u64, 8];
+    let mut batch = Sac::batch(config(ActorConfig::Gaussian { hidden: 32 }), &seeds, 3, 2, Device::Cpu).unwrap();
+    let mut replays: Vec<ReplayBuffer> = seeds.iter().map(|&s| filled_replay(s)).collect();
+    let step = |sac: &mut Sac, replays: &mut [ReplayBuffer]| {
+        let parts: Vec<Minibatch> = replays.iter_mut().map(|r| r.sample(64, Device::Cpu).unwrap()).collect();
+        sac.update(&Minibatch::concat(&parts))
+    };
+    for _ in 0..5 {
+        step(&mut batch, &mut replays);
+    }
+    let dirs: Vec<_> = (0..2).map(|k| dir.path().join(format!("agent-{k}"))).collect();
+    for (k, d) in dirs.iter().enumerate() {
+        batch.save_agent(k, d).unwrap();
+        replays[k].save(d).unwrap();
+    }
+    let err = batch.save_agent(2, &dir.path().join("x")).unwrap_err().to_string();
+    assert!(err.contains("agent"), "{err}");
+    // Agent 1 alone, as a single learner, has agent 1's seed and counters.
+    let one = Sac::load(&dirs[1], Device::Cpu).unwrap();
+    assert_eq!((one.agents(), one.seeds(), one.updates()), (1, &[8_u64][..], 5));
+    let mut resumed = Sac::load_batch(&[dirs[0].as_path(), dirs[1].as_path()], Device::Cpu).unwrap();
+    let mut resumed_replays: Vec<ReplayBuffer> = dirs.iter().map(|d| ReplayBuffer::load(d).unwrap()).collect();
+    for _ in 0..4 {
+        let (a, b) = (step(&mut batch, &mut replays), step(&mut resumed, &mut resumed_replays));
+        assert_eq!(a, b);
+    }
+    assert!(parameters(&batch) == parameters(&resumed), "the resumed batch drifted");
+    // Checkpoints of different learners do not make a batch.
+    let other = dir.path().join("other");
+    Sac::new(SacConfig { critic_lr: 5e-3, ..config(ActorConfig::Gaussian { hidden: 32 }) }, 3, 2, Device::Cpu)
+        .unwrap()
+        .save(&other)
+        .unwrap();
+    let err = Sac::load_batch(&[dirs[0].as_path(), other.as_path()], Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("other") && err.contains("not the same learner"), "{err}");
 }
