@@ -22,8 +22,8 @@ use crate::record::{RecordHistory, Recorder, VISITATION_CELLS, Viewer, visit_den
 use crate::rundir::{RunDir, write_atomic};
 use crate::scene::Scene;
 use crate::train::{
-    EvalPoint, EvalPolicy, Evaluation, Experiment, Observer, RunConfig, RunError, Snapshot, Trained, total_updates,
-    train,
+    EvalPoint, EvalPolicy, Evaluation, Experiment, Member, Observer, RunConfig, RunError, Snapshot, Trained,
+    total_updates, train_batch,
 };
 
 /// How to run.
@@ -279,61 +279,162 @@ fn find_resume(
 /// configuration is resolved and checked before anything is written;
 /// `config.json` holds the resolved value.
 pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<Outcome, RunError> {
+    let outcomes = run_batch(&[BatchRun { run, dir, opts }])?;
+    Ok(outcomes.into_iter().next().expect("one run, one outcome"))
+}
+
+/// One run of [`run_batch`]: what [`run_to_dir`] takes.
+pub struct BatchRun<'a> {
+    /// The run's configuration.
+    pub run: &'a RunConfig,
+    /// Its directory.
+    pub dir: &'a Path,
+    /// How to run it.
+    pub opts: &'a RunOptions<'a>,
+}
+
+/// A run's directory, recording and starting point, ready to train.
+struct Prepared<'a> {
+    experiment: Experiment,
+    dir: RunDir,
+    scene: Scene,
+    recorder: Recorder,
+    resume: Option<crate::train::Resume>,
+    history: RecordHistory,
+    /// Training had ended: only the final evaluations remain.
+    finished: bool,
+    opts: &'a RunOptions<'a>,
+    start: Instant,
+}
+
+/// Runs of one configuration that differ only in their seeds, each into its own
+/// directory as [`run_to_dir`] does, trained together
+/// ([`crate::train::train_batch`]): every run's files are the files it gets
+/// alone. Every configuration is resolved and checked before anything is
+/// written. Runs resumed from different points are trained in separate batches,
+/// one per point.
+pub fn run_batch(runs: &[BatchRun<'_>]) -> Result<Vec<Outcome>, RunError> {
     let start = Instant::now();
-    let experiment = &Experiment::new(run)?;
+    let experiments = runs.iter().map(|r| Experiment::new(r.run)).collect::<Result<Vec<_>, _>>()?;
+    let mut prepared = Vec::with_capacity(runs.len());
+    for (r, experiment) in runs.iter().zip(experiments) {
+        prepared.push(prepare(experiment, r.dir, r.opts, start)?);
+    }
+    // Where each run starts training: a group per starting point.
+    let key = |p: &Prepared<'_>| p.resume.as_ref().map(|r| (r.state.step, r.sac.updates()));
+    let mut keys: Vec<_> = prepared.iter().filter(|p| !p.finished).map(key).collect();
+    keys.sort();
+    keys.dedup();
+    let mut trained: Vec<Option<Trained>> = (0..prepared.len()).map(|_| None).collect();
+    for k in keys {
+        let group: Vec<usize> =
+            (0..prepared.len()).filter(|&i| !prepared[i].finished && key(&prepared[i]) == k).collect();
+        // What each run takes into training, moved out first.
+        let mut taken = Vec::new();
+        for &i in &group {
+            let p = &mut prepared[i];
+            taken.push((p.resume.take(), std::mem::take(&mut p.history)));
+        }
+        let mut observers: Vec<DirObserver<'_>> = Vec::new();
+        let mut resumes = Vec::new();
+        for (&i, (resume, history)) in group.iter().zip(taken) {
+            let p = &prepared[i];
+            let run = p.experiment.config();
+            let curve = resume.as_ref().map(|r| r.state.curve.clone()).unwrap_or_default();
+            if resume.is_some() {
+                write_atomic(&p.dir.train_metrics(), curve_csv(&curve))?;
+            }
+            resumes.push(resume);
+            observers.push(DirObserver {
+                report: p.opts.report,
+                dir: &p.dir,
+                recorder: &p.recorder,
+                stop: p.opts.stop,
+                curve,
+                history,
+                since: Instant::now(),
+                total: run.train.env_steps as u64,
+                total_updates: total_updates(&run.train),
+                learning_since: None,
+                goal_directed: matches!(run.env.task, TaskConfig::GoalDirected { .. }),
+            });
+        }
+        let members = group
+            .iter()
+            .zip(&mut observers)
+            .zip(resumes)
+            .map(|((&i, observer), resume)| Member { experiment: &prepared[i].experiment, observer, resume })
+            .collect();
+        let results = train_batch(members, prepared[group[0]].opts.device)?;
+        for ((&i, result), observer) in group.iter().zip(results).zip(&observers) {
+            let p = &prepared[i];
+            p.opts.report.progress(&observer.progress(result.env_steps as u64, result.sac.updates(), true));
+            write_atomic(&p.dir.train_metrics(), curve_csv(&observer.curve))?;
+            trained[i] = Some(Trained { curve: observer.curve.clone(), ..result });
+        }
+        drop(observers);
+    }
+    prepared.into_iter().zip(trained).map(|(p, t)| conclude(p, t)).collect()
+}
+
+/// Creates the run's directory, finds where it continues from, writes its
+/// config and opens its recording with the history so far.
+fn prepare<'a>(
+    experiment: Experiment,
+    dir: &Path,
+    opts: &'a RunOptions<'a>,
+    start: Instant,
+) -> Result<Prepared<'a>, RunError> {
     let run = experiment.config();
-    let goal_directed = matches!(run.env.task, TaskConfig::GoalDirected { .. });
-    let dir = &RunDir::create(dir)?;
+    let dir = RunDir::create(dir)?;
     // What a killed process left under temporary names is incomplete by definition.
     dir.remove_temporaries()?;
-    let resume = if opts.resume { find_resume(dir, run, opts.device)? } else { None };
+    let resume = if opts.resume { find_resume(&dir, run, opts.device)? } else { None };
     write_atomic(&dir.config(), serde_json::to_string_pretty(run)?)?;
-    let scene = Scene::new(experiment, run.record.heat_resolution, run.record.arrows_per_axis)?;
+    let scene = Scene::new(&experiment, run.record.heat_resolution, run.record.arrows_per_axis)?;
     let recorder = Recorder::create(&opts.name, &dir.recording(), &opts.viewer, &scene)?;
     let (resume, history, finished) = match resume {
         Some((r, history, finished)) => (Some(r), history, finished),
         None => (None, RecordHistory::default(), false),
     };
     recorder.replay(&history)?;
+    Ok(Prepared { experiment, dir, scene, recorder, resume, history, finished, opts, start })
+}
 
-    let trained = if finished {
-        let r = resume.expect("a finished run resumes from its final checkpoint");
-        Trained { sac: r.sac, curve: r.state.curve, env_steps: r.state.env_steps, stopped: false }
-    } else {
-        let curve = resume.as_ref().map(|r| r.state.curve.clone()).unwrap_or_default();
-        if resume.is_some() {
-            write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
+/// After training (`trained`, or `None` for a run whose training had ended
+/// before): the final checkpoint, the final evaluations and every file.
+fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunError> {
+    let Prepared { experiment, dir, scene, recorder, resume, opts, start, .. } = p;
+    let (experiment, dir) = (&experiment, &dir);
+    let run = experiment.config();
+    let goal_directed = matches!(run.env.task, TaskConfig::GoalDirected { .. });
+    let trained = match trained {
+        None => {
+            let r = resume.expect("a finished run resumes from its final checkpoint");
+            Trained { sac: r.sac, curve: r.state.curve, env_steps: r.state.env_steps, stopped: false }
         }
-        let mut observer = DirObserver {
-            report: opts.report,
-            dir,
-            recorder: &recorder,
-            stop: opts.stop,
-            curve,
-            history,
-            since: Instant::now(),
-            total: run.train.env_steps as u64,
-            total_updates: total_updates(&run.train),
-            learning_since: None,
-            goal_directed,
-        };
-        let trained = train(experiment, opts.device, &mut observer, resume)?;
-        opts.report.progress(&observer.progress(trained.env_steps as u64, trained.sac.updates(), true));
-        let curve = observer.curve;
-        write_atomic(&dir.train_metrics(), curve_csv(&curve))?;
-        if trained.stopped {
-            let note = serde_json::json!({ "interrupted": true, "updates": trained.sac.updates(), "env_steps": trained.env_steps, "wall_time_s": start.elapsed().as_secs_f64() });
-            write_atomic(&dir.summary(), serde_json::to_string_pretty(&note)?)?;
-            finish(recorder, opts.report)?;
-            return Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time: start.elapsed() });
+        Some(trained) => {
+            if trained.stopped {
+                let note = serde_json::json!({ "interrupted": true, "updates": trained.sac.updates(), "env_steps": trained.env_steps, "wall_time_s": start.elapsed().as_secs_f64() });
+                write_atomic(&dir.summary(), serde_json::to_string_pretty(&note)?)?;
+                finish(recorder, opts.report)?;
+                let curve = trained.curve;
+                return Ok(Outcome {
+                    scene,
+                    curve,
+                    evaluations: Vec::new(),
+                    stopped: true,
+                    wall_time: start.elapsed(),
+                });
+            }
+            // The end-of-training checkpoint becomes the final one, in one rename.
+            let (latest, final_) = (dir.checkpoint("latest"), dir.checkpoint("final"));
+            if final_.exists() {
+                std::fs::remove_dir_all(&final_).map_err(|e| RunError::io(&final_, e))?;
+            }
+            std::fs::rename(&latest, &final_).map_err(|e| RunError::io(&final_, e))?;
+            trained
         }
-        // The end-of-training checkpoint becomes the final one, in one rename.
-        let (latest, final_) = (dir.checkpoint("latest"), dir.checkpoint("final"));
-        if final_.exists() {
-            std::fs::remove_dir_all(&final_).map_err(|e| RunError::io(&final_, e))?;
-        }
-        std::fs::rename(&latest, &final_).map_err(|e| RunError::io(&final_, e))?;
-        trained
     };
     let mut sac = trained.sac;
     let curve = trained.curve;

@@ -91,9 +91,9 @@ fn shipped_run_configs_parse() {
 }
 
 /// The flow profile is the default profile with the flow actor: nothing else may
-/// drift between the two, but for pure exploration's schedule, which is the
-/// earlier default's (`k_align = 1`, constant rates, 45 000 env steps; the
-/// default's would take a flow run twice its time budget, `docs/reproduction.md`).
+/// drift between the two, but for pure exploration's length, 45 000 env steps
+/// (the default's 90 000 would take a flow run twice its time budget,
+/// `docs/reproduction.md`).
 #[test]
 fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
     let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
@@ -110,21 +110,8 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
             let mut same = flow.clone();
             same.learner.actor = default.learner.actor.clone();
             if scenario == "pure-exploration" {
-                assert_eq!(
-                    (flow.train.env_steps, flow.train.lr_schedule),
-                    (45_000, experiments::train::LrSchedule::Constant)
-                );
+                assert_eq!((flow.train.env_steps, default.train.env_steps), (45_000, 90_000));
                 same.train.env_steps = default.train.env_steps;
-                same.train.lr_schedule = default.train.lr_schedule;
-                same.shaping = default.shaping.clone();
-                if design == "vector-field" {
-                    assert_eq!(flow.u_mid(), default.u_mid());
-                    let k_align = |c: &RunConfig| match c.shaping {
-                        shaping::ShapingConfig::VectorField { k_align, .. } => k_align,
-                        _ => unreachable!(),
-                    };
-                    assert_eq!((k_align(&flow), k_align(&default)), (1.0, 1.25));
-                }
             }
             assert_eq!(
                 same, default,

@@ -192,3 +192,57 @@ fn a_resume_with_another_config_is_refused_and_names_the_fields() {
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
 }
+
+/// `--seeds 2` trains both seeds as one batch. Killed anywhere (between the two
+/// seeds' checkpoint writes included, when they stand at different points and
+/// resume in separate batches) and resumed, it ends with every seed's files of
+/// the seeds trained one at a time (`--separate-seeds`), byte for byte.
+#[test]
+fn a_batch_of_seeds_killed_and_resumed_writes_each_seeds_own_files() {
+    let run = tiny();
+    let seeds = |s: &Setup, extra: &[&str]| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"));
+        cmd.args(["tiny", "--design", "vector-field", "--seeds", "2", "--configs"])
+            .arg(&s.configs)
+            .arg("--out")
+            .arg(&s.out)
+            .args(extra);
+        cmd.stdout(Stdio::null()).stderr(Stdio::piped());
+        cmd
+    };
+    let seed_dir = |s: &Setup, k: u64| s.out.join(format!("tiny/vector-field/seed-{k}"));
+    let reference = Setup::new(&run);
+    let out = seeds(&reference, &["--separate-seeds"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+
+    let s = Setup::new(&run);
+    let mut kills = 0;
+    for threshold in [60, 200, 330, 480] {
+        let mut child = seeds(&s, &["--resume"]).spawn().unwrap();
+        let started = Instant::now();
+        loop {
+            // Killed once seed 1's checkpoint passes the threshold, or the moment
+            // seed 0's has and seed 1's has not (between the two writes).
+            let latest = |k| updates_in(&seed_dir(&s, k).join("checkpoints/latest"));
+            let (a, b) = (latest(0), latest(1));
+            if b.is_some_and(|u| u >= threshold) || (a.is_some_and(|u| u >= threshold) && a != b) {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                kills += 1;
+                break;
+            }
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            assert!(started.elapsed() < Duration::from_secs(300), "the condition never held");
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    assert!(kills >= 2, "only {kills} kills landed");
+    let out = seeds(&s, &["--resume"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    for k in 0..2 {
+        assert_eq!(results(&seed_dir(&s, k)), results(&seed_dir(&reference, k)), "seed {k} differs\n{err}");
+    }
+}

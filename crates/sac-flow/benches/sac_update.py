@@ -15,7 +15,11 @@ hyperparameters, gradient clipping at 30, Polyak averaging; 2 threads and flushe
 denormals.
 
 Prints one JSON object per actor and `S`: updates per second with PyTorch's
-default Adam and with `fused=True`, and seed-updates per second (`S` times that).
+default Adam and with `fused=True`, seed-updates per second (`S` times that), the
+floating-point operations of one seed-update's matrix products (forward and
+backward, counted by `torch.utils.flop_counter`), and what fraction of the
+machine's ceiling that rate is: the ceiling is a large single-precision matrix
+product (2048^3) on the same threads, measured first.
 """
 
 import argparse
@@ -212,6 +216,30 @@ def measure(s, make_actor, fused, seconds):
     return n / (time.perf_counter() - start)
 
 
+def gemm_ceiling(seconds):
+    """GFLOP/s of a 2048^3 float32 matrix product: what these cores reach at best."""
+    a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
+    a @ b
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds or n < 3:
+        a @ b
+        n += 1
+    return n * 2 * 2048**3 / (time.perf_counter() - start) / 1e9
+
+
+def flops_per_seed_update(s, make_actor):
+    """Matrix-product FLOPs of one update of `s` agents, divided by `s`."""
+    from torch.utils.flop_counter import FlopCounterMode
+    torch.manual_seed(0)
+    sac = Sac(s, make_actor(s), False)
+    o = torch.rand(s, 256, 2)
+    args = (o, torch.rand(s, 256, 2) * 0.2 - 0.1, torch.rand(s, 256), (o + 0.01).clamp(max=1), torch.zeros(s, 256))
+    counter = FlopCounterMode(display=False)
+    with counter:
+        sac.update(*args)
+    return counter.get_total_flops() / s
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
@@ -225,14 +253,19 @@ def main():
         ("flow_k32", [1], lambda s: Flow(s, 2, 2, 32)),
         ("flow_k64", [1], lambda s: Flow(s, 2, 2, 64)),
     ]
+    ceiling = gemm_ceiling(args.seconds)
+    print(json.dumps({"gemm_2048_gflops": ceiling, "threads": args.threads}), flush=True)
     for name, agents, make in actors:
         for s in agents:
             default = measure(s, make, False, args.seconds)
             fused = measure(s, make, True, args.seconds)
+            flops = flops_per_seed_update(s, make)
             print(json.dumps({
                 "actor": name, "agents": s,
                 "updates_per_s_default_adam": default, "updates_per_s_fused_adam": fused,
                 "seed_updates_per_s_default_adam": s * default, "seed_updates_per_s_fused_adam": s * fused,
+                "gflop_per_seed_update": flops / 1e9,
+                "fraction_of_ceiling_fused_adam": s * fused * flops / (ceiling * 1e9),
                 "torch": torch.__version__, "threads": args.threads,
             }), flush=True)
 

@@ -14,9 +14,9 @@ use clap::Parser;
 use experiments::cli::{check_name, partial_dir, replace_run, seed_range};
 use experiments::figures::{self, Panel};
 use experiments::record::{self, Viewer};
-use experiments::run::{Outcome, Progress, Report, RunOptions, run_to_dir};
+use experiments::run::{BatchRun, Outcome, Progress, Report, RunOptions, run_batch};
 use experiments::train::RunConfig;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
 #[command(
@@ -28,9 +28,15 @@ struct Args {
     /// Config profile: a folder of `configs/` (`default`; `flow` for a 4-block flow actor; `paper` for Table 1).
     #[arg(long, default_value = "default")]
     profile: String,
-    /// Number of seeds.
+    /// Number of seeds. The seeds of a design are trained together, as one batch
+    /// (one learner holding every seed's agent, one box-world batch holding every
+    /// seed's environments); each seed's files are the ones it gets alone.
     #[arg(long, default_value_t = 1)]
     seeds: u64,
+    /// Train each run on its own, one after another, instead of a design's seeds as
+    /// one batch: the same files, more wall time.
+    #[arg(long)]
+    separate_seeds: bool,
     /// The first seed (runs `first_seed, …, first_seed + seeds − 1`).
     #[arg(long, default_value_t = 0)]
     first_seed: u64,
@@ -79,8 +85,9 @@ struct Terminal {
 }
 
 impl Terminal {
-    fn new(name: &str) -> Self {
-        let bar = ProgressBar::new(0);
+    /// A bar among `bars` (one per run of a batch).
+    fn new(bars: &MultiProgress, name: &str) -> Self {
+        let bar = bars.add(ProgressBar::new(0));
         bar.set_style(
             ProgressStyle::with_template(
                 "{prefix} [{elapsed_precise}] {wide_bar:.cyan/blue} {human_pos}/{human_len} env steps ({per_sec}, ETA {eta}) {msg}",
@@ -128,6 +135,36 @@ fn finished(dir: &Path) -> bool {
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .is_some_and(|v| v.get("interrupted").is_none())
+}
+
+/// Writes the comparison figure of `seed` from its designs' outcomes.
+fn comparison<'a>(
+    args: &Args,
+    configs: &[(&str, RunConfig)],
+    seed: u64,
+    outcomes: impl Iterator<Item = (&'a str, &'a Outcome)>,
+) -> Result<()> {
+    let goal_directed = configs.iter().any(|(_, r)| matches!(r.env.task, TaskConfig::GoalDirected { .. }));
+    let panels: Vec<Panel<'_>> = outcomes
+        .map(|(design, o)| Panel {
+            label: design,
+            scene: &o.scene,
+            states: &o.evaluations[0].1.states,
+            curve: &o.curve,
+        })
+        .collect();
+    let figures_dir = args.out.join(&args.scenario).join("figures");
+    std::fs::create_dir_all(&figures_dir).with_context(|| format!("cannot create {}", figures_dir.display()))?;
+    let path = figures_dir.join(format!("comparison-seed-{seed}.png"));
+    figures::comparison(
+        &path,
+        &format!("{}, seed {seed}: evaluation on the simulator", args.scenario),
+        &panels,
+        goal_directed,
+    )
+    .map_err(|e| anyhow!(e))?;
+    eprintln!("== comparison figure: {}", path.display());
+    Ok(())
 }
 
 fn main() -> Result<()> {
@@ -210,9 +247,20 @@ fn main() -> Result<()> {
     .context("cannot install the Ctrl-C handler")?;
 
     let start = Instant::now();
-    for &seed in &seeds {
-        let mut outcomes: Vec<(&str, Outcome)> = Vec::new();
-        for (_, design, run, d) in plan.iter().filter(|p| p.0 == seed) {
+    // The batches: every seed of a design trained together (one learner, one
+    // box-world batch), or each run alone with --separate-seeds.
+    let batches: Vec<Vec<usize>> = if args.separate_seeds {
+        (0..plan.len()).map(|i| vec![i]).collect()
+    } else {
+        designs.iter().map(|d| (0..plan.len()).filter(|&i| plan[i].1 == *d).collect()).collect()
+    };
+    let bars = MultiProgress::new();
+    let mut outcomes: Vec<Option<Outcome>> = (0..plan.len()).map(|_| None).collect();
+    for batch in batches {
+        // Where each run of the batch goes, and which are already done.
+        let mut members = Vec::new();
+        for &i in &batch {
+            let (seed, design, _, d) = &plan[i];
             let name = format!("{}/{design}/seed-{seed}", args.scenario);
             if STOP.load(Ordering::SeqCst) {
                 eprintln!("stopped before {name}: nothing of it was started or removed");
@@ -239,58 +287,73 @@ fn main() -> Result<()> {
                 target
             };
             eprintln!("== {name} → {}", d.display());
-            let terminal = Terminal::new(&name);
-            let opts = RunOptions {
+            members.push((i, name, target));
+        }
+        if members.is_empty() {
+            continue;
+        }
+        if members.len() > 1 {
+            eprintln!("   ({} seeds trained as one batch)", members.len());
+        }
+        let terminals: Vec<Terminal> = members.iter().map(|(_, name, _)| Terminal::new(&bars, name)).collect();
+        let opts: Vec<RunOptions<'_>> = members
+            .iter()
+            .zip(&terminals)
+            .map(|((_, name, _), terminal)| RunOptions {
                 device,
                 viewer: viewer.clone(),
-                name,
+                name: name.clone(),
                 stop: &STOP,
-                report: &terminal,
+                report: terminal,
                 resume: args.resume,
-            };
-            let outcome = run_to_dir(run, &target, &opts)
-                .map_err(|e| anyhow!(e))
-                .with_context(|| format!("run {}", target.display()))?;
+            })
+            .collect();
+        let runs: Vec<BatchRun<'_>> = members
+            .iter()
+            .zip(&opts)
+            .map(|((i, _, target), opts)| BatchRun { run: &plan[*i].2, dir: target, opts })
+            .collect();
+        let results = run_batch(&runs).map_err(|e| anyhow!(e)).with_context(|| {
+            let dirs: Vec<String> = members.iter().map(|(_, _, t)| t.display().to_string()).collect();
+            format!("run {}", dirs.join(", "))
+        })?;
+        let mut interrupted = false;
+        for ((i, _, target), outcome) in members.iter().zip(results) {
+            let d = &plan[*i].3;
             if outcome.stopped {
                 eprintln!(
                     "interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far; \
                      the same command with --resume continues it",
                     target.display()
                 );
-                if target != *d {
+                if target != d {
                     eprintln!("   the run it was to replace is still in {}", d.display());
                 }
-                std::process::exit(130);
+                interrupted = true;
+                continue;
             }
-            if target != *d {
-                replace_run(&target, d)?;
+            if target != d {
+                replace_run(target, d)?;
             }
-            eprintln!("   done in {:.0} s", outcome.wall_time.as_secs_f64());
-            outcomes.push((design, outcome));
+            eprintln!("   {}: done in {:.0} s", d.display(), outcome.wall_time.as_secs_f64());
+            outcomes[*i] = Some(outcome);
         }
-        if outcomes.len() > 1 && outcomes.len() == designs.len() {
-            let goal_directed = configs.iter().any(|(_, r)| matches!(r.env.task, TaskConfig::GoalDirected { .. }));
-            let panels: Vec<Panel<'_>> = outcomes
-                .iter()
-                .map(|(design, o)| Panel {
-                    label: design,
-                    scene: &o.scene,
-                    states: &o.evaluations[0].1.states,
-                    curve: &o.curve,
-                })
-                .collect();
-            let figures_dir = args.out.join(&args.scenario).join("figures");
-            std::fs::create_dir_all(&figures_dir)
-                .with_context(|| format!("cannot create {}", figures_dir.display()))?;
-            let path = figures_dir.join(format!("comparison-seed-{seed}.png"));
-            figures::comparison(
-                &path,
-                &format!("{}, seed {seed}: evaluation on the simulator", args.scenario),
-                &panels,
-                goal_directed,
-            )
-            .map_err(|e| anyhow!(e))?;
-            eprintln!("== comparison figure: {}", path.display());
+        if interrupted {
+            std::process::exit(130);
+        }
+        // A seed's comparison figure as soon as all its designs ran in this command.
+        for &seed in &seeds {
+            let of_seed: Vec<usize> = (0..plan.len()).filter(|&i| plan[i].0 == seed).collect();
+            let done = of_seed.iter().all(|&i| outcomes[i].is_some());
+            let now = batch.iter().any(|i| of_seed.contains(i));
+            if designs.len() > 1 && done && now {
+                comparison(
+                    &args,
+                    &configs,
+                    seed,
+                    of_seed.iter().map(|&i| (plan[i].1, outcomes[i].as_ref().expect("done"))),
+                )?;
+            }
         }
     }
     eprintln!(
