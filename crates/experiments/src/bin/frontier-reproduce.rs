@@ -34,7 +34,8 @@ struct Args {
     #[arg(long, default_value_t = 1)]
     seeds: u64,
     /// Train each run on its own, one after another, instead of a design's seeds as
-    /// one batch: the same files, more wall time.
+    /// one batch: the same files (with one learner thread, about the same wall
+    /// time; `docs/performance.md`).
     #[arg(long)]
     separate_seeds: bool,
     /// The first seed (runs `first_seed, …, first_seed + seeds − 1`).
