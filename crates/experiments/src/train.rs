@@ -281,9 +281,8 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<
         Sac::batch(learner.clone(), &seeds, od, 2, device)?
     } else {
         batch.restore(BatchState::concat(&envs))?;
-        Sac::stack(&sacs)?
+        Sac::stack(sacs)?
     };
-    drop(sacs);
     let lim = run.env.action_limit;
     let mut obs = batch.obs().to_vec();
     let steps = t.env_steps.div_ceil(n);
@@ -309,13 +308,11 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<
             }
         }
         if done || stopped {
-            return states
+            return Ok(states
                 .into_iter()
-                .enumerate()
-                .map(|(k, state)| {
-                    Ok(Trained { env_steps: state.env_steps, curve: state.curve, sac: sac.agent(k)?, stopped })
-                })
-                .collect();
+                .zip(sac.split()?)
+                .map(|(state, sac)| Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped })
+                .collect());
         }
         let learning = states[0].env_steps >= t.warmup_steps;
         let actions: Vec<f32> = if learning {

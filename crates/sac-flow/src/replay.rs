@@ -33,9 +33,13 @@ pub struct Minibatch {
 
 impl Minibatch {
     /// The agents' minibatches side by side: agent `k` of the result is the `k`-th
-    /// agent of `parts`, in order. Every part must have the same batch size.
+    /// agent of `parts`, in order. Every part must have the same batch size. One
+    /// part is shared, not copied.
     pub fn concat(parts: &[Minibatch]) -> Minibatch {
-        let cat = |f: fn(&Minibatch) -> &Tensor| Tensor::cat(&parts.iter().map(f).collect::<Vec<_>>(), 0);
+        let cat = |f: fn(&Minibatch) -> &Tensor| match parts {
+            [one] => f(one).shallow_clone(),
+            _ => Tensor::cat(&parts.iter().map(f).collect::<Vec<_>>(), 0),
+        };
         Minibatch {
             obs: cat(|b| &b.obs),
             actions: cat(|b| &b.actions),

@@ -375,7 +375,8 @@ impl Sac {
 
     /// Every agent's temperature.
     pub fn alphas(&self) -> Vec<f64> {
-        (0..self.agents()).map(|k| self.alpha(k)).collect()
+        let alpha = self.log_alpha.exp().detach().to_kind(Kind::Double).to_device(Device::Cpu).flatten(0, -1);
+        Vec::<f64>::try_from(alpha).expect("one temperature per agent")
     }
 
     /// The configuration (its `seed` is agent 0's; [`Sac::seeds`] has them all).
@@ -430,32 +431,42 @@ impl Sac {
         Ok(one)
     }
 
-    /// The learners `agents` as the agents of one batch, in order. They must share
-    /// their configuration but for the seed, their shapes and their counters.
-    pub fn stack(agents: &[Sac]) -> Result<Sac, SacError> {
-        let Some(first) = agents.first() else {
-            return Err(SacError::field("agents", "at least one learner", 0));
-        };
-        let mut seeds = Vec::new();
-        for (k, a) in agents.iter().enumerate() {
-            if !same_learner(a, first) {
-                return Err(SacError::field(
-                    format!("agents[{k}]"),
-                    "the configuration (but for the seed), shapes and counters of agents[0]",
-                    format!("{:?}", a),
-                ));
-            }
-            seeds.extend_from_slice(&a.seeds);
+    /// The learners `agents` as the agents of one batch, in order (one learner is
+    /// returned as it is). They must share their configuration but for the seed,
+    /// their shapes and their counters.
+    pub fn stack(mut agents: Vec<Sac>) -> Result<Sac, SacError> {
+        if let Some(k) = agents.iter().position(|a| !same_learner(a, &agents[0])) {
+            return Err(SacError::field(
+                format!("agents[{k}]"),
+                "the configuration (but for the seed), shapes and counters of agents[0]",
+                format!("{:?}", agents[k]),
+            ));
         }
+        match agents.len() {
+            0 => return Err(SacError::field("agents", "at least one learner", 0)),
+            1 => return Ok(agents.pop().expect("one learner")),
+            _ => {}
+        }
+        let first = &agents[0];
+        let seeds: Vec<u64> = agents.iter().flat_map(|a| a.seeds.iter().copied()).collect();
         let mut batch = Self::batch(first.config.clone(), &seeds, first.obs_dim, first.act_dim, first.device)?;
         let mut j = 0;
-        for a in agents {
+        for a in &agents {
             for k in 0..a.agents() {
                 batch.copy_agent(j, a, k);
                 j += 1;
             }
         }
         Ok(batch)
+    }
+
+    /// Every agent as a one-agent learner, in order ([`Sac::agent`]; a one-agent
+    /// learner is returned as it is).
+    pub fn split(self) -> Result<Vec<Sac>, SacError> {
+        if self.agents() == 1 {
+            return Ok(vec![self]);
+        }
+        (0..self.agents()).map(|k| self.agent(k)).collect()
     }
 
     /// Overwrites agent `j` with agent `k` of `src` (a learner of the same shapes):
@@ -521,7 +532,8 @@ impl Sac {
     }
 
     /// Loads a checkpoint written by [`Sac::save`] or [`Sac::save_agent`] onto
-    /// `device`, as a one-agent learner, leaving libtorch's generator unseeded. A
+    /// `device`, as a one-agent learner (libtorch's generator is left reseeded from
+    /// the agent's `init` stream; every later draw reseeds it anyway). A
     /// missing, truncated or mismatched file is an error that names it. A
     /// checkpoint without optimiser state (written before it was saved) loads for
     /// evaluation, with fresh moments.
@@ -537,13 +549,16 @@ impl Sac {
             return Err(SacError::field("dirs", "at least one checkpoint", 0));
         }
         let agents = dirs.iter().map(|d| Self::load_one(d, device)).collect::<Result<Vec<_>, _>>()?;
-        Self::stack(&agents).map_err(|_| SacError::Checkpoint {
-            path: dirs[agents.iter().position(|a| !same_learner(a, &agents[0])).unwrap_or(0)].join("sac.json"),
-            problem: format!(
-                "not the same learner as {} (configurations differ beyond the seed, or the counters do)",
-                dirs[0].join("sac.json").display()
-            ),
-        })
+        if let Some(k) = agents.iter().position(|a| !same_learner(a, &agents[0])) {
+            return Err(SacError::Checkpoint {
+                path: dirs[k].join("sac.json"),
+                problem: format!(
+                    "not the same learner as {} (configurations differ beyond the seed, or the counters do)",
+                    dirs[0].join("sac.json").display()
+                ),
+            });
+        }
+        Self::stack(agents)
     }
 
     /// Loads one agent's checkpoint.
