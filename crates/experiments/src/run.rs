@@ -369,10 +369,9 @@ pub fn run_batch(runs: &[BatchRun<'_>]) -> Result<Vec<Outcome>, RunError> {
         for ((&i, result), observer) in group.iter().zip(results).zip(&observers) {
             let p = &prepared[i];
             p.opts.report.progress(&observer.progress(result.env_steps as u64, result.sac.updates(), true));
-            write_atomic(&p.dir.train_metrics(), curve_csv(&observer.curve))?;
-            trained[i] = Some(Trained { curve: observer.curve.clone(), ..result });
+            write_atomic(&p.dir.train_metrics(), curve_csv(&result.curve))?;
+            trained[i] = Some(result);
         }
-        drop(observers);
     }
     prepared.into_iter().zip(trained).map(|(p, t)| conclude(p, t)).collect()
 }
