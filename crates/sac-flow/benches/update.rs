@@ -2,12 +2,15 @@
 //! and the flow actor with 4 blocks, for one agent and for a batch of 8 (one
 //! update of the batch updates all 8: seed-updates per second are 8 times its
 //! rate), and the flows with 32 and 64 blocks for one agent (width 256,
-//! embedding 64), 2-D observations and actions, on the CPU.
+//! embedding 64), 2-D observations and actions, on the CPU. The batches of 8 are
+//! measured twice: as one learner on libtorch's threads, and as a `Team` of one
+//! group per thread, each group on one libtorch thread (the numbers of which do
+//! not depend on the thread count).
 //! `benches/sac_update.py` runs the identical update in PyTorch, batched the same
 //! way; `cargo xtask bench sac` runs both in one go.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use sac_flow::{ActorConfig, FlowConfig, Minibatch, ReplayBuffer, Sac, SacConfig};
+use sac_flow::{ActorConfig, FlowConfig, Minibatch, ReplayBuffer, Sac, SacConfig, Team};
 use tch::Device;
 
 fn bench(c: &mut Criterion) {
@@ -42,6 +45,19 @@ fn bench(c: &mut Criterion) {
         group.throughput(Throughput::Elements(agents));
         group.bench_function(BenchmarkId::new(name, format!("S={agents}")), |b| b.iter(|| sac.update(&batch)));
     }
+    // The same batches of 8 as teams: `threads` groups, one libtorch thread each.
+    tch::set_num_threads(1);
+    for (name, actor) in [("gaussian", ActorConfig::Gaussian { hidden: 256 }), ("flow_k4", flow(4))] {
+        let seeds: Vec<u64> = (0..8).collect();
+        let parts: Vec<Minibatch> = seeds.iter().map(|_| replay.sample(256, Device::Cpu).unwrap()).collect();
+        let config = SacConfig { actor, ..SacConfig::paper() };
+        let mut team = Team::new(config, &seeds, threads as usize, 2, 2, Device::Cpu).unwrap();
+        group.throughput(Throughput::Elements(8));
+        group.bench_function(BenchmarkId::new(name, format!("S=8 team of {threads}")), |b| {
+            b.iter(|| team.update(&parts))
+        });
+    }
+    tch::set_num_threads(threads);
     group.finish();
 }
 

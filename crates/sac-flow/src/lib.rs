@@ -11,6 +11,7 @@ mod gaussian;
 mod replay;
 mod sac;
 mod squash;
+mod team;
 
 pub use adam::{Adam, clip_grad_norm};
 pub use batched::{Builder, LayerNorm, Linear};
@@ -23,3 +24,4 @@ pub use gaussian::GaussianActor;
 pub use replay::{Minibatch, ReplayBuffer};
 pub use sac::{Policy, Sac, UpdateStats, stream_seed};
 pub use squash::{EntropyUnits, Squash};
+pub use team::Team;

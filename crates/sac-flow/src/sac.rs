@@ -110,7 +110,7 @@ pub fn stream_seed(seed: u64, stream: &str, index: u64) -> u64 {
 /// parameters, optimiser moments, temperature and random streams (its own seed),
 /// held in tensors with the agents in front ([`crate::Builder`]), and one update
 /// updates all of them with batched products. `S = 1` is the single learner.
-/// tch objects never leave the thread that owns it.
+/// [`crate::Team`] spreads a batch's agents over threads.
 pub struct Sac {
     config: SacConfig,
     seeds: Vec<u64>,
@@ -287,14 +287,27 @@ impl Sac {
     ///
     /// When `b` does not hold one minibatch per agent.
     pub fn update(&mut self, b: &Minibatch) -> Vec<UpdateStats> {
-        let (agents, rows) = b.shape();
+        let noise = self.update_noise(b.shape().1);
+        self.update_with(b, noise)
+    }
+
+    /// The noise of the next update for minibatches of `rows` transitions: the
+    /// critic target's and the actor's, `[S, rows, act_dim]` each.
+    pub(crate) fn update_noise(&self, rows: i64) -> Vec<Tensor> {
+        self.noise("update", self.updates, rows, 2)
+    }
+
+    /// [`Sac::update`] with its noise drawn beforehand ([`Sac::update_noise`]):
+    /// this part draws nothing from libtorch's generator, so learners can run it
+    /// side by side on threads ([`crate::Team`]).
+    pub(crate) fn update_with(&mut self, b: &Minibatch, noise: Vec<Tensor>) -> Vec<UpdateStats> {
+        let agents = b.shape().0;
         assert_eq!(
             agents as usize,
             self.agents(),
             "the minibatch holds {agents} agents' transitions, the learner has {}",
             self.agents()
         );
-        let noise = self.noise("update", self.updates, rows, 2);
         let c = &self.config;
         // Each agent's losses are means over its own minibatch, `[S]`; their sum has
         // each agent's gradient in that agent's slice of the parameters.
@@ -366,6 +379,31 @@ impl Sac {
             tch::no_grad(|| self.actor.sample(&t, &noise[0]).0)
         };
         Ok(Vec::<f32>::try_from(a.to_device(Device::Cpu).flatten(0, -1))?)
+    }
+
+    /// Actions of the agents of several learners (`learners[0]`'s agents first),
+    /// for their observations in the same order, one learner after another
+    /// ([`Sac::act`]).
+    pub fn act_each(learners: &mut [Sac], obs: &[f32], deterministic: bool) -> Result<Vec<f32>, SacError> {
+        let agents: usize = learners.iter().map(Sac::agents).sum();
+        let Some(obs_dim) = learners.first().map(|l| l.obs_dim) else {
+            return Ok(Vec::new());
+        };
+        let n = obs.len() / (agents * obs_dim);
+        check_len("obs", obs.len(), agents * n * obs_dim)?;
+        let mut actions = Vec::with_capacity(agents * n * learners[0].act_dim);
+        let mut at = 0;
+        for l in learners {
+            let len = l.agents() * n * obs_dim;
+            actions.extend(l.act(&obs[at..at + len], deterministic)?);
+            at += len;
+        }
+        Ok(actions)
+    }
+
+    /// Where the learner's tensors live.
+    pub fn device(&self) -> Device {
+        self.device
     }
 
     /// Agent `k`'s temperature `α = exp(log α)`.
@@ -588,7 +626,7 @@ impl Sac {
 }
 
 /// Whether two learners can be agents of one batch.
-fn same_learner(a: &Sac, b: &Sac) -> bool {
+pub(crate) fn same_learner(a: &Sac, b: &Sac) -> bool {
     SacConfig { seed: b.config.seed, ..a.config.clone() } == b.config
         && (a.obs_dim, a.act_dim, a.updates, a.samples) == (b.obs_dim, b.act_dim, b.updates, b.samples)
 }

@@ -412,3 +412,52 @@ fn a_batch_checkpoints_agent_by_agent() {
     let err = Sac::load_batch(&[dirs[0].as_path(), other.as_path()], Device::Cpu).unwrap_err().to_string();
     assert!(err.contains("other") && err.contains("not the same learner"), "{err}");
 }
+
+/// Every agent's learner, one agent each, and their parameters.
+fn agents_of(learners: Vec<Sac>) -> Vec<Vec<(String, Vec<f32>)>> {
+    learners.into_iter().flat_map(|l| l.split().unwrap()).map(|a| parameters(&a)).collect()
+}
+
+/// A team spreads a batch's agents over threads and changes no number: its
+/// updates, sampled actions and parameters are the one-thread batch's, bit for
+/// bit, for both actors; regrouped onto fewer threads part-way, it goes on
+/// exactly as well.
+#[test]
+fn a_team_on_threads_computes_what_one_batch_computes() {
+    let _g = lock();
+    // One libtorch thread, as a team runs each group: more would split the
+    // products' sums by the batch's size, so the one batch of five would no
+    // longer be its agents side by side.
+    tch::set_num_threads(1);
+    let seeds = [4_u64, 9, 2, 7, 1];
+    for actor in [flow(), ActorConfig::Gaussian { hidden: 32 }] {
+        let mut cfg = config(actor);
+        cfg.max_grad_norm = Some(0.5);
+        let mut batch = Sac::batch(cfg.clone(), &seeds, 3, 2, Device::Cpu).unwrap();
+        let mut team = Team::new(cfg.clone(), &seeds, 3, 3, 2, Device::Cpu).unwrap();
+        let sizes: Vec<usize> = team.groups().iter().map(Sac::agents).collect();
+        assert_eq!(sizes, [2, 2, 1]);
+        assert_eq!(team.seeds(), seeds);
+        let replays = || -> Vec<ReplayBuffer> { seeds.iter().map(|&s| filled_replay(100 + s)).collect() };
+        let (mut for_batch, mut for_team) = (replays(), replays());
+        let obs: Vec<f32> = (0..seeds.len() * 3 * 8).map(|k| k as f32 / 120.0).collect();
+        for round in 0..10 {
+            if round == 6 {
+                team = Team::from_learners(team.into_agents().unwrap(), 2).unwrap();
+                let sizes: Vec<usize> = team.groups().iter().map(Sac::agents).collect();
+                assert_eq!(sizes, [3, 2]);
+            }
+            let parts = |r: &mut Vec<ReplayBuffer>| -> Vec<Minibatch> {
+                r.iter_mut().map(|r| r.sample(64, Device::Cpu).unwrap()).collect()
+            };
+            let a = batch.update(&Minibatch::concat(&parts(&mut for_batch)));
+            let b = team.update(&parts(&mut for_team));
+            assert_eq!(a, b, "round {round}: the statistics differ");
+            assert_eq!(batch.act(&obs, false).unwrap(), team.act(&obs, false).unwrap(), "round {round}: actions");
+            assert_eq!(team.updates(), batch.updates());
+        }
+        assert!(agents_of(vec![batch]) == agents_of(team.into_agents().unwrap()), "the parameters differ");
+    }
+    let err = Team::new(config(flow()), &seeds, 0, 3, 2, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("threads"), "{err}");
+}
