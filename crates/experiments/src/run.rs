@@ -30,6 +30,9 @@ use crate::train::{
 pub struct RunOptions<'a> {
     /// Where the learner computes.
     pub device: tch::Device,
+    /// The threads a batch's agents are spread over (at least 1; see
+    /// [`sac_flow::Team`]). No number depends on it.
+    pub agent_threads: usize,
     /// Where the recording streams besides its file.
     pub viewer: Viewer,
     /// The recording's name (for example `pure-exploration/vector-field/seed-0`).
@@ -365,7 +368,8 @@ pub fn run_batch(runs: &[BatchRun<'_>]) -> Result<Vec<Outcome>, RunError> {
             .zip(resumes)
             .map(|((&i, observer), resume)| Member { experiment: &prepared[i].experiment, observer, resume })
             .collect();
-        let results = train_batch(members, prepared[group[0]].opts.device)?;
+        let opts = prepared[group[0]].opts;
+        let results = train_batch(members, opts.device, opts.agent_threads)?;
         for ((&i, result), observer) in group.iter().zip(results).zip(&observers) {
             let p = &prepared[i];
             p.opts.report.progress(&observer.progress(result.env_steps as u64, result.sac.updates(), true));

@@ -10,7 +10,7 @@ use glam::Vec2;
 use oracle::AnyOracle;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use sac_flow::{Minibatch, ReplayBuffer, Sac, UpdateStats, stream_seed};
+use sac_flow::{ReplayBuffer, Sac, Team, UpdateStats, stream_seed};
 use serde::{Deserialize, Serialize};
 use shaping::Shaping;
 
@@ -187,7 +187,7 @@ pub fn train(
     resume: Option<Resume>,
 ) -> Result<Trained, RunError> {
     let member = Member { experiment, observer, resume };
-    Ok(train_batch(vec![member], device)?.pop().expect("one member, one result"))
+    Ok(train_batch(vec![member], device, 1)?.pop().expect("one member, one result"))
 }
 
 /// One run of a [`train_batch`]: its experiment, its observer and where it
@@ -209,10 +209,13 @@ pub struct Member<'a> {
 /// agents compute what single learners compute, and the environments' streams
 /// are the runs' own), so its files are the same either way.
 ///
+/// The learner's agents are spread over up to `threads` threads ([`Team`]),
+/// which changes no number: a run's files are the same for any `threads`.
+///
 /// The runs must have one configuration but for `train.seed` and
 /// `learner.seed`, one world, and start together: all from the start, or all
 /// from checkpoints at the same step. Anything else is an error, before any step.
-pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<Trained>, RunError> {
+pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize) -> Result<Vec<Trained>, RunError> {
     let Some(first) = members.first() else {
         return Ok(Vec::new());
     };
@@ -276,12 +279,12 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<
             }
         }
     }
-    let mut sac = if sacs.is_empty() {
+    let mut team = if sacs.is_empty() {
         let seeds: Vec<u64> = experiments.iter().map(|e| seed_of(e).1).collect();
-        Sac::batch(learner.clone(), &seeds, od, 2, device)?
+        Team::new(learner.clone(), &seeds, threads, od, 2, device)?
     } else {
         batch.restore(BatchState::concat(&envs))?;
-        Sac::stack(sacs)?
+        Team::from_learners(sacs, threads)?
     };
     let lim = run.env.action_limit;
     let mut obs = batch.obs().to_vec();
@@ -295,28 +298,29 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<
         // two batch steps.
         let step = states[0].step;
         let (done, stopped) = (step >= steps, step < steps && observers.iter().any(|o| o.stop()));
-        let due = every_checkpoint > 0 && sac.updates() >= states[0].next_checkpoint;
+        let due = every_checkpoint > 0 && team.updates() >= states[0].next_checkpoint;
         if due {
-            let next = (sac.updates() / every_checkpoint + 1) * every_checkpoint;
+            let next = (team.updates() / every_checkpoint + 1) * every_checkpoint;
             states.iter_mut().for_each(|s| s.next_checkpoint = next);
         }
         if due || done || stopped {
             let all = batch.state();
             for (k, observer) in observers.iter_mut().enumerate() {
                 let envs = all.slice(k * n, n);
-                observer.checkpoint(&Snapshot { sac: &sac, agent: k, replay: &replays[k], envs, state: &states[k] })?;
+                let (sac, agent) = team.agent(k).expect("an agent per run");
+                observer.checkpoint(&Snapshot { sac, agent, replay: &replays[k], envs, state: &states[k] })?;
             }
         }
         if done || stopped {
             return Ok(states
                 .into_iter()
-                .zip(sac.split()?)
+                .zip(team.into_agents()?)
                 .map(|(state, sac)| Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped })
                 .collect());
         }
         let learning = states[0].env_steps >= t.warmup_steps;
         let actions: Vec<f32> = if learning {
-            sac.act(&obs, false)?
+            team.act(&obs, false)?
         } else {
             states
                 .iter_mut()
@@ -343,30 +347,31 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<
         if learning {
             for _ in 0..t.updates_per_step {
                 if t.lr_schedule == LrSchedule::Linear {
-                    sac.set_learning_rate_scale(1.0 - sac.updates() as f64 / total_updates.max(1) as f64);
+                    team.set_learning_rate_scale(1.0 - team.updates() as f64 / total_updates.max(1) as f64);
                 }
                 let parts =
                     replays.iter_mut().map(|r| r.sample(learner.batch_size, device)).collect::<Result<Vec<_>, _>>()?;
-                let stats = sac.update(&Minibatch::concat(&parts));
+                let stats = team.update(&parts);
                 let every = run.record.log_every_updates as u64;
                 for ((s, state), observer) in stats.iter().zip(&mut states).zip(&mut observers) {
-                    check_finite(sac.updates(), s)?;
+                    check_finite(team.updates(), s)?;
                     state.stats.add(s);
-                    if every > 0 && sac.updates() % every == 0 {
-                        observer.stats(sac.updates(), &state.stats.take())?;
+                    if every > 0 && team.updates() % every == 0 {
+                        observer.stats(team.updates(), &state.stats.take())?;
                     }
                 }
             }
         }
         for (observer, state) in observers.iter_mut().zip(&states) {
-            observer.step(state.env_steps, sac.updates());
+            observer.step(state.env_steps, team.updates());
         }
-        if t.eval_every_updates > 0 && sac.updates() >= states[0].next_eval {
-            let evaluations = evaluate_all(&experiments, &mut sac, Dynamics::Simulator, EvalPolicy::Deterministic)?;
+        if t.eval_every_updates > 0 && team.updates() >= states[0].next_eval {
+            let evaluations =
+                evaluate_all(&experiments, team.groups_mut(), Dynamics::Simulator, EvalPolicy::Deterministic)?;
             for ((evaluation, state), observer) in evaluations.into_iter().zip(&mut states).zip(&mut observers) {
                 state.next_eval += t.eval_every_updates as u64;
                 let point =
-                    EvalPoint { updates: sac.updates(), env_steps: state.env_steps, summary: evaluation.summary };
+                    EvalPoint { updates: team.updates(), env_steps: state.env_steps, summary: evaluation.summary };
                 observer.eval(&point, &evaluation.states)?;
                 state.curve.push(point);
             }
@@ -375,20 +380,18 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device) -> Result<Vec<
 }
 
 /// Runs `eval_episodes` episodes of each agent's frozen policy on `dynamics`,
-/// agent `k` in experiment `k`'s evaluation (the same starts every time), all
-/// agents acting in one call per step.
+/// agent `k` of `learners` (their agents in order) in experiment `k`'s
+/// evaluation (the same starts every time), each learner acting in one call per
+/// step.
 pub fn evaluate_all(
     experiments: &[&Experiment],
-    sac: &mut Sac,
+    learners: &mut [Sac],
     dynamics: Dynamics,
     policy: EvalPolicy,
 ) -> Result<Vec<Evaluation>, RunError> {
-    if experiments.len() != sac.agents() {
-        return Err(RunError::Batch(format!(
-            "{} evaluations for a learner of {} agents",
-            experiments.len(),
-            sac.agents()
-        )));
+    let agents: usize = learners.iter().map(Sac::agents).sum();
+    if experiments.len() != agents {
+        return Err(RunError::Batch(format!("{} evaluations for learners of {agents} agents", experiments.len())));
     }
     let mut runs: Vec<EvalRun> = experiments.iter().map(|e| e.eval_run(dynamics)).collect::<Result<_, _>>()?;
     let horizon = experiments.iter().map(|e| e.config.env.horizon).max().unwrap_or(0);
@@ -396,7 +399,7 @@ pub fn evaluate_all(
     for _ in 0..horizon {
         obs.clear();
         runs.iter().for_each(|r| obs.extend_from_slice(&r.obs));
-        let actions = sac.act(&obs, policy == EvalPolicy::Deterministic)?;
+        let actions = Sac::act_each(learners, &obs, policy == EvalPolicy::Deterministic)?;
         let mut at = 0;
         for r in &mut runs {
             let len = r.obs.len() / r.batch.obs_dim() * 2;
@@ -566,7 +569,7 @@ impl Experiment {
     /// `dynamics`, from the evaluation's own random stream (the same starts every
     /// time).
     pub fn evaluate(&self, sac: &mut Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
-        Ok(evaluate_all(&[self], sac, dynamics, policy)?.pop().expect("one evaluation"))
+        Ok(evaluate_all(&[self], std::slice::from_mut(sac), dynamics, policy)?.pop().expect("one evaluation"))
     }
 
     /// The evaluation's environments, reset, with nothing recorded yet.

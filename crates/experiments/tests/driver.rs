@@ -173,14 +173,16 @@ fn a_linear_learning_rate_schedule_takes_effect_and_is_deterministic() {
     assert_ne!(a, constant, "the schedule changed the updates");
 }
 
-/// Several seeds trained as one batch are the seeds trained alone: the same
-/// curves, the same learners bit for bit (parameters, temperature, counters),
-/// and the same evaluation afterwards. Both designs, with periodic checkpoints
+/// Several seeds trained as one batch (on one thread, or spread over two) are
+/// the seeds trained alone: the same curves, the same learners bit for bit
+/// (parameters, temperature, counters), and the same evaluation afterwards. Both designs, with periodic checkpoints
 /// and a learning-rate schedule, so every part of the driver's state takes part.
 #[test]
 fn a_batch_of_seeds_trains_each_seed_as_it_trains_alone() {
     use experiments::train::{LrSchedule, Member, train_batch};
     let _torch = torch();
+    // As `frontier-reproduce` runs: one libtorch thread (per group of seeds).
+    tch::set_num_threads(1);
     for shaping in ["vector_field", "state_intrinsic"] {
         let seeded = |seed: u64| {
             let mut run = tiny(shaping);
@@ -199,7 +201,10 @@ fn a_batch_of_seeds_trains_each_seed_as_it_trains_alone() {
             .zip(&mut observers)
             .map(|(experiment, observer)| Member { experiment, observer, resume: None })
             .collect();
-        let batched = train_batch(members, tch::Device::Cpu).unwrap();
+        // The vector field's seeds on two threads (a group of two and a group of
+        // one), the baseline's as one batch on one.
+        let threads = if shaping == "vector_field" { 2 } else { 1 };
+        let batched = train_batch(members, tch::Device::Cpu, threads).unwrap();
         drop(observers);
         for (k, (mut together, experiment)) in batched.into_iter().zip(&experiments).enumerate() {
             let mut alone = train(experiment, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap();
@@ -229,6 +234,6 @@ fn a_batch_refuses_runs_that_differ_beyond_their_seeds() {
         Member { experiment: &a, observer: &mut oa, resume: None },
         Member { experiment: &b, observer: &mut ob, resume: None },
     ];
-    let err = train_batch(members, tch::Device::Cpu).err().expect("refused").to_string();
+    let err = train_batch(members, tch::Device::Cpu, 1).err().expect("refused").to_string();
     assert!(err.contains("run 1") && err.contains("more than its seeds"), "{err}");
 }

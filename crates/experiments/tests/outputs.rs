@@ -161,6 +161,7 @@ fn a_run_writes_every_file_and_nothing_half_written() {
     let heard = Heard::default();
     let opts = RunOptions {
         device: tch::Device::Cpu,
+        agent_threads: 1,
         viewer: Viewer::None,
         name: "test/vector-field/seed-3".into(),
         stop: &stop,
@@ -234,6 +235,7 @@ fn a_stopped_run_keeps_its_checkpoint_and_metrics() {
     let stop = AtomicBool::new(true);
     let opts = RunOptions {
         device: tch::Device::Cpu,
+        agent_threads: 1,
         viewer: Viewer::None,
         name: "stopped".into(),
         stop: &stop,

@@ -174,6 +174,7 @@ fn run_into(run: &RunConfig, dir: &Path, viewer: Viewer, name: &str) -> experime
     let stop = AtomicBool::new(false);
     let opts = RunOptions {
         device: tch::Device::Cpu,
+        agent_threads: 1,
         viewer,
         name: name.into(),
         stop: &stop,

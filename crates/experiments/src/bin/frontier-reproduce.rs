@@ -72,6 +72,12 @@ struct Args {
     /// deterministic.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
     learner_threads: i32,
+    /// The threads a batch's seeds are spread over, each thread training its share
+    /// of the seeds as one batch (default: one per core). Unlike
+    /// `--learner-threads` this changes no number: every seed computes exactly
+    /// what it computes alone. It has no effect on a lone seed or on a GPU.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    agent_threads: Option<u64>,
     /// The repository's `configs/` folder.
     #[arg(long, default_value = "configs")]
     configs: PathBuf,
@@ -83,11 +89,13 @@ struct Terminal {
     bar: ProgressBar,
     /// The bar has been placed at the run's first position (a resumed run's).
     placed: Cell<bool>,
+    /// Put before each line: which seed of a batch it is about (empty alone).
+    label: String,
 }
 
 impl Terminal {
-    /// A bar among `bars` (one per run of a batch).
-    fn new(bars: &MultiProgress, name: &str) -> Self {
+    /// A bar among `bars` (one per run of a batch), and the label of its lines.
+    fn new(bars: &MultiProgress, name: &str, label: String) -> Self {
         let bar = bars.add(ProgressBar::new(0));
         bar.set_style(
             ProgressStyle::with_template(
@@ -96,13 +104,19 @@ impl Terminal {
             .expect("the progress template is valid"),
         );
         bar.set_prefix(name.to_string());
-        Self { bar, placed: Cell::new(false) }
+        Self { bar, placed: Cell::new(false), label }
     }
 }
 
 impl Report for Terminal {
     fn line(&self, line: &str) {
-        self.bar.suspend(|| eprintln!("{line}"));
+        if self.label.is_empty() {
+            self.bar.suspend(|| eprintln!("{line}"));
+        } else {
+            let rest = line.trim_start();
+            let indent = &line[..line.len() - rest.len()];
+            self.bar.suspend(|| eprintln!("{indent}{} {rest}", self.label));
+        }
     }
 
     fn progress(&self, p: &Progress) {
@@ -175,6 +189,10 @@ fn main() -> Result<()> {
     let seeds: Vec<u64> = seed_range(args.first_seed, args.seeds)?.collect();
     let device = sac_flow::parse_device(&args.device)?;
     tch::set_num_threads(args.learner_threads);
+    let agent_threads = match args.agent_threads {
+        Some(n) => n as usize,
+        None => std::thread::available_parallelism().map_or(1, usize::from),
+    };
     let dir = args.configs.join(&args.profile).join(&args.scenario);
     if !dir.is_dir() {
         bail!(
@@ -294,14 +312,20 @@ fn main() -> Result<()> {
             continue;
         }
         if members.len() > 1 {
-            eprintln!("   ({} seeds trained as one batch)", members.len());
+            let threads = if device == tch::Device::Cpu { agent_threads.min(members.len()) } else { 1 };
+            let plural = if threads == 1 { "" } else { "s" };
+            eprintln!("   ({} seeds trained as one batch, on {threads} thread{plural})", members.len());
         }
-        let terminals: Vec<Terminal> = members.iter().map(|(_, name, _)| Terminal::new(&bars, name)).collect();
+        // In a batch, each line says whose it is.
+        let label = |i: usize| if members.len() > 1 { format!("seed {}:", plan[i].0) } else { String::new() };
+        let terminals: Vec<Terminal> =
+            members.iter().map(|(i, name, _)| Terminal::new(&bars, name, label(*i))).collect();
         let opts: Vec<RunOptions<'_>> = members
             .iter()
             .zip(&terminals)
             .map(|((_, name, _), terminal)| RunOptions {
                 device,
+                agent_threads,
                 viewer: viewer.clone(),
                 name: name.clone(),
                 stop: &STOP,
