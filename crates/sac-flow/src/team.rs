@@ -4,11 +4,10 @@
 //!
 //! On a CPU, libtorch's own threads split each matrix product's sums, and the
 //! result then depends on how many threads there are. Groups on threads do not
-//! split anything: each group runs on one thread as it would alone, and an agent
-//! computes the same numbers in any batch ([`Sac::batch`]). So a team's numbers
-//! are those of its agents trained one by one, whatever the number of threads,
-//! and the threads still add up: two groups on two cores update about twice as
-//! many agents per second as one.
+//! split anything: each group runs on one thread as it would alone, and on one
+//! libtorch thread an agent computes the same numbers in any batch
+//! ([`Sac::batch`]). So a team's numbers are those of the one batch of all its
+//! agents, whatever the number of threads, while every core does its share.
 //!
 //! The learner's noise comes from libtorch's one global generator, reseeded for
 //! every draw ([`Sac::new`]); a team draws every group's noise on the calling

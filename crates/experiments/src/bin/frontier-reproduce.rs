@@ -74,8 +74,9 @@ struct Args {
     learner_threads: i32,
     /// The threads a batch's seeds are spread over, each thread training its share
     /// of the seeds as one batch (default: one per core). Unlike
-    /// `--learner-threads` this changes no number: every seed computes exactly
-    /// what it computes alone. It has no effect on a lone seed or on a GPU.
+    /// `--learner-threads` this changes no number: with one learner thread (the
+    /// default) every seed computes exactly what it computes alone. It has no
+    /// effect on a lone seed or on a GPU.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     agent_threads: Option<u64>,
     /// The repository's `configs/` folder.
