@@ -473,13 +473,7 @@ impl Sac {
     /// returned as it is). They must share their configuration but for the seed,
     /// their shapes and their counters.
     pub fn stack(mut agents: Vec<Sac>) -> Result<Sac, SacError> {
-        if let Some(k) = agents.iter().position(|a| !same_learner(a, &agents[0])) {
-            return Err(SacError::field(
-                format!("agents[{k}]"),
-                "the configuration (but for the seed), shapes and counters of agents[0]",
-                format!("{:?}", agents[k]),
-            ));
-        }
+        check_same_learners("agents", &agents)?;
         match agents.len() {
             0 => return Err(SacError::field("agents", "at least one learner", 0)),
             1 => return Ok(agents.pop().expect("one learner")),
@@ -625,8 +619,21 @@ impl Sac {
     }
 }
 
+/// Fails, naming `learners[k]` (`name` is the argument's name), unless every
+/// learner can be an agent of one batch with the first.
+pub(crate) fn check_same_learners(name: &str, learners: &[Sac]) -> Result<(), SacError> {
+    match learners.iter().position(|a| !same_learner(a, &learners[0])) {
+        None => Ok(()),
+        Some(k) => Err(SacError::field(
+            format!("{name}[{k}]"),
+            format!("the configuration (but for the seed), shapes and counters of {name}[0]"),
+            format!("{:?}", learners[k]),
+        )),
+    }
+}
+
 /// Whether two learners can be agents of one batch.
-pub(crate) fn same_learner(a: &Sac, b: &Sac) -> bool {
+fn same_learner(a: &Sac, b: &Sac) -> bool {
     SacConfig { seed: b.config.seed, ..a.config.clone() } == b.config
         && (a.obs_dim, a.act_dim, a.updates, a.samples) == (b.obs_dim, b.act_dim, b.updates, b.samples)
 }

@@ -32,6 +32,12 @@ fn group_sizes(agents: usize, groups: usize) -> Vec<usize> {
 }
 
 impl Team {
+    /// How many groups (threads) a team of `agents` agents on `device` has when
+    /// given `threads`: one on a GPU, else `threads` but at most one per agent.
+    pub fn group_count(agents: usize, threads: usize, device: Device) -> usize {
+        if device == Device::Cpu { threads.clamp(1, agents.max(1)) } else { 1 }
+    }
+
     /// `seeds.len()` fresh agents of `config`, agent `k` with seed `seeds[k]`, in
     /// up to `threads` groups (one group on a GPU, where libtorch's own streams
     /// already run the work side by side). Agent `k` is exactly the agent
@@ -48,10 +54,9 @@ impl Team {
         if seeds.is_empty() {
             return Err(SacError::field("seeds", "at least one agent", 0));
         }
-        let threads = if device == Device::Cpu { threads } else { 1 };
         let mut groups = Vec::new();
         let mut at = 0;
-        for n in group_sizes(seeds.len(), threads) {
+        for n in group_sizes(seeds.len(), Self::group_count(seeds.len(), threads, device)) {
             groups.push(Sac::batch(config.clone(), &seeds[at..at + n], obs_dim, act_dim, device)?);
             at += n;
         }
@@ -64,21 +69,12 @@ impl Team {
     /// A learner whose size is already a group's is kept as it is.
     pub fn from_learners(learners: Vec<Sac>, threads: usize) -> Result<Self, SacError> {
         check_threads(threads)?;
+        crate::sac::check_same_learners("learners", &learners)?;
         let agents: usize = learners.iter().map(Sac::agents).sum();
-        let on_cpu = learners.first().is_some_and(|l| l.device() == Device::Cpu);
-        let sizes = group_sizes(agents, if on_cpu { threads } else { 1 });
-        let as_they_are: Vec<usize> = learners.iter().map(Sac::agents).collect();
-        if as_they_are == sizes {
-            // Checked as a stack would check them.
-            let groups = learners;
-            if let Some(k) = groups.iter().position(|g| !crate::sac::same_learner(g, &groups[0])) {
-                return Err(SacError::field(
-                    format!("learners[{k}]"),
-                    "the configuration (but for the seed), shapes and counters of learners[0]",
-                    format!("{:?}", groups[k]),
-                ));
-            }
-            return Ok(Self { groups });
+        let device = learners.first().map_or(Device::Cpu, Sac::device);
+        let sizes = group_sizes(agents, Self::group_count(agents, threads, device));
+        if learners.iter().map(Sac::agents).eq(sizes.iter().copied()) {
+            return Ok(Self { groups: learners });
         }
         let mut singles = Vec::with_capacity(agents);
         for l in learners {
@@ -150,10 +146,6 @@ impl Team {
             // On this thread, in agent order: the generator is global.
             let noise = g.update_noise(b.shape().1);
             work.push((b, noise));
-        }
-        if self.groups.len() == 1 {
-            let (b, noise) = work.pop().expect("one group");
-            return self.groups[0].update_with(&b, noise);
         }
         let libtorch_threads = tch::get_num_threads();
         std::thread::scope(|scope| {
