@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use shaping::{Alignment, Shaping};
 
 use crate::error::check_len;
-use crate::noise::standard_normals;
+use crate::noise::{Draw, standard_normals};
 use crate::rng::{self, Group, LANES, RngState};
 use crate::{BoxWorldConfig, BoxWorldError, Drift, Dynamics, Kernel, TaskConfig};
 
@@ -143,7 +143,7 @@ struct Envs<'a> {
     /// The streams of these environments, `LANES` per group (the last group may
     /// hold lanes past the end).
     rng: &'a mut [Group],
-    episode: &'a mut [EpisodeStats],
+    sums: Sums<'a>,
     // Outputs of the last step.
     obs: &'a mut [f32],
     final_obs: &'a mut [f32],
@@ -153,6 +153,87 @@ struct Envs<'a> {
     terminated: &'a mut [bool],
     truncated: &'a mut [bool],
     episodes: &'a mut [Option<EpisodeStats>],
+}
+
+/// The running episode's sums, one array per statistic (its length is the step
+/// index `t`), so that a step updates them in vector lanes.
+struct Sums<'a> {
+    base_return: &'a mut [f32],
+    shaping_return: &'a mut [f32],
+    unsafe_transitions: &'a mut [u32],
+    band_transitions: &'a mut [u32],
+}
+
+impl<'a> Sums<'a> {
+    fn split_at(self, k: usize) -> (Self, Self) {
+        let (b0, b1) = self.base_return.split_at_mut(k);
+        let (s0, s1) = self.shaping_return.split_at_mut(k);
+        let (u0, u1) = self.unsafe_transitions.split_at_mut(k);
+        let (n0, n1) = self.band_transitions.split_at_mut(k);
+        (
+            Sums { base_return: b0, shaping_return: s0, unsafe_transitions: u0, band_transitions: n0 },
+            Sums { base_return: b1, shaping_return: s1, unsafe_transitions: u1, band_transitions: n1 },
+        )
+    }
+}
+
+impl<'a> Envs<'a> {
+    /// Environments `..k` and `k..`, `k` a multiple of the streams' groups of
+    /// [`LANES`].
+    fn split_at(self, k: usize, obs_dim: usize) -> (Self, Self) {
+        debug_assert!(k.is_multiple_of(LANES));
+        let (pos0, pos1) = self.pos.split_at_mut(2 * k);
+        let (u0, u1) = self.u.split_at_mut(k);
+        let (gx0, gx1) = self.gx.split_at_mut(k);
+        let (gy0, gy1) = self.gy.split_at_mut(k);
+        let (t0, t1) = self.t.split_at_mut(k);
+        let (rng0, rng1) = self.rng.split_at_mut(k / LANES);
+        let (sums0, sums1) = self.sums.split_at(k);
+        let (obs0, obs1) = self.obs.split_at_mut(k * obs_dim);
+        let (fin0, fin1) = self.final_obs.split_at_mut(k * obs_dim);
+        let (r0, r1) = self.reward.split_at_mut(k);
+        let (rb0, rb1) = self.reward_base.split_at_mut(k);
+        let (rs0, rs1) = self.reward_shaping.split_at_mut(k);
+        let (te0, te1) = self.terminated.split_at_mut(k);
+        let (tr0, tr1) = self.truncated.split_at_mut(k);
+        let (ep0, ep1) = self.episodes.split_at_mut(k);
+        (
+            Envs {
+                pos: pos0,
+                u: u0,
+                gx: gx0,
+                gy: gy0,
+                t: t0,
+                rng: rng0,
+                sums: sums0,
+                obs: obs0,
+                final_obs: fin0,
+                reward: r0,
+                reward_base: rb0,
+                reward_shaping: rs0,
+                terminated: te0,
+                truncated: tr0,
+                episodes: ep0,
+            },
+            Envs {
+                pos: pos1,
+                u: u1,
+                gx: gx1,
+                gy: gy1,
+                t: t1,
+                rng: rng1,
+                sums: sums1,
+                obs: obs1,
+                final_obs: fin1,
+                reward: r1,
+                reward_base: rb1,
+                reward_shaping: rs1,
+                terminated: te1,
+                truncated: tr1,
+                episodes: ep1,
+            },
+        )
+    }
 }
 
 /// Per-thread working arrays of one chunk, allocated once per thread.
@@ -216,7 +297,8 @@ impl<'a> Model<'a> {
         });
         let (u, grad) = self.oracle.value_grad_2d(s);
         (e.pos[2 * k], e.pos[2 * k + 1], e.u[k], e.gx[k], e.gy[k], e.t[k]) = (s.x, s.y, u, grad.x, grad.y, 0);
-        e.episode[k] = EpisodeStats::default();
+        (e.sums.base_return[k], e.sums.shaping_return[k]) = (0.0, 0.0);
+        (e.sums.unsafe_transitions[k], e.sums.band_transitions[k]) = (0, 0);
         let od = self.obs_dim;
         self.write_obs(s, 0, &mut e.obs[k * od..(k + 1) * od]);
     }
@@ -242,7 +324,8 @@ impl<'a> Model<'a> {
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { self.step_avx2(e, actions, sc) },
-            _ => self.step_body(e, actions, sc),
+            // SAFETY: the plain draw needs nothing of the CPU.
+            _ => unsafe { self.step_body(e, actions, sc, Draw::Plain) },
         });
     }
 
@@ -250,21 +333,27 @@ impl<'a> Model<'a> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma,bmi1,bmi2,f16c,lzcnt,movbe,avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
     fn step_avx512(&self, e: Envs<'_>, actions: &[f32], sc: &mut Scratch) {
-        self.step_body(e, actions, sc);
+        // SAFETY: compiled with AVX2 (and more) enabled.
+        unsafe { self.step_body(e, actions, sc, Draw::Plain) };
     }
 
     /// [`Model::step_body`] compiled for `x86-64-v3`.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma,bmi1,bmi2,f16c,lzcnt,movbe")]
     fn step_avx2(&self, e: Envs<'_>, actions: &[f32], sc: &mut Scratch) {
-        self.step_body(e, actions, sc);
+        // SAFETY: compiled with AVX2 enabled.
+        unsafe { self.step_body(e, actions, sc, Draw::Avx2) };
     }
 
     /// One step of a chunk of environments (`docs/design.md`). Everything it calls in
     /// its loops is inlined into it (no closure bodies of its own), so each kernel
     /// compiles all of it for its target.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support what `draw` uses ([`Draw::Avx2`]: AVX2).
     #[inline(always)]
-    fn step_body(&self, mut e: Envs<'_>, actions: &[f32], sc: &mut Scratch) {
+    unsafe fn step_body(&self, mut e: Envs<'_>, actions: &[f32], sc: &mut Scratch, draw: Draw) {
         let n = e.u.len();
         let lanes = e.rng.len() * LANES;
         let c = self.config;
@@ -274,10 +363,12 @@ impl<'a> Model<'a> {
         // 1. Noise: per environment, one draw for n and (real dynamics) one for ξ
         // (for every lane of the streams' groups; lanes past `n` are not read).
         let (nx, ny, xix, xiy) = (&mut sc.nx[..lanes], &mut sc.ny[..lanes], &mut sc.xix[..lanes], &mut sc.xiy[..lanes]);
-        standard_normals(e.rng, nx, ny);
+        // SAFETY: the caller's promise.
+        unsafe { standard_normals(e.rng, nx, ny, draw) };
         let real = c.dynamics == Dynamics::Real;
         if real {
-            standard_normals(e.rng, xix, xiy);
+            // SAFETY: as above.
+            unsafe { standard_normals(e.rng, xix, xiy, draw) };
         }
         // 2. Dynamics: s' = clip(s + clip(a) [+ d(s)] + σn [+ κ·U(s)/A_max·ξ]). The
         // slices are cut to their exact lengths first so that the loops carry no bounds
@@ -290,7 +381,12 @@ impl<'a> Model<'a> {
         }
         let drifting = self.drift.is_some();
         let (drift_x, drift_y) = (&sc.drift_x[..n], &sc.drift_y[..n]);
-        let next = &mut sc.next[..2 * n];
+        // With observations `s'` itself, the next states are written where the
+        // observations of `s'` go (`final_obs`), which saves a copy; it is put back
+        // into `e` after the rewards.
+        let od = self.obs_dim;
+        let final_obs = std::mem::take(&mut e.final_obs);
+        let next = if od == 2 { &mut final_obs[..2 * n] } else { &mut sc.next[..2 * n] };
         let (pos, u, actions) = (&e.pos[..2 * n], &e.u[..n], &actions[..2 * n]);
         let (nx, ny, xix, xiy) = (&nx[..n], &ny[..n], &xix[..n], &xiy[..n]);
         let (lim, sigma, kappa) =
@@ -313,27 +409,25 @@ impl<'a> Model<'a> {
         let (u_next, gx_next, gy_next) = (&mut sc.u_next[..n], &mut sc.gx_next[..n], &mut sc.gy_next[..n]);
         self.oracle.value_grad_2d_chunk(next, u_next, gx_next, gy_next);
         // 4. Rewards, flags and statistics, one monomorphic loop per task × reward.
-        let tr = Transitions { next, u_next };
+        let tr = Transitions { next, u_next, gx_next, gy_next };
         match c.task {
             TaskConfig::PureExploration => self.rewards(&mut e, &tr, |_, _| (0.0, false)),
             task @ TaskConfig::GoalDirected { .. } => self.rewards(&mut e, &tr, move |s, sn| task.base_reward(s, sn)),
         }
         // 5. Every environment moves to s' and observes it (block copies), …
-        let od = self.obs_dim;
-        if od == 2 {
-            e.final_obs.copy_from_slice(next);
-        } else {
-            for (k, (out, sn)) in e.final_obs.chunks_exact_mut(od).zip(next.chunks_exact(2)).enumerate() {
-                self.write_obs(Vec2::new(sn[0], sn[1]), e.t[k] + 1, out);
-            }
-        }
         e.pos.copy_from_slice(next);
         e.u.copy_from_slice(u_next);
-        e.gx.copy_from_slice(gx_next);
-        e.gy.copy_from_slice(gy_next);
+        e.gx.copy_from_slice(tr.gx_next);
+        e.gy.copy_from_slice(tr.gy_next);
         for t in &mut e.t[..n] {
             *t += 1;
         }
+        if od != 2 {
+            for (k, (out, sn)) in final_obs.chunks_exact_mut(od).zip(sc.next[..2 * n].chunks_exact(2)).enumerate() {
+                self.write_obs(Vec2::new(sn[0], sn[1]), e.t[k], out);
+            }
+        }
+        e.final_obs = final_obs;
         e.obs.copy_from_slice(e.final_obs);
         // … then the environments whose episode ended start the next one (same-step
         // autoreset); `final_obs` keeps where they ended. About one in `H` ends per
@@ -345,7 +439,14 @@ impl<'a> Model<'a> {
             }
             for k in block..end {
                 if e.terminated[k] | e.truncated[k] {
-                    e.episodes[k] = Some(EpisodeStats { terminated: e.terminated[k], ..e.episode[k] });
+                    e.episodes[k] = Some(EpisodeStats {
+                        base_return: e.sums.base_return[k],
+                        shaping_return: e.sums.shaping_return[k],
+                        length: e.t[k],
+                        unsafe_transitions: e.sums.unsafe_transitions[k],
+                        band_transitions: e.sums.band_transitions[k],
+                        terminated: e.terminated[k],
+                    });
                     self.start(&mut e, k, None);
                 }
             }
@@ -385,24 +486,51 @@ impl<'a> Model<'a> {
         let (next, u_next) = (&tr.next[..2 * n], &tr.u_next[..n]);
         let (reward, reward_base, reward_shaping) =
             (&mut e.reward[..n], &mut e.reward_base[..n], &mut e.reward_shaping[..n]);
-        let (terminated, truncated, episode) = (&mut e.terminated[..n], &mut e.truncated[..n], &mut e.episode[..n]);
+        let (terminated, truncated) = (&mut e.terminated[..n], &mut e.truncated[..n]);
+        let (base_return, shaping_return) = (&mut e.sums.base_return[..n], &mut e.sums.shaping_return[..n]);
+        let (unsafe_transitions, band_transitions) =
+            (&mut e.sums.unsafe_transitions[..n], &mut e.sums.band_transitions[..n]);
         for k in 0..n {
             let s = Vec2::new(pos[2 * k], pos[2 * k + 1]);
             let sn = Vec2::new(next[2 * k], next[2 * k + 1]);
-            let (u, un) = (u[k], u_next[k]);
+            let (us, un) = (u[k], u_next[k]);
             let (b, reached) = base(s, sn);
-            let shaped = shape(u, Vec2::new(gx[k], gy[k]), un, sn - s);
+            let shaped = shape(us, Vec2::new(gx[k], gy[k]), un, sn - s);
             (reward_base[k], reward_shaping[k], reward[k]) = (b, shaped, b + shaped);
             terminated[k] = reached;
             truncated[k] = !reached && t[k] + 1 >= horizon;
-            let ep = &mut episode[k];
-            ep.base_return += b;
-            ep.shaping_return += shaped;
-            ep.length += 1;
-            ep.unsafe_transitions += (un > m.u_mid + m.unsafe_margin) as u32;
-            ep.band_transitions += ((u - m.u_mid).abs() <= m.band) as u32;
+            base_return[k] += b;
+            shaping_return[k] += shaped;
+            unsafe_transitions[k] += (un > m.u_mid + m.unsafe_margin) as u32;
+            band_transitions[k] += ((us - m.u_mid).abs() <= m.band) as u32;
         }
     }
+}
+
+/// Steps `e` in chunks of [`ENV_CHUNK`] environments, halving the run at a chunk
+/// boundary for rayon until one chunk is left: the chunks, and so every number, are
+/// the same on any thread count.
+fn step_chunks(model: &Model<'_>, e: Envs<'_>, actions: &[f32], kernel: Kernel, obs_dim: usize) {
+    let n = e.u.len();
+    if n <= ENV_CHUNK {
+        model.step(e, actions, kernel);
+        return;
+    }
+    let mid = n.div_ceil(ENV_CHUNK) / 2 * ENV_CHUNK;
+    let (first, second) = e.split_at(mid, obs_dim);
+    let (a_first, a_second) = actions.split_at(2 * mid);
+    rayon::join(
+        || step_chunks(model, first, a_first, kernel, obs_dim),
+        || step_chunks(model, second, a_second, kernel, obs_dim),
+    );
+}
+
+/// Whether every value is finite, checked 256 at a time without early exits so that
+/// the check runs in vector lanes.
+fn all_finite(values: &[f32]) -> bool {
+    // Finite: the exponent bits are not all ones.
+    const EXPONENT: u32 = 0x7F80_0000;
+    values.chunks(256).all(|c| c.iter().fold(0, |bad, v| bad | u32::from(v.to_bits() & EXPONENT == EXPONENT)) == 0)
 }
 
 /// Whether any flag of a short block is set, in either array.
@@ -423,10 +551,12 @@ fn clear_finished(terminated: &[bool], truncated: &[bool], episodes: &mut [Optio
     }
 }
 
-/// The next states of a chunk and `U` there.
+/// The next states of a chunk and `U`, `∇U` there.
 struct Transitions<'a> {
     next: &'a [f32],
     u_next: &'a [f32],
+    gx_next: &'a [f32],
+    gy_next: &'a [f32],
 }
 
 /// A batch of `N` box-world environments.
@@ -448,7 +578,11 @@ pub struct Batch {
     t: Vec<u32>,
     rng: Vec<Group>,
     kernel: Kernel,
-    episode: Vec<EpisodeStats>,
+    /// The running episode's sums (see `Sums`).
+    base_return: Vec<f32>,
+    shaping_return: Vec<f32>,
+    unsafe_transitions: Vec<u32>,
+    band_transitions: Vec<u32>,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
     reward: Vec<f32>,
@@ -495,7 +629,10 @@ impl Batch {
             t: vec![0; n],
             rng: rng::groups(&(0..n).map(|i| env_rng(seed, i)).collect::<Vec<_>>(), pad_rng),
             kernel: Kernel::preferred(),
-            episode: vec![EpisodeStats::default(); n],
+            base_return: vec![0.0; n],
+            shaping_return: vec![0.0; n],
+            unsafe_transitions: vec![0; n],
+            band_transitions: vec![0; n],
             obs: vec![0.0; n * od],
             final_obs: vec![0.0; n * od],
             reward: vec![0.0; n],
@@ -545,7 +682,12 @@ impl Batch {
                 gy: &mut self.gy,
                 t: &mut self.t,
                 rng: &mut self.rng,
-                episode: &mut self.episode,
+                sums: Sums {
+                    base_return: &mut self.base_return,
+                    shaping_return: &mut self.shaping_return,
+                    unsafe_transitions: &mut self.unsafe_transitions,
+                    band_transitions: &mut self.band_transitions,
+                },
                 obs: &mut self.obs,
                 final_obs: &mut self.final_obs,
                 reward: &mut self.reward,
@@ -592,7 +734,16 @@ impl Batch {
             gy: self.gy.clone(),
             t: self.t.clone(),
             rng: rng::states(&self.rng, self.len()),
-            episode: self.episode.clone(),
+            episode: (0..self.len())
+                .map(|k| EpisodeStats {
+                    base_return: self.base_return[k],
+                    shaping_return: self.shaping_return[k],
+                    length: self.t[k],
+                    unsafe_transitions: self.unsafe_transitions[k],
+                    band_transitions: self.band_transitions[k],
+                    terminated: false,
+                })
+                .collect(),
             obs: self.obs.clone(),
         }
     }
@@ -621,17 +772,20 @@ impl Batch {
                 state.rng[k],
             ));
         }
+        if let Some(k) = (0..n).find(|&k| state.episode[k].length != state.t[k]) {
+            return Err(BoxWorldError::field(
+                format!("state.episode[{k}].length"),
+                format!("the running episode's length, state.t[{k}] = {}", state.t[k]),
+                state.episode[k].length,
+            ));
+        }
         self.rng = rng::groups(&state.rng, pad_rng);
-        BatchState {
-            pos: self.pos,
-            u: self.u,
-            gx: self.gx,
-            gy: self.gy,
-            t: self.t,
-            rng: _,
-            episode: self.episode,
-            obs: self.obs,
-        } = state;
+        for (k, ep) in state.episode.iter().enumerate() {
+            (self.base_return[k], self.shaping_return[k]) = (ep.base_return, ep.shaping_return);
+            (self.unsafe_transitions[k], self.band_transitions[k]) = (ep.unsafe_transitions, ep.band_transitions);
+        }
+        BatchState { pos: self.pos, u: self.u, gx: self.gx, gy: self.gy, t: self.t, rng: _, episode: _, obs: self.obs } =
+            state;
         self.after_reset();
         Ok(())
     }
@@ -651,76 +805,21 @@ impl Batch {
     pub fn step(&mut self, actions: &[f32]) -> Result<(), BoxWorldError> {
         let n = self.len();
         check_len("actions", actions.len(), 2 * n)?;
-        if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
+        // In parallel only where the check costs more than waking the pool's
+        // threads once more.
+        let finite = if n >= 16 * ENV_CHUNK {
+            actions.par_chunks(2 * ENV_CHUNK).all(all_finite)
+        } else {
+            all_finite(actions)
+        };
+        if !finite {
+            let k = actions.iter().position(|a| !a.is_finite()).expect("a value that is not finite");
             return Err(BoxWorldError::InvalidAction { env: k / 2, component: k % 2, value: actions[k] });
         }
         let od = self.obs_dim();
         let kernel = self.kernel;
         let (model, e) = self.parts();
-        if n <= ENV_CHUNK {
-            // One chunk: no need to go through the thread pool.
-            model.step(e, actions, kernel);
-            return Ok(());
-        }
-        let c = ENV_CHUNK;
-        e.pos
-            .par_chunks_mut(2 * c)
-            .zip(e.u.par_chunks_mut(c))
-            .zip(e.gx.par_chunks_mut(c))
-            .zip(e.gy.par_chunks_mut(c))
-            .zip(e.t.par_chunks_mut(c))
-            .zip(e.rng.par_chunks_mut(c / LANES))
-            .zip(e.episode.par_chunks_mut(c))
-            .zip(e.obs.par_chunks_mut(c * od))
-            .zip(e.final_obs.par_chunks_mut(c * od))
-            .zip(e.reward.par_chunks_mut(c))
-            .zip(e.reward_base.par_chunks_mut(c))
-            .zip(e.reward_shaping.par_chunks_mut(c))
-            .zip(e.terminated.par_chunks_mut(c))
-            .zip(e.truncated.par_chunks_mut(c))
-            .zip(e.episodes.par_chunks_mut(c))
-            .zip(actions.par_chunks(2 * c))
-            // The zips nest left to right: ((((pos, u), gx), …), actions).
-            .for_each(
-                |(
-                    (
-                        (
-                            (
-                                (
-                                    (
-                                        (((((((((pos, u), gx), gy), t), rng), episode), obs), final_obs), reward),
-                                        reward_base,
-                                    ),
-                                    reward_shaping,
-                                ),
-                                terminated,
-                            ),
-                            truncated,
-                        ),
-                        episodes,
-                    ),
-                    actions,
-                )| {
-                    let chunk = Envs {
-                        pos,
-                        u,
-                        gx,
-                        gy,
-                        t,
-                        rng,
-                        episode,
-                        obs,
-                        final_obs,
-                        reward,
-                        reward_base,
-                        reward_shaping,
-                        terminated,
-                        truncated,
-                        episodes,
-                    };
-                    model.step(chunk, actions, kernel);
-                },
-            );
+        step_chunks(&model, e, actions, kernel, od);
         Ok(())
     }
 

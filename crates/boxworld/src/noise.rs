@@ -8,7 +8,8 @@
 //!
 //! Everything here is a loop over lanes with no calls and no branches (the `ln` and
 //! `sin`/`cos` are polynomials, written out below), so the compiler vectorises it at
-//! whatever width the kernel it is compiled into allows (`crate::Kernel`). Only
+//! whatever width the kernel it is compiled into allows (`crate::Kernel`); only the
+//! AVX2 kernel's draw of the uniforms is written with intrinsics ([`Draw`]). Only
 //! IEEE-754 additions, multiplications, square roots and bit operations are used,
 //! never a fused multiply-add, so every kernel gives the same bits.
 //!
@@ -19,14 +20,49 @@ use crate::rng::{Group, LANES};
 
 const TWO_POW_M24: f32 = 1.0 / 16_777_216.0;
 
+/// How the uniforms are drawn: in plain code, which the compiler vectorises where
+/// the kernel's instructions allow it (with AVX-512's 64-bit rotations, wholly), or
+/// with AVX2 intrinsics. Under AVX2 the compiler keeps the generator's 64-bit
+/// rotations and the conversion of its outputs to floats scalar, lane by lane, so
+/// the AVX2 kernel writes them out: the same integer operations, so the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Draw {
+    Plain,
+    /// Only for code compiled with AVX2 (the `Kernel::Avx2` kernel and above).
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
 /// Fills `zx[k]`, `zy[k]` with two independent standard normals from lane `k` of
 /// `groups` (`zx` and `zy` have one entry per lane, `LANES` per group).
+///
+/// # Safety
+///
+/// With [`Draw::Avx2`], the CPU must support AVX2.
 #[inline(always)]
-pub(crate) fn standard_normals(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32]) {
+pub(crate) unsafe fn standard_normals(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32], draw: Draw) {
     let n = groups.len() * LANES;
     assert!(zx.len() == n && zy.len() == n);
-    // Indexed loops (no iterator adapters), so that they are whole wherever this is
-    // inlined. Uniforms first (one draw per stream), in place.
+    // Uniforms first (one draw per stream), in place.
+    match draw {
+        Draw::Plain => uniforms(groups, zx, zy),
+        // SAFETY: the caller's promise.
+        #[cfg(target_arch = "x86_64")]
+        Draw::Avx2 => unsafe { uniforms_avx2(groups, zx, zy) },
+    }
+    // Then Box–Muller, in indexed loops (no iterator adapters), so that they are
+    // whole wherever this is inlined.
+    for k in 0..n {
+        let r = (-2.0 * ln_unit(zx[k])).sqrt();
+        let (sin, cos) = sin_cos_turn(std::f32::consts::TAU * zy[k]);
+        (zx[k], zy[k]) = (r * cos, r * sin);
+    }
+}
+
+/// `zx[k] = u₁ ∈ (0, 1]` and `zy[k] = u₂ ∈ [0, 1)` from one draw of lane `k`'s
+/// stream: its bits 40–63 and 8–31, over 2²⁴.
+#[inline(always)]
+fn uniforms(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32]) {
     for (g, group) in groups.iter_mut().enumerate() {
         let bits = group.next();
         for l in 0..LANES {
@@ -35,11 +71,76 @@ pub(crate) fn standard_normals(groups: &mut [Group], zx: &mut [f32], zy: &mut [f
             zy[g * LANES + l] = (((bits[l] >> 8) & 0xFF_FFFF) as i32) as f32 * TWO_POW_M24; // [0, 1)
         }
     }
-    // Then Box–Muller.
-    for k in 0..n {
-        let r = (-2.0 * ln_unit(zx[k])).sqrt();
-        let (sin, cos) = sin_cos_turn(std::f32::consts::TAU * zy[k]);
-        (zx[k], zy[k]) = (r * cos, r * sin);
+}
+
+/// [`uniforms`] with AVX2 intrinsics: a group's eight streams as two vectors of
+/// four `u64` lanes per state word, xoshiro256++'s step on them (each rotation as
+/// two shifts and an or), and the eight outputs' halves packed into eight `i32`
+/// lanes and converted together.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn uniforms_avx2(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32]) {
+    use std::arch::x86_64::*;
+
+    #[inline(always)]
+    fn rotl<const L: i32, const R: i32>(x: __m256i) -> __m256i {
+        // SAFETY (of the intrinsics, here and below): compiled only into functions
+        // with AVX2 enabled.
+        unsafe { _mm256_or_si256(_mm256_slli_epi64::<L>(x), _mm256_srli_epi64::<R>(x)) }
+    }
+    /// One xoshiro256++ step of four lanes (`rng::next`, lane by lane).
+    #[inline(always)]
+    fn step(s: &mut [__m256i; 4]) -> __m256i {
+        unsafe {
+            let out = _mm256_add_epi64(rotl::<23, 41>(_mm256_add_epi64(s[0], s[3])), s[0]);
+            let t = _mm256_slli_epi64::<17>(s[1]);
+            s[2] = _mm256_xor_si256(s[2], s[0]);
+            s[3] = _mm256_xor_si256(s[3], s[1]);
+            s[1] = _mm256_xor_si256(s[1], s[2]);
+            s[0] = _mm256_xor_si256(s[0], s[3]);
+            s[2] = _mm256_xor_si256(s[2], t);
+            s[3] = rotl::<45, 19>(s[3]);
+            out
+        }
+    }
+    /// The low 32 bits of the four `u64` lanes of `a` and then of `b`, in order.
+    #[inline(always)]
+    fn pack(a: __m256i, b: __m256i) -> __m256i {
+        unsafe {
+            // Dwords 0 and 2 of each 128-bit half: a0 a1 b0 b1 | a2 a3 b2 b3.
+            let lo = _mm256_shuffle_ps::<0b10_00_10_00>(_mm256_castsi256_ps(a), _mm256_castsi256_ps(b));
+            // 64-bit blocks 0 2 1 3: a0 a1 a2 a3 b0 b1 b2 b3.
+            _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_castps_si256(lo))
+        }
+    }
+
+    let n = groups.len() * LANES;
+    assert!(zx.len() == n && zy.len() == n);
+    unsafe {
+        let scale = _mm256_set1_ps(TWO_POW_M24);
+        let (one, mask) = (_mm256_set1_epi32(1), _mm256_set1_epi64x(0xFF_FFFF));
+        for (g, group) in groups.iter_mut().enumerate() {
+            let words = group.words_mut();
+            let mut out = [_mm256_setzero_si256(); 2];
+            for (h, out) in out.iter_mut().enumerate() {
+                let ptr = |j: usize| words[j][4 * h..].as_ptr().cast::<__m256i>();
+                let mut s = [0, 1, 2, 3].map(|j| _mm256_loadu_si256(ptr(j)));
+                *out = step(&mut s);
+                for (j, s) in s.iter().enumerate() {
+                    _mm256_storeu_si256(words[j][4 * h..].as_mut_ptr().cast::<__m256i>(), *s);
+                }
+            }
+            let hi = pack(_mm256_srli_epi64::<40>(out[0]), _mm256_srli_epi64::<40>(out[1]));
+            let lo = pack(
+                _mm256_and_si256(_mm256_srli_epi64::<8>(out[0]), mask),
+                _mm256_and_si256(_mm256_srli_epi64::<8>(out[1]), mask),
+            );
+            let u1 = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_add_epi32(hi, one)), scale);
+            let u2 = _mm256_mul_ps(_mm256_cvtepi32_ps(lo), scale);
+            _mm256_storeu_ps(zx[g * LANES..g * LANES + LANES].as_mut_ptr(), u1);
+            _mm256_storeu_ps(zy[g * LANES..g * LANES + LANES].as_mut_ptr(), u2);
+        }
     }
 }
 
@@ -96,8 +197,11 @@ fn sin_cos_turn(x: f32) -> (f32, f32) {
     const C: [f32; 3] = [4.166_664_568_298_827e-2, -1.388_731_625_493_765e-3, 2.443_315_711_809_948e-5];
     // Adding 1.5·2²³ rounds to the nearest integer, ties to even.
     const ROUND: f32 = 12_582_912.0;
-    let q = x * (2.0 / std::f32::consts::PI) + ROUND - ROUND;
-    let qi = q as i32;
+    let rounded = x * (2.0 / std::f32::consts::PI) + ROUND;
+    let q = rounded - ROUND;
+    // The integer q from the low mantissa bits of `rounded` (as `q as i32`, without
+    // the conversion's saturation checks).
+    let qi = (rounded.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
     let r = ((x - q * DP1) - q * DP2) - q * DP3;
     let r2 = r * r;
     let s = (r2 * r2 * S[2] + (r2 * S[1] + S[0])) * (r * r2) + r;
@@ -130,7 +234,7 @@ mod tests {
         let (mut m1, mut m2, mut m4, mut cross, mut count) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
         let mut beyond_3 = 0usize;
         while (count as usize) < n {
-            standard_normals(&mut rngs, &mut zx, &mut zy);
+            unsafe { standard_normals(&mut rngs, &mut zx, &mut zy, Draw::Plain) };
             for (&x, &y) in zx.iter().zip(&zy) {
                 for z in [f64::from(x), f64::from(y)] {
                     m1 += z;
@@ -178,12 +282,34 @@ mod tests {
         }
     }
 
+    /// The AVX2 draw is the plain one, bit for bit, streams included (where this CPU
+    /// has AVX2; the kernels' trajectories are compared in `crate::tests` too).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_draw_is_the_plain_one() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("skipped: this CPU has no AVX2");
+            return;
+        }
+        let (mut plain, mut avx2) = (streams(64), streams(64));
+        let (mut px, mut py, mut ax, mut ay) = (vec![0.0; 64], vec![0.0; 64], vec![0.0; 64], vec![0.0; 64]);
+        for _ in 0..1000 {
+            unsafe {
+                standard_normals(&mut plain, &mut px, &mut py, Draw::Plain);
+                standard_normals(&mut avx2, &mut ax, &mut ay, Draw::Avx2);
+            }
+            assert!(plain == avx2, "the streams moved apart");
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&px), bits(&py)), (bits(&ax), bits(&ay)));
+        }
+    }
+
     #[test]
     fn the_streams_are_rand_xoshiros() {
         let mut rngs = streams(16);
         let mut reference: Vec<_> = (0..16).map(rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64).collect();
         let (mut zx, mut zy) = (vec![0.0; 16], vec![0.0; 16]);
-        standard_normals(&mut rngs, &mut zx, &mut zy);
+        unsafe { standard_normals(&mut rngs, &mut zx, &mut zy, Draw::Plain) };
         for (k, r) in reference.iter_mut().enumerate() {
             let bits = rand::Rng::next_u64(r);
             let u1 = ((bits >> 40) + 1) as f32 * TWO_POW_M24;

@@ -5,8 +5,9 @@
 //! `rand_xoshiro::Xoshiro256PlusPlus`, bit for bit). A batch keeps them in groups of
 //! [`LANES`] environments, word by word (`s[j][lane]`): a structure of arrays inside
 //! each group, so the generator's adds, shifts, xors and rotations are plain loops
-//! over eight `u64` lanes that the compiler turns into one AVX-512 instruction or two
-//! AVX2 instructions each. The last group of a batch whose size is not a multiple of
+//! over eight `u64` lanes: one AVX-512 instruction each where the compiler has
+//! AVX-512, two AVX2 instructions each in the AVX2 kernel's hand-written draw
+//! (`crate::noise`, which reads the words through [`Group::words_mut`]). The last group of a batch whose size is not a multiple of
 //! eight carries streams no environment reads.
 
 use rand::SeedableRng;
@@ -89,6 +90,13 @@ impl Group {
             [s0[l], s1[l], s2[l], s3[l]] = s;
         }
         out
+    }
+
+    /// The four state words of the group's lanes, `words()[j][l]` (for the step's
+    /// hand-vectorised draw, `crate::noise`).
+    #[inline(always)]
+    pub(crate) fn words_mut(&mut self) -> &mut [[u64; LANES]; 4] {
+        &mut self.s
     }
 
     /// Lane `l`'s stream as a scalar generator for `rand`'s samplers; the state goes

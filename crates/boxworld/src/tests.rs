@@ -278,6 +278,30 @@ fn seeds_give_distinct_streams() {
     assert_eq!(distinct.len(), obs.len(), "environments of one batch share a stream");
 }
 
+/// In a batch of several chunks (whose actions are checked in parallel, in blocks),
+/// the first action that is not finite is the one reported, wherever it is, and
+/// nothing is stepped.
+#[test]
+fn a_bad_action_anywhere_in_a_large_batch_is_found() {
+    let n = 16 * ENV_CHUNK + 5;
+    let mut b = batch(BoxWorldConfig::default(), ShapingConfig::vector_field(), n);
+    let before = b.state();
+    for (k, bad) in [(0, f32::NAN), (257, f32::NEG_INFINITY), (9 * ENV_CHUNK + 1, f32::INFINITY), (2 * n - 1, f32::NAN)]
+    {
+        let mut actions = vec![0.05; 2 * n];
+        actions[k] = bad;
+        actions[2 * n - 1] = f32::NAN;
+        let err = b.step(&actions).unwrap_err();
+        assert!(
+            matches!(err, BoxWorldError::InvalidAction { env, component, .. } if (env, component) == (k / 2, k % 2)),
+            "{k}: {err}"
+        );
+        assert!(b.state() == before, "a rejected step changes nothing");
+    }
+    // The largest finite values pass.
+    assert!(b.step(&vec![f32::MAX; 2 * n]).is_ok() && b.step(&vec![-f32::MAX; 2 * n]).is_ok());
+}
+
 #[test]
 fn bad_input_is_an_error_that_says_what_was_wrong() {
     let mut b = batch(BoxWorldConfig::default(), ShapingConfig::vector_field(), 4);
@@ -455,4 +479,52 @@ fn a_batch_of_seeds_is_the_seeds_batches_side_by_side() {
     }
     assert_eq!(BatchState::concat(&parts), state);
     assert!(Batch::with_seeds(config, bump(), shaping(), n, &[]).is_err());
+}
+
+/// FNV-1a over a trajectory's words.
+fn fingerprint(words: &[u32]) -> u64 {
+    words.iter().fold(0xcbf2_9ce4_8422_2325, |h, &w| (h ^ u64::from(w)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// The trajectories (observations, rewards, flags and finished episodes' statistics)
+/// of a fixed batch and action sequence are pinned: a change to the step's code that
+/// changes any bit of them changes every result a config and seed reproduce.
+#[test]
+fn the_trajectories_are_pinned() {
+    let mut got = Vec::new();
+    for task in [TaskConfig::PureExploration, TaskConfig::goal_directed()] {
+        for dynamics in [Dynamics::Simulator, Dynamics::Real] {
+            let mut words = run_with(2, dynamics, task, ShapingConfig::vector_field(), Kernel::preferred());
+            words.extend(episode_words(dynamics, task));
+            got.push(fingerprint(&words));
+        }
+    }
+    assert_eq!(got, [0x60f9_24b4_5ecd_1555, 0xd68f_65a0_d3f6_db4a, 0xdecc_41d2_f498_0bc2, 0x3975_639d_1951_aaf6], "{got:#018x?}");
+}
+
+/// Every finished episode's statistics over 130 steps of the batch of `run_with`.
+fn episode_words(dynamics: Dynamics, task: TaskConfig) -> Vec<u32> {
+    let n = 2 * ENV_CHUNK + 5;
+    let oracle = match task {
+        TaskConfig::PureExploration => OracleConfig::pure_exploration(),
+        TaskConfig::GoalDirected { .. } => OracleConfig::goal_directed(),
+    };
+    let config = BoxWorldConfig { task, dynamics, ..Default::default() };
+    let mut b = Batch::new(config, oracle.build().unwrap(), ShapingConfig::vector_field().build(2).unwrap(), n, 5).unwrap();
+    let mut words = Vec::new();
+    for step in 0..130 {
+        let actions: Vec<f32> = (0..2 * n).map(|k| 0.1 * (((k * 7 + step * 3) % 19) as f32 / 9.0 - 1.0)).collect();
+        b.step(&actions).unwrap();
+        for ep in b.episodes().iter().flatten() {
+            words.extend([
+                ep.base_return.to_bits(),
+                ep.shaping_return.to_bits(),
+                ep.length,
+                ep.unsafe_transitions,
+                ep.band_transitions,
+                ep.terminated as u32,
+            ]);
+        }
+    }
+    words
 }
