@@ -784,8 +784,16 @@ impl Batch {
             (self.base_return[k], self.shaping_return[k]) = (ep.base_return, ep.shaping_return);
             (self.unsafe_transitions[k], self.band_transitions[k]) = (ep.unsafe_transitions, ep.band_transitions);
         }
-        BatchState { pos: self.pos, u: self.u, gx: self.gx, gy: self.gy, t: self.t, rng: _, episode: _, obs: self.obs } =
-            state;
+        BatchState {
+            pos: self.pos,
+            u: self.u,
+            gx: self.gx,
+            gy: self.gy,
+            t: self.t,
+            rng: _,
+            episode: _,
+            obs: self.obs,
+        } = state;
         self.after_reset();
         Ok(())
     }
@@ -807,11 +815,8 @@ impl Batch {
         check_len("actions", actions.len(), 2 * n)?;
         // In parallel only where the check costs more than waking the pool's
         // threads once more.
-        let finite = if n >= 16 * ENV_CHUNK {
-            actions.par_chunks(2 * ENV_CHUNK).all(all_finite)
-        } else {
-            all_finite(actions)
-        };
+        let finite =
+            if n >= 16 * ENV_CHUNK { actions.par_chunks(2 * ENV_CHUNK).all(all_finite) } else { all_finite(actions) };
         if !finite {
             let k = actions.iter().position(|a| !a.is_finite()).expect("a value that is not finite");
             return Err(BoxWorldError::InvalidAction { env: k / 2, component: k % 2, value: actions[k] });

@@ -499,7 +499,11 @@ fn the_trajectories_are_pinned() {
             got.push(fingerprint(&words));
         }
     }
-    assert_eq!(got, [0x60f9_24b4_5ecd_1555, 0xd68f_65a0_d3f6_db4a, 0xdecc_41d2_f498_0bc2, 0x3975_639d_1951_aaf6], "{got:#018x?}");
+    assert_eq!(
+        got,
+        [0x60f9_24b4_5ecd_1555, 0xd68f_65a0_d3f6_db4a, 0xdecc_41d2_f498_0bc2, 0x3975_639d_1951_aaf6],
+        "{got:#018x?}"
+    );
 }
 
 /// Every finished episode's statistics over 130 steps of the batch of `run_with`.
@@ -510,7 +514,8 @@ fn episode_words(dynamics: Dynamics, task: TaskConfig) -> Vec<u32> {
         TaskConfig::GoalDirected { .. } => OracleConfig::goal_directed(),
     };
     let config = BoxWorldConfig { task, dynamics, ..Default::default() };
-    let mut b = Batch::new(config, oracle.build().unwrap(), ShapingConfig::vector_field().build(2).unwrap(), n, 5).unwrap();
+    let mut b =
+        Batch::new(config, oracle.build().unwrap(), ShapingConfig::vector_field().build(2).unwrap(), n, 5).unwrap();
     let mut words = Vec::new();
     for step in 0..130 {
         let actions: Vec<f32> = (0..2 * n).map(|k| 0.1 * (((k * 7 + step * 3) % 19) as f32 / 9.0 - 1.0)).collect();
