@@ -83,63 +83,68 @@ fn uniforms(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32]) {
 fn uniforms_avx2(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32]) {
     use std::arch::x86_64::*;
 
-    #[inline(always)]
+    #[target_feature(enable = "avx2")]
+    #[inline]
     fn rotl<const L: i32, const R: i32>(x: __m256i) -> __m256i {
-        // SAFETY (of the intrinsics, here and below): compiled only into functions
-        // with AVX2 enabled.
-        unsafe { _mm256_or_si256(_mm256_slli_epi64::<L>(x), _mm256_srli_epi64::<R>(x)) }
+        _mm256_or_si256(_mm256_slli_epi64::<L>(x), _mm256_srli_epi64::<R>(x))
     }
     /// One xoshiro256++ step of four lanes (`rng::next`, lane by lane).
-    #[inline(always)]
+    #[target_feature(enable = "avx2")]
+    #[inline]
     fn step(s: &mut [__m256i; 4]) -> __m256i {
-        unsafe {
-            let out = _mm256_add_epi64(rotl::<23, 41>(_mm256_add_epi64(s[0], s[3])), s[0]);
-            let t = _mm256_slli_epi64::<17>(s[1]);
-            s[2] = _mm256_xor_si256(s[2], s[0]);
-            s[3] = _mm256_xor_si256(s[3], s[1]);
-            s[1] = _mm256_xor_si256(s[1], s[2]);
-            s[0] = _mm256_xor_si256(s[0], s[3]);
-            s[2] = _mm256_xor_si256(s[2], t);
-            s[3] = rotl::<45, 19>(s[3]);
-            out
-        }
+        let out = _mm256_add_epi64(rotl::<23, 41>(_mm256_add_epi64(s[0], s[3])), s[0]);
+        let t = _mm256_slli_epi64::<17>(s[1]);
+        s[2] = _mm256_xor_si256(s[2], s[0]);
+        s[3] = _mm256_xor_si256(s[3], s[1]);
+        s[1] = _mm256_xor_si256(s[1], s[2]);
+        s[0] = _mm256_xor_si256(s[0], s[3]);
+        s[2] = _mm256_xor_si256(s[2], t);
+        s[3] = rotl::<45, 19>(s[3]);
+        out
     }
     /// The low 32 bits of the four `u64` lanes of `a` and then of `b`, in order.
-    #[inline(always)]
+    #[target_feature(enable = "avx2")]
+    #[inline]
     fn pack(a: __m256i, b: __m256i) -> __m256i {
-        unsafe {
-            // Dwords 0 and 2 of each 128-bit half: a0 a1 b0 b1 | a2 a3 b2 b3.
-            let lo = _mm256_shuffle_ps::<0b10_00_10_00>(_mm256_castsi256_ps(a), _mm256_castsi256_ps(b));
-            // 64-bit blocks 0 2 1 3: a0 a1 a2 a3 b0 b1 b2 b3.
-            _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_castps_si256(lo))
-        }
+        // Dwords 0 and 2 of each 128-bit half: a0 a1 b0 b1 | a2 a3 b2 b3.
+        let lo = _mm256_shuffle_ps::<0b10_00_10_00>(_mm256_castsi256_ps(a), _mm256_castsi256_ps(b));
+        // 64-bit blocks 0 2 1 3: a0 a1 a2 a3 b0 b1 b2 b3.
+        _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_castps_si256(lo))
     }
 
     let n = groups.len() * LANES;
     assert!(zx.len() == n && zy.len() == n);
-    unsafe {
-        let scale = _mm256_set1_ps(TWO_POW_M24);
-        let (one, mask) = (_mm256_set1_epi32(1), _mm256_set1_epi64x(0xFF_FFFF));
-        for (g, group) in groups.iter_mut().enumerate() {
-            let words = group.words_mut();
-            let mut out = [_mm256_setzero_si256(); 2];
-            for (h, out) in out.iter_mut().enumerate() {
-                let ptr = |j: usize| words[j][4 * h..].as_ptr().cast::<__m256i>();
-                let mut s = [0, 1, 2, 3].map(|j| _mm256_loadu_si256(ptr(j)));
-                *out = step(&mut s);
-                for (j, s) in s.iter().enumerate() {
-                    _mm256_storeu_si256(words[j][4 * h..].as_mut_ptr().cast::<__m256i>(), *s);
-                }
+    let scale = _mm256_set1_ps(TWO_POW_M24);
+    let (one, mask) = (_mm256_set1_epi32(1), _mm256_set1_epi64x(0xFF_FFFF));
+    for (g, group) in groups.iter_mut().enumerate() {
+        let words = group.words_mut();
+        let mut out = [_mm256_setzero_si256(); 2];
+        for (h, out) in out.iter_mut().enumerate() {
+            // Lanes 4h..4h + 4 of each word: four `u64`, 32 bytes, in bounds.
+            let lanes = 4 * h..4 * h + 4;
+            let mut s = [_mm256_setzero_si256(); 4];
+            for (j, s) in s.iter_mut().enumerate() {
+                // SAFETY: reads 32 bytes of the four-element slice (unaligned load).
+                *s = unsafe { _mm256_loadu_si256(words[j][lanes.clone()].as_ptr().cast()) };
             }
-            let hi = pack(_mm256_srli_epi64::<40>(out[0]), _mm256_srli_epi64::<40>(out[1]));
-            let lo = pack(
-                _mm256_and_si256(_mm256_srli_epi64::<8>(out[0]), mask),
-                _mm256_and_si256(_mm256_srli_epi64::<8>(out[1]), mask),
-            );
-            let u1 = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_add_epi32(hi, one)), scale);
-            let u2 = _mm256_mul_ps(_mm256_cvtepi32_ps(lo), scale);
-            _mm256_storeu_ps(zx[g * LANES..g * LANES + LANES].as_mut_ptr(), u1);
-            _mm256_storeu_ps(zy[g * LANES..g * LANES + LANES].as_mut_ptr(), u2);
+            *out = step(&mut s);
+            for (j, s) in s.iter().enumerate() {
+                // SAFETY: writes 32 bytes into the four-element slice.
+                unsafe { _mm256_storeu_si256(words[j][lanes.clone()].as_mut_ptr().cast(), *s) };
+            }
+        }
+        let hi = pack(_mm256_srli_epi64::<40>(out[0]), _mm256_srli_epi64::<40>(out[1]));
+        let lo = pack(
+            _mm256_and_si256(_mm256_srli_epi64::<8>(out[0]), mask),
+            _mm256_and_si256(_mm256_srli_epi64::<8>(out[1]), mask),
+        );
+        let u1 = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_add_epi32(hi, one)), scale);
+        let u2 = _mm256_mul_ps(_mm256_cvtepi32_ps(lo), scale);
+        let lanes = g * LANES..(g + 1) * LANES;
+        // SAFETY: each writes eight `f32`, 32 bytes, into an eight-element slice.
+        unsafe {
+            _mm256_storeu_ps(zx[lanes.clone()].as_mut_ptr(), u1);
+            _mm256_storeu_ps(zy[lanes].as_mut_ptr(), u2);
         }
     }
 }
