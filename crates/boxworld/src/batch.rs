@@ -333,7 +333,7 @@ impl<'a> Model<'a> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma,bmi1,bmi2,f16c,lzcnt,movbe,avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
     fn step_avx512(&self, e: Envs<'_>, actions: &[f32], sc: &mut Scratch) {
-        // SAFETY: compiled with AVX2 (and more) enabled.
+        // SAFETY: the plain draw needs nothing of the CPU.
         unsafe { self.step_body(e, actions, sc, Draw::Plain) };
     }
 
@@ -381,9 +381,9 @@ impl<'a> Model<'a> {
         }
         let drifting = self.drift.is_some();
         let (drift_x, drift_y) = (&sc.drift_x[..n], &sc.drift_y[..n]);
-        // With observations `s'` itself, the next states are written where the
-        // observations of `s'` go (`final_obs`), which saves a copy; it is put back
-        // into `e` after the rewards.
+        // Where the observation is `s'` itself, the next states are written straight
+        // into `final_obs`, which saves a copy (`final_obs` is taken out of `e` for
+        // the step and put back before the autoreset).
         let od = self.obs_dim;
         let final_obs = std::mem::take(&mut e.final_obs);
         let next = if od == 2 { &mut final_obs[..2 * n] } else { &mut sc.next[..2 * n] };
@@ -409,7 +409,7 @@ impl<'a> Model<'a> {
         let (u_next, gx_next, gy_next) = (&mut sc.u_next[..n], &mut sc.gx_next[..n], &mut sc.gy_next[..n]);
         self.oracle.value_grad_2d_chunk(next, u_next, gx_next, gy_next);
         // 4. Rewards, flags and statistics, one monomorphic loop per task × reward.
-        let tr = Transitions { next, u_next, gx_next, gy_next };
+        let tr = Transitions { next, u_next };
         match c.task {
             TaskConfig::PureExploration => self.rewards(&mut e, &tr, |_, _| (0.0, false)),
             task @ TaskConfig::GoalDirected { .. } => self.rewards(&mut e, &tr, move |s, sn| task.base_reward(s, sn)),
@@ -417,8 +417,8 @@ impl<'a> Model<'a> {
         // 5. Every environment moves to s' and observes it (block copies), …
         e.pos.copy_from_slice(next);
         e.u.copy_from_slice(u_next);
-        e.gx.copy_from_slice(tr.gx_next);
-        e.gy.copy_from_slice(tr.gy_next);
+        e.gx.copy_from_slice(gx_next);
+        e.gy.copy_from_slice(gy_next);
         for t in &mut e.t[..n] {
             *t += 1;
         }
@@ -551,12 +551,10 @@ fn clear_finished(terminated: &[bool], truncated: &[bool], episodes: &mut [Optio
     }
 }
 
-/// The next states of a chunk and `U`, `∇U` there.
+/// The next states of a chunk and `U` there.
 struct Transitions<'a> {
     next: &'a [f32],
     u_next: &'a [f32],
-    gx_next: &'a [f32],
-    gy_next: &'a [f32],
 }
 
 /// A batch of `N` box-world environments.
