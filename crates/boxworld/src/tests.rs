@@ -429,6 +429,14 @@ fn a_restored_batch_continues_exactly() {
     dead.rng[3] = serde_json::from_value(json).unwrap();
     let err = b.restore(dead).unwrap_err().to_string();
     assert!(err.contains("state.rng[3]"), "{err}");
+    // And a running episode whose length is not its step count, with nothing changed.
+    let before = b.state();
+    let mut torn = b.state();
+    torn.episode[2].length = torn.t[2] + 1;
+    torn.pos[0] = 0.125;
+    let err = b.restore(torn).unwrap_err().to_string();
+    assert!(err.contains("state.episode[2].length") && err.contains("state.t[2]"), "{err}");
+    assert!(b.state() == before, "a refused state changes nothing");
 }
 
 #[test]
