@@ -496,48 +496,57 @@ fn fingerprint(words: &[u32]) -> u64 {
 
 /// The trajectories (observations, rewards, flags and finished episodes' statistics)
 /// of a fixed batch and action sequence are pinned: a change to the step's code that
-/// changes any bit of them changes every result a config and seed reproduce.
+/// changes any bit of them changes every result a config and seed reproduce. (Only
+/// IEEE-754 arithmetic is involved, no `libm` function, so the hashes do not depend
+/// on the C library either.)
 #[test]
 fn the_trajectories_are_pinned() {
     let mut got = Vec::new();
-    for task in [TaskConfig::PureExploration, TaskConfig::goal_directed()] {
+    for (task, time_embedding) in
+        [(TaskConfig::PureExploration, TimeEmbedding::None), (TaskConfig::goal_directed(), TimeEmbedding::Linear)]
+    {
         for dynamics in [Dynamics::Simulator, Dynamics::Real] {
-            let mut words = run_with(2, dynamics, task, ShapingConfig::vector_field(), Kernel::preferred());
-            words.extend(episode_words(dynamics, task));
-            got.push(fingerprint(&words));
+            got.push(fingerprint(&pinned_words(task, dynamics, time_embedding)));
         }
     }
+    // Taken from the step before its arrays of episode sums and its AVX2 draw.
     assert_eq!(
         got,
-        [0x60f9_24b4_5ecd_1555, 0xd68f_65a0_d3f6_db4a, 0xdecc_41d2_f498_0bc2, 0x3975_639d_1951_aaf6],
+        [0x6292_8919_fc00_c285, 0x7795_0659_5584_b93a, 0x071e_c0d9_e369_7e0f, 0x1cb7_f078_a67c_a301],
         "{got:#018x?}"
     );
 }
 
-/// Every finished episode's statistics over 130 steps of the batch of `run_with`.
-fn episode_words(dynamics: Dynamics, task: TaskConfig) -> Vec<u32> {
-    let n = 2 * ENV_CHUNK + 5;
-    let oracle = match task {
-        TaskConfig::PureExploration => OracleConfig::pure_exploration(),
-        TaskConfig::GoalDirected { .. } => OracleConfig::goal_directed(),
-    };
-    let config = BoxWorldConfig { task, dynamics, ..Default::default() };
-    let mut b =
-        Batch::new(config, oracle.build().unwrap(), ShapingConfig::vector_field().build(2).unwrap(), n, 5).unwrap();
-    let mut words = Vec::new();
-    for step in 0..130 {
-        let actions: Vec<f32> = (0..2 * n).map(|k| 0.1 * (((k * 7 + step * 3) % 19) as f32 / 9.0 - 1.0)).collect();
-        b.step(&actions).unwrap();
-        for ep in b.episodes().iter().flatten() {
-            words.extend([
-                ep.base_return.to_bits(),
-                ep.shaping_return.to_bits(),
-                ep.length,
-                ep.unsafe_transitions,
-                ep.band_transitions,
-                ep.terminated as u32,
-            ]);
+/// Every observation, reward and flag, and every finished episode's statistics, over
+/// 130 steps of a batch of two chunks and a bit, on both threads.
+fn pinned_words(task: TaskConfig, dynamics: Dynamics, time_embedding: TimeEmbedding) -> Vec<u32> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    pool.install(|| {
+        let n = 2 * ENV_CHUNK + 5;
+        let oracle = match task {
+            TaskConfig::PureExploration => OracleConfig::pure_exploration(),
+            TaskConfig::GoalDirected { .. } => OracleConfig::goal_directed(),
+        };
+        let config = BoxWorldConfig { task, dynamics, time_embedding, ..Default::default() };
+        let shaping = ShapingConfig::vector_field().build(2).unwrap();
+        let mut b = Batch::new(config, oracle.build().unwrap(), shaping, n, 5).unwrap();
+        let mut words = Vec::new();
+        for step in 0..130 {
+            let actions: Vec<f32> = (0..2 * n).map(|k| 0.1 * (((k * 7 + step * 3) % 19) as f32 / 9.0 - 1.0)).collect();
+            b.step(&actions).unwrap();
+            words.extend(b.obs().iter().chain(b.final_obs()).chain(b.rewards()).map(|x| x.to_bits()));
+            words.extend(b.terminated().iter().chain(b.truncated()).map(|&f| u32::from(f)));
+            for ep in b.episodes().iter().flatten() {
+                words.extend([
+                    ep.base_return.to_bits(),
+                    ep.shaping_return.to_bits(),
+                    ep.length,
+                    ep.unsafe_transitions,
+                    ep.band_transitions,
+                    u32::from(ep.terminated),
+                ]);
+            }
         }
-    }
-    words
+        words
+    })
 }
