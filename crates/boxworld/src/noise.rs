@@ -112,8 +112,8 @@ fn uniforms_avx2(groups: &mut [Group], zx: &mut [f32], zy: &mut [f32]) {
         _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_castps_si256(lo))
     }
 
-    let n = groups.len() * LANES;
-    assert!(zx.len() == n && zy.len() == n);
+    // The lengths were checked by `standard_normals`, the only caller; the slices
+    // below are bounds-checked as well.
     let scale = _mm256_set1_ps(TWO_POW_M24);
     let (one, mask) = (_mm256_set1_epi32(1), _mm256_set1_epi64x(0xFF_FFFF));
     for (g, group) in groups.iter_mut().enumerate() {

@@ -92,7 +92,7 @@ impl Group {
         out
     }
 
-    /// The four state words of the group's lanes, `words()[j][l]` (for the step's
+    /// The four state words of the group's lanes, `words_mut()[j][l]` (for the step's
     /// hand-vectorised draw, `crate::noise`).
     #[inline(always)]
     pub(crate) fn words_mut(&mut self) -> &mut [[u64; LANES]; 4] {
