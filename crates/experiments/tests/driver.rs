@@ -91,8 +91,9 @@ fn shipped_run_configs_parse() {
 }
 
 /// The flow profile is the default profile with the flow actor: nothing else may
-/// drift between the two, but for pure exploration's length, 45 000 env steps
-/// (the default's 90 000 would take a flow run twice its time budget,
+/// drift between the two, but for pure exploration's length, 60 000 env steps
+/// instead of 90 000, and its alignment weight, 1.375 instead of 1.25 (the
+/// settings under which the flow's orbit is safe on every seed run,
 /// `docs/reproduction.md`).
 #[test]
 fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
@@ -110,8 +111,16 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
             let mut same = flow.clone();
             same.learner.actor = default.learner.actor.clone();
             if scenario == "pure-exploration" {
-                assert_eq!((flow.train.env_steps, default.train.env_steps), (45_000, 90_000));
+                assert_eq!((flow.train.env_steps, default.train.env_steps), (60_000, 90_000));
                 same.train.env_steps = default.train.env_steps;
+                if let (
+                    shaping::ShapingConfig::VectorField { k_align: flow_k, .. },
+                    shaping::ShapingConfig::VectorField { k_align: default_k, .. },
+                ) = (&mut same.shaping, &default.shaping)
+                {
+                    assert_eq!((*flow_k, *default_k), (1.375, 1.25));
+                    *flow_k = *default_k;
+                }
             }
             assert_eq!(
                 same, default,
