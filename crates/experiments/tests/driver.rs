@@ -120,6 +120,8 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
                 {
                     assert_eq!((*flow_k, *default_k), (1.375, 1.25));
                     *flow_k = *default_k;
+                } else {
+                    assert_ne!(design, "vector-field", "both profiles' vector field is a vector-field reward");
                 }
             }
             assert_eq!(
