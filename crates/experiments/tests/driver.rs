@@ -92,8 +92,9 @@ fn shipped_run_configs_parse() {
 
 /// The flow profile is the default profile with the flow actor: nothing else may
 /// drift between the two, but for pure exploration's length, 60 000 env steps
-/// instead of 90 000, and its alignment weight, 1.375 instead of 1.25 (the
-/// settings under which the flow's orbit is safe on every seed run,
+/// instead of 90 000. Its flow has 4 blocks, of width 128 in pure exploration
+/// and 256 in the goal-directed scenario (the settings under which a flow run
+/// is safe on every seed run, and pure exploration's fits its time budget,
 /// `docs/reproduction.md`).
 #[test]
 fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
@@ -101,28 +102,20 @@ fn the_flow_profile_differs_from_the_default_only_in_the_actor() {
     let read = |profile: &str, scenario: &str, design: &str| -> RunConfig {
         RunConfig::from_profile(&configs.join(profile).join(scenario), design).unwrap()
     };
-    for scenario in ["pure-exploration", "goal-directed"] {
+    for (scenario, width) in [("pure-exploration", 128), ("goal-directed", 256)] {
         for design in ["vector-field", "state-intrinsic"] {
             let (default, flow) = (read("default", scenario, design), read("flow", scenario, design));
-            assert!(
-                matches!(flow.learner.actor, sac_flow::ActorConfig::Flow(sac_flow::FlowConfig { blocks: 4, .. })),
-                "{scenario}/{design}"
-            );
+            match &flow.learner.actor {
+                sac_flow::ActorConfig::Flow(shape) => {
+                    assert_eq!((shape.blocks, shape.hidden), (4, width), "{scenario}/{design}: the flow's shape")
+                }
+                other => panic!("{scenario}/{design}: the flow profile's actor is {other:?}"),
+            }
             let mut same = flow.clone();
             same.learner.actor = default.learner.actor.clone();
             if scenario == "pure-exploration" {
                 assert_eq!((flow.train.env_steps, default.train.env_steps), (60_000, 90_000));
                 same.train.env_steps = default.train.env_steps;
-                if let (
-                    shaping::ShapingConfig::VectorField { k_align: flow_k, .. },
-                    shaping::ShapingConfig::VectorField { k_align: default_k, .. },
-                ) = (&mut same.shaping, &default.shaping)
-                {
-                    assert_eq!((*flow_k, *default_k), (1.375, 1.25));
-                    *flow_k = *default_k;
-                } else {
-                    assert_ne!(design, "vector-field", "both profiles' vector field is a vector-field reward");
-                }
             }
             assert_eq!(
                 same, default,
