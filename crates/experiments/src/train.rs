@@ -345,19 +345,22 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
             s.env_steps = s.step * n;
         }
         if learning {
-            for _ in 0..t.updates_per_step {
-                if t.lr_schedule == LrSchedule::Linear {
-                    team.set_learning_rate_scale(1.0 - team.updates() as f64 / total_updates.max(1) as f64);
-                }
-                let parts =
-                    replays.iter_mut().map(|r| r.sample(learner.batch_size, device)).collect::<Result<Vec<_>, _>>()?;
-                let stats = team.update(&parts);
-                let every = run.record.log_every_updates as u64;
+            // The step's updates in one call, so that the team can share them out
+            // over its threads; the replays do not change between them.
+            let first = team.updates();
+            let scales: Option<Vec<f64>> = (t.lr_schedule == LrSchedule::Linear).then(|| {
+                (0..t.updates_per_step as u64).map(|j| 1.0 - (first + j) as f64 / total_updates.max(1) as f64).collect()
+            });
+            let parts = (0..t.updates_per_step)
+                .map(|_| replays.iter_mut().map(|r| r.sample(learner.batch_size, device)).collect())
+                .collect::<Result<Vec<Vec<_>>, _>>()?;
+            let every = run.record.log_every_updates as u64;
+            for (after, stats) in (first + 1..).zip(team.update_many(&parts, scales.as_deref())) {
                 for ((s, state), observer) in stats.iter().zip(&mut states).zip(&mut observers) {
-                    check_finite(team.updates(), s)?;
+                    check_finite(after, s)?;
                     state.stats.add(s);
-                    if every > 0 && team.updates() % every == 0 {
-                        observer.stats(team.updates(), &state.stats.take())?;
+                    if every > 0 && after % every == 0 {
+                        observer.stats(after, &state.stats.take())?;
                     }
                 }
             }

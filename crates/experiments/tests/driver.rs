@@ -192,6 +192,8 @@ fn a_batch_of_seeds_trains_each_seed_as_it_trains_alone() {
             let mut run = tiny(shaping);
             (run.train.seed, run.learner.seed) = (seed, seed);
             run.train.lr_schedule = LrSchedule::Linear;
+            // Three updates a step, which a team shares out over its threads.
+            run.train.updates_per_step = 3;
             run.train.eval_every_updates = 20;
             Experiment::new(&run).unwrap()
         };
@@ -205,8 +207,8 @@ fn a_batch_of_seeds_trains_each_seed_as_it_trains_alone() {
             .zip(&mut observers)
             .map(|(experiment, observer)| Member { experiment, observer, resume: None })
             .collect();
-        // The vector field's seeds on two threads (a group of two and a group of
-        // one), the baseline's as one batch on one.
+        // The vector field's seeds on two threads (a group each, their updates
+        // moving between the threads), the baseline's as one batch on one.
         let threads = if shaping == "vector_field" { 2 } else { 1 };
         let batched = train_batch(members, tch::Device::Cpu, threads).unwrap();
         drop(observers);

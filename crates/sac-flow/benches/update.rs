@@ -5,13 +5,17 @@
 //! embedding 64), 2-D observations and actions, on the CPU. The batches of 8 are
 //! measured twice: as one learner on libtorch's threads, and as a `Team` of one
 //! group per thread, each group on one libtorch thread (the numbers of which do
-//! not depend on the thread count).
+//! not depend on the thread count), 8 updates a call as in training. A team of 3
+//! agents on the threads measures the case that does not divide evenly.
 //! `benches/sac_update.py` runs the identical update in PyTorch, batched the same
 //! way; `cargo xtask bench sac` runs both in one go.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use sac_flow::{ActorConfig, FlowConfig, Minibatch, ReplayBuffer, Sac, SacConfig, Team};
 use tch::Device;
+
+/// Updates per `Team::update_many` call: the training step's `updates_per_step`.
+const UPDATES_PER_CALL: usize = 8;
 
 fn bench(c: &mut Criterion) {
     let threads: i32 = std::env::var("FRONTIER_TORCH_THREADS").ok().and_then(|t| t.parse().ok()).unwrap_or(2);
@@ -45,16 +49,24 @@ fn bench(c: &mut Criterion) {
         group.throughput(Throughput::Elements(agents));
         group.bench_function(BenchmarkId::new(name, format!("S={agents}")), |b| b.iter(|| sac.update(&batch)));
     }
-    // The same batches of 8 as teams: `threads` groups, one libtorch thread each.
+    // The same batches of 8 as teams: `threads` groups, one libtorch thread each,
+    // and 3 agents, which do not divide over 2 threads (one group per agent, the
+    // updates shared out). Each call is 8 updates, as a training step makes.
     tch::set_num_threads(1);
-    for (name, actor) in [("gaussian", ActorConfig::Gaussian { hidden: 256 }), ("flow_k4", flow(4))] {
-        let seeds: Vec<u64> = (0..8).collect();
-        let parts: Vec<Minibatch> = seeds.iter().map(|_| replay.sample(256, Device::Cpu).unwrap()).collect();
+    for (name, agents, actor) in [
+        ("gaussian", 8, ActorConfig::Gaussian { hidden: 256 }),
+        ("flow_k4", 8, flow(4)),
+        ("gaussian", 3, ActorConfig::Gaussian { hidden: 256 }),
+    ] {
+        let seeds: Vec<u64> = (0..agents).collect();
+        let parts: Vec<Vec<Minibatch>> = (0..UPDATES_PER_CALL)
+            .map(|_| seeds.iter().map(|_| replay.sample(256, Device::Cpu).unwrap()).collect())
+            .collect();
         let config = SacConfig { actor, ..SacConfig::paper() };
         let mut team = Team::new(config, &seeds, threads as usize, 2, 2, Device::Cpu).unwrap();
-        group.throughput(Throughput::Elements(8));
-        group.bench_function(BenchmarkId::new(name, format!("S=8 team of {threads}")), |b| {
-            b.iter(|| team.update(&parts))
+        group.throughput(Throughput::Elements(agents * UPDATES_PER_CALL as u64));
+        group.bench_function(BenchmarkId::new(name, format!("S={agents} team of {threads}")), |b| {
+            b.iter(|| team.update_many(&parts, None))
         });
     }
     tch::set_num_threads(threads);

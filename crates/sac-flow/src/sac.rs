@@ -287,14 +287,15 @@ impl Sac {
     ///
     /// When `b` does not hold one minibatch per agent.
     pub fn update(&mut self, b: &Minibatch) -> Vec<UpdateStats> {
-        let noise = self.update_noise(b.shape().1);
+        let noise = self.update_noise(0, b.shape().1);
         self.update_with(b, noise)
     }
 
-    /// The noise of the next update for minibatches of `rows` transitions: the
-    /// critic target's and the actor's, `[S, rows, act_dim]` each.
-    pub(crate) fn update_noise(&self, rows: i64) -> Vec<Tensor> {
-        self.noise("update", self.updates, rows, 2)
+    /// The noise of the update `ahead` updates after the next one (0: the next),
+    /// for minibatches of `rows` transitions: the critic target's and the
+    /// actor's, `[S, rows, act_dim]` each.
+    pub(crate) fn update_noise(&self, ahead: u64, rows: i64) -> Vec<Tensor> {
+        self.noise("update", self.updates + ahead, rows, 2)
     }
 
     /// [`Sac::update`] with its noise drawn beforehand ([`Sac::update_noise`]):

@@ -420,38 +420,55 @@ fn agents_of(learners: Vec<Sac>) -> Vec<Vec<(String, Vec<f32>)>> {
 
 /// A team spreads a batch's agents over threads and changes no number: its
 /// updates, sampled actions and parameters are the one-thread batch's, bit for
-/// bit, for both actors; regrouped onto fewer threads part-way, it goes on
-/// exactly as well.
+/// bit, for both actors, whether its groups are one per thread or one per agent
+/// with the updates shared out (an agent's run cut across two threads), and when
+/// regrouped part-way it goes on exactly as well.
 #[test]
 fn a_team_on_threads_computes_what_one_batch_computes() {
     let _g = lock();
     // One libtorch thread, as a team runs each group: more would split the
-    // products' sums by the batch's size, so the one batch of five would no
+    // products' sums by the batch's size, so the one batch of six would no
     // longer be its agents side by side.
     tch::set_num_threads(1);
-    let seeds = [4_u64, 9, 2, 7, 1];
+    let seeds = [4_u64, 9, 2, 7, 1, 5];
     for actor in [flow(), ActorConfig::Gaussian { hidden: 32 }] {
         let mut cfg = config(actor);
         cfg.max_grad_norm = Some(0.5);
         let mut batch = Sac::batch(cfg.clone(), &seeds, 3, 2, Device::Cpu).unwrap();
         let mut team = Team::new(cfg.clone(), &seeds, 3, 3, 2, Device::Cpu).unwrap();
         let sizes: Vec<usize> = team.groups().iter().map(Sac::agents).collect();
-        assert_eq!(sizes, [2, 2, 1]);
+        assert_eq!((sizes.as_slice(), team.threads()), ([2, 2, 2].as_slice(), 3));
         assert_eq!(team.seeds(), seeds);
         let replays = || -> Vec<ReplayBuffer> { seeds.iter().map(|&s| filled_replay(100 + s)).collect() };
         let (mut for_batch, mut for_team) = (replays(), replays());
         let obs: Vec<f32> = (0..seeds.len() * 3 * 8).map(|k| k as f32 / 120.0).collect();
-        for round in 0..10 {
-            if round == 6 {
+        for round in 0..8 {
+            if round == 1 {
+                // Six agents on four threads: a group each, whose updates move from
+                // thread to thread as the threads come free.
+                team = Team::from_learners(team.into_agents().unwrap(), 4).unwrap();
+                let sizes: Vec<usize> = team.groups().iter().map(Sac::agents).collect();
+                assert_eq!((sizes.as_slice(), team.threads()), ([1; 6].as_slice(), 4));
+            }
+            if round == 5 {
                 team = Team::from_learners(team.into_agents().unwrap(), 2).unwrap();
                 let sizes: Vec<usize> = team.groups().iter().map(Sac::agents).collect();
-                assert_eq!(sizes, [3, 2]);
+                assert_eq!(sizes, [3, 3]);
             }
             let parts = |r: &mut Vec<ReplayBuffer>| -> Vec<Minibatch> {
                 r.iter_mut().map(|r| r.sample(64, Device::Cpu).unwrap()).collect()
             };
-            let a = batch.update(&Minibatch::concat(&parts(&mut for_batch)));
-            let b = team.update(&parts(&mut for_team));
+            // One update a call in the first round, three from then on, each at its
+            // own learning rate.
+            let calls = if round == 0 { 1 } else { 3 };
+            let scales: Vec<f64> = (0..calls).map(|j| 1.0 - (round * 3 + j) as f64 / 40.0).collect();
+            let mut a = Vec::new();
+            for &scale in &scales {
+                batch.set_learning_rate_scale(scale);
+                a.push(batch.update(&Minibatch::concat(&parts(&mut for_batch))));
+            }
+            let team_parts: Vec<Vec<Minibatch>> = (0..calls).map(|_| parts(&mut for_team)).collect();
+            let b = team.update_many(&team_parts, Some(&scales));
             assert_eq!(a, b, "round {round}: the statistics differ");
             assert_eq!(batch.act(&obs, false).unwrap(), team.act(&obs, false).unwrap(), "round {round}: actions");
             assert_eq!(team.updates(), batch.updates());

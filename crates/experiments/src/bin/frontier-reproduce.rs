@@ -313,7 +313,7 @@ fn main() -> Result<()> {
             continue;
         }
         if members.len() > 1 {
-            let threads = sac_flow::Team::group_count(members.len(), agent_threads, device);
+            let threads = sac_flow::Team::thread_count(members.len(), agent_threads, device);
             let plural = if threads == 1 { "" } else { "s" };
             eprintln!("   ({} seeds trained as one batch, on {threads} thread{plural})", members.len());
         }
