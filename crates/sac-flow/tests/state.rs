@@ -421,7 +421,7 @@ fn agents_of(learners: Vec<Sac>) -> Vec<Vec<(String, Vec<f32>)>> {
 /// A team spreads a batch's agents over threads and changes no number: its
 /// updates, sampled actions and parameters are the one-thread batch's, bit for
 /// bit, for both actors, whether its groups are one per thread or one per agent
-/// with the updates shared out (an agent's run cut across two threads), and when
+/// with the updates shared out (an agent's updates moving between threads), and when
 /// regrouped part-way it goes on exactly as well.
 #[test]
 fn a_team_on_threads_computes_what_one_batch_computes() {
@@ -460,14 +460,14 @@ fn a_team_on_threads_computes_what_one_batch_computes() {
             };
             // One update a call in the first round, three from then on, each at its
             // own learning rate.
-            let calls = if round == 0 { 1 } else { 3 };
-            let scales: Vec<f64> = (0..calls).map(|j| 1.0 - (round * 3 + j) as f64 / 40.0).collect();
+            let per_call = if round == 0 { 1 } else { 3 };
+            let scales: Vec<f64> = (0..per_call).map(|j| 1.0 - (round * 3 + j) as f64 / 40.0).collect();
             let mut a = Vec::new();
             for &scale in &scales {
                 batch.set_learning_rate_scale(scale);
                 a.push(batch.update(&Minibatch::concat(&parts(&mut for_batch))));
             }
-            let team_parts: Vec<Vec<Minibatch>> = (0..calls).map(|_| parts(&mut for_team)).collect();
+            let team_parts: Vec<Vec<Minibatch>> = (0..per_call).map(|_| parts(&mut for_team)).collect();
             let b = team.update_many(&team_parts, Some(&scales));
             assert_eq!(a, b, "round {round}: the statistics differ");
             assert_eq!(batch.act(&obs, false).unwrap(), team.act(&obs, false).unwrap(), "round {round}: actions");
