@@ -249,18 +249,39 @@ fn test(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Runs every example of the workspace (`cargo test` has built them) with no
-/// arguments, in an empty temporary folder (for those that write a file): each is
-/// quick by design and fails on a wrong result or a bad argument.
+/// Runs every example of the workspace with no arguments, in an empty temporary
+/// folder (for those that write a file): each is quick by design and fails on a
+/// wrong result or a bad argument. It runs the binaries `cargo test --workspace`
+/// built, as cargo reports them: `cargo run --package` would resolve features for
+/// that one package and rebuild the dependencies whose features differ (tch
+/// among them), minutes on a fresh machine.
 fn examples(packages: &[packages::Package]) -> Result<()> {
+    let mut built = cargo_with_libtorch()?;
+    built.args(["test", "--workspace", "--locked", "--no-run", "--message-format=json"]);
+    built.stderr(std::process::Stdio::inherit());
+    let out = built.output().context("could not start `cargo test --no-run` to find the examples")?;
+    if !out.status.success() {
+        bail!("`cargo test --workspace --no-run` failed with {}", out.status);
+    }
+    let mut binaries = std::collections::HashMap::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let Ok(message) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+        let target = &message["target"];
+        let is_example = target["kind"].as_array().is_some_and(|k| k.iter().any(|k| k == "example"));
+        if let (true, Some(name), Some(exe)) = (is_example, target["name"].as_str(), message["executable"].as_str())
+            && binaries.insert(name.to_owned(), PathBuf::from(exe)).is_some_and(|other| other != Path::new(exe))
+        {
+            bail!("two packages have an example called `{name}`; `cargo xtask test` runs examples by name");
+        }
+    }
     let here = tempfile::tempdir()?;
     for p in packages {
         for example in &p.examples {
-            let mut cmd = cargo_with_libtorch()?;
-            cmd.current_dir(here.path())
-                .args(["run", "--locked", "--quiet", "--manifest-path"])
-                .arg(root().join("Cargo.toml"));
-            cmd.args(["--package", &p.name, "--example", example]);
+            let Some(binary) = binaries.get(example) else {
+                bail!("`cargo test --workspace` built no binary for the example `{example}` of {}", p.name);
+            };
+            let mut cmd = Command::new(binary);
+            cmd.current_dir(here.path());
             run(cmd).with_context(|| format!("the example `{example}` of {} failed", p.name))?;
         }
     }
