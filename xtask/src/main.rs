@@ -213,6 +213,10 @@ fn cargo_with_libtorch() -> Result<Command> {
     Ok(cmd)
 }
 
+/// `cargo test` of the whole workspace, as `cargo xtask test` builds it: the
+/// examples are run from this build, so both must resolve features alike.
+const WORKSPACE_TEST: [&str; 3] = ["test", "--workspace", "--locked"];
+
 fn test(args: &[String]) -> Result<()> {
     // The style guide first, since it fails in seconds: the formatting of
     // `rustfmt.toml`.
@@ -224,7 +228,7 @@ fn test(args: &[String]) -> Result<()> {
     // doc-test build and rebuild tch between the two, ≈ 2 minutes each time.)
     for targets in [&[][..], &["--bench", "*"][..]] {
         let mut cmd = cargo_with_libtorch()?;
-        cmd.args(["test", "--workspace", "--locked"]).args(targets);
+        cmd.args(WORKSPACE_TEST).args(targets);
         if !args.is_empty() {
             cmd.arg("--").args(args);
         }
@@ -257,7 +261,7 @@ fn test(args: &[String]) -> Result<()> {
 /// among them), minutes on a fresh machine.
 fn examples(packages: &[packages::Package]) -> Result<()> {
     let mut built = cargo_with_libtorch()?;
-    built.args(["test", "--workspace", "--locked", "--no-run", "--message-format=json"]);
+    built.args(WORKSPACE_TEST).args(["--no-run", "--message-format=json"]);
     built.stderr(std::process::Stdio::inherit());
     let out = built.output().context("could not start `cargo test --no-run` to find the examples")?;
     if !out.status.success() {
