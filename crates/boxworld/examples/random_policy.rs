@@ -24,6 +24,13 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    // This thread steps the batch in a loop, so it joins rayon's pool as one of its
+    // threads: a step of more than one chunk then starts on it at once, instead of
+    // waking a pool thread and sleeping until that one is done.
+    if let Err(e) = rayon::ThreadPoolBuilder::new().use_current_thread().build_global() {
+        eprintln!("error: rayon's thread pool: {e}");
+        return ExitCode::FAILURE;
+    }
     let config = BoxWorldConfig { task: TaskConfig::goal_directed(), ..Default::default() };
     let limit = config.action_limit;
     let oracle = OracleConfig::goal_directed().build().expect("the built-in layout is valid");

@@ -432,12 +432,12 @@ impl<'a> Model<'a> {
         // … then the environments whose episode ended start the next one (same-step
         // autoreset); `final_obs` keeps where they ended. About one in `H` ends per
         // step, so the flags are scanned eight at a time and most blocks skipped.
-        for block in (0..n).step_by(8) {
-            let end = (block + 8).min(n);
-            if !any_set(&e.terminated[block..end], &e.truncated[block..end]) {
+        for block in 0..n.div_ceil(8) {
+            let (lo, hi) = (8 * block, (8 * block + 8).min(n));
+            if !any_set(&e.terminated[lo..hi], &e.truncated[lo..hi]) {
                 continue;
             }
-            for k in block..end {
+            for k in lo..hi {
                 if e.terminated[k] | e.truncated[k] {
                     e.episodes[k] = Some(EpisodeStats {
                         base_return: e.sums.base_return[k],
@@ -533,20 +533,32 @@ fn all_finite(values: &[f32]) -> bool {
     values.chunks(256).all(|c| c.iter().fold(0, |bad, v| bad | u32::from(v.to_bits() & EXPONENT == EXPONENT)) == 0)
 }
 
-/// Whether any flag of a short block is set, in either array.
+/// Whether a flag of a block of up to eight environments is set, in either array.
+/// Each array's eight flags are read as one 64-bit word, so a block costs a few
+/// instructions.
 #[inline(always)]
 fn any_set(a: &[bool], b: &[bool]) -> bool {
-    a.iter().zip(b).fold(false, |acc, (&x, &y)| acc | x | y)
+    word(a) | word(b) != 0
+}
+
+/// Up to eight flags as the bytes of one word (zero where none is set).
+#[inline(always)]
+fn word(flags: &[bool]) -> u64 {
+    match <&[bool; 8]>::try_from(flags) {
+        Ok(full) => u64::from_ne_bytes(full.map(u8::from)),
+        Err(_) => flags.iter().fold(0, |w, &f| w << 8 | u64::from(f)),
+    }
 }
 
 /// Clears the finished-episode slots whose flags are set (the slots the step that set
 /// the flags filled).
 #[inline(always)]
 fn clear_finished(terminated: &[bool], truncated: &[bool], episodes: &mut [Option<EpisodeStats>]) {
-    for block in (0..episodes.len()).step_by(8) {
-        let end = (block + 8).min(episodes.len());
-        if any_set(&terminated[block..end], &truncated[block..end]) {
-            episodes[block..end].fill(None);
+    let n = episodes.len();
+    for block in 0..n.div_ceil(8) {
+        let (lo, hi) = (8 * block, (8 * block + 8).min(n));
+        if any_set(&terminated[lo..hi], &truncated[lo..hi]) {
+            episodes[lo..hi].fill(None);
         }
     }
 }
@@ -808,21 +820,41 @@ impl Batch {
 
     /// Steps every environment with `actions` (`N × 2`, finite; clipped to the
     /// action limit). On an error nothing is stepped.
+    ///
+    /// A batch of more than [`ENV_CHUNK`] environments is stepped in chunks on
+    /// rayon's current thread pool. Called from a thread outside the pool, each step
+    /// wakes a pool thread and puts the caller to sleep until it is done; a program
+    /// that steps big batches in a loop is faster as one of the pool's threads
+    /// (`rayon::ThreadPoolBuilder::new().use_current_thread().build_global()` at
+    /// its start): about 15 % more steps per second at `N = 65 536` on two
+    /// cores (`docs/performance.md`). The numbers are the same either way.
     pub fn step(&mut self, actions: &[f32]) -> Result<(), BoxWorldError> {
         let n = self.len();
         check_len("actions", actions.len(), 2 * n)?;
-        // In parallel only where the check costs more than waking the pool's
-        // threads once more.
-        let finite =
-            if n >= 16 * ENV_CHUNK { actions.par_chunks(2 * ENV_CHUNK).all(all_finite) } else { all_finite(actions) };
+        let od = self.obs_dim();
+        let kernel = self.kernel;
+        let (model, e) = self.parts();
+        // The check that every action is finite, and then the step. The check runs in
+        // parallel only where it costs more than sharing it out.
+        let check_and_step = || {
+            let finite = if n >= 16 * ENV_CHUNK {
+                actions.par_chunks(2 * ENV_CHUNK).all(all_finite)
+            } else {
+                all_finite(actions)
+            };
+            if finite {
+                step_chunks(&model, e, actions, kernel, od);
+            }
+            finite
+        };
+        // A step of more than one chunk enters the thread pool once for both parts:
+        // each entry from outside the pool puts the calling thread to sleep and wakes
+        // it again.
+        let finite = if n > ENV_CHUNK { rayon::scope(|_| check_and_step()) } else { check_and_step() };
         if !finite {
             let k = actions.iter().position(|a| !a.is_finite()).expect("a value that is not finite");
             return Err(BoxWorldError::InvalidAction { env: k / 2, component: k % 2, value: actions[k] });
         }
-        let od = self.obs_dim();
-        let kernel = self.kernel;
-        let (model, e) = self.parts();
-        step_chunks(&model, e, actions, kernel, od);
         Ok(())
     }
 

@@ -8,9 +8,11 @@
 //! x86-64 and is as fast as one built for `x86-64-v3` where it can be.
 //!
 //! The AVX-512 kernel is there to be chosen ([`crate::Batch::set_kernel`]), not the
-//! default: the compiler uses 512-bit vectors in it, and on the machine we measure
-//! on (`docs/performance.md`) it was no faster than AVX2 at any batch size and slower
-//! at some, as wide vectors often are on CPUs that lower their clock for them.
+//! default: the compiler uses 512-bit vectors in it, and of the machines we measured
+//! on (`docs/performance.md`), on an Intel CPU it was no faster than AVX2 at any
+//! batch size and slower at some, as wide vectors often are on CPUs that lower their
+//! clock for them, and on an AMD CPU with AVX-512 it was ahead in some runs and
+//! behind in others, with no steady difference.
 //!
 //! Every kernel gives the same trajectories bit for bit: the step uses only
 //! IEEE-754 operations that round the same at every vector width (no fused

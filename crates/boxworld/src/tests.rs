@@ -193,25 +193,56 @@ fn run_trajectory(threads: usize, dynamics: Dynamics) -> Vec<u32> {
 
 fn run_with(threads: usize, dynamics: Dynamics, task: TaskConfig, shaping: ShapingConfig, kernel: Kernel) -> Vec<u32> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    pool.install(|| {
-        let n = 3 * ENV_CHUNK + 17;
-        let oracle = match task {
-            TaskConfig::PureExploration => OracleConfig::pure_exploration(),
-            TaskConfig::GoalDirected { .. } => OracleConfig::goal_directed(),
-        };
-        let config = BoxWorldConfig { task, dynamics, time_embedding: TimeEmbedding::Fourier(2), ..Default::default() };
-        let mut b = Batch::new(config, oracle.build().unwrap(), shaping.build(2).unwrap(), n, 99).unwrap();
-        b.set_kernel(kernel).unwrap();
-        let mut record = Vec::new();
-        for step in 0..130 {
-            let actions: Vec<f32> =
-                (0..2 * n).map(|k| 0.12 * (((k * 31 + step * 17) % 23) as f32 / 11.0 - 1.0)).collect();
-            b.step(&actions).unwrap();
-            record.extend(b.obs().iter().chain(b.final_obs()).chain(b.rewards()).map(|x| x.to_bits()));
-            record.extend(b.terminated().iter().chain(b.truncated()).map(|&f| f as u32));
-        }
-        record
+    pool.install(|| trajectory(dynamics, task, shaping, kernel))
+}
+
+/// 130 steps of a batch of three chunks and a bit, on whatever pool the calling
+/// thread steps with: every observation, reward and flag.
+fn trajectory(dynamics: Dynamics, task: TaskConfig, shaping: ShapingConfig, kernel: Kernel) -> Vec<u32> {
+    let n = 3 * ENV_CHUNK + 17;
+    let oracle = match task {
+        TaskConfig::PureExploration => OracleConfig::pure_exploration(),
+        TaskConfig::GoalDirected { .. } => OracleConfig::goal_directed(),
+    };
+    let config = BoxWorldConfig { task, dynamics, time_embedding: TimeEmbedding::Fourier(2), ..Default::default() };
+    let mut b = Batch::new(config, oracle.build().unwrap(), shaping.build(2).unwrap(), n, 99).unwrap();
+    b.set_kernel(kernel).unwrap();
+    let mut record = Vec::new();
+    for step in 0..130 {
+        let actions: Vec<f32> = (0..2 * n).map(|k| 0.12 * (((k * 31 + step * 17) % 23) as f32 / 11.0 - 1.0)).collect();
+        b.step(&actions).unwrap();
+        record.extend(b.obs().iter().chain(b.final_obs()).chain(b.rewards()).map(|x| x.to_bits()));
+        record.extend(b.terminated().iter().chain(b.truncated()).map(|&f| f as u32));
+    }
+    record
+}
+
+/// A caller outside every pool (stepping on the global one), a caller that is
+/// one of its pool's threads, and a pool thread (`install`) step alike.
+#[test]
+fn identical_whether_the_caller_is_in_the_pool_or_not() {
+    let run =
+        || trajectory(Dynamics::Real, TaskConfig::goal_directed(), ShapingConfig::vector_field(), Kernel::preferred());
+    // Fresh threads: a thread that joins a pool stays in it.
+    let outside = std::thread::spawn(run).join().unwrap();
+    let member = std::thread::spawn(move || {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).use_current_thread().build().unwrap();
+        assert_eq!(pool.current_thread_index(), Some(0), "the calling thread is the pool's first");
+        run()
     })
+    .join()
+    .unwrap();
+    assert!(outside == member, "a caller in the pool steps differently");
+    assert!(
+        outside
+            == run_with(
+                2,
+                Dynamics::Real,
+                TaskConfig::goal_directed(),
+                ShapingConfig::vector_field(),
+                Kernel::preferred()
+            )
+    );
 }
 
 #[test]
