@@ -63,8 +63,9 @@ fn main() -> ExitCode {
     }
     let transitions = (n * steps) as f64;
     println!(
-        "{n} environments × {steps} steps on {} threads: {:.1} M env steps/s ({:.3} s stepping, random actions drawn outside the timer)",
+        "{n} environments × {steps} steps on {} thread{}: {:.1} M env steps/s ({:.3} s stepping, random actions drawn outside the timer)",
         rayon::current_num_threads(),
+        if rayon::current_num_threads() == 1 { "" } else { "s" },
         transitions / stepping / 1e6,
         stepping
     );

@@ -826,8 +826,8 @@ impl Batch {
     /// wakes a pool thread and puts the caller to sleep until it is done; a program
     /// that steps big batches in a loop is faster as one of the pool's threads
     /// (`rayon::ThreadPoolBuilder::new().use_current_thread().build_global()` at
-    /// its start): 14–36 % more steps per second at `N = 65 536` on two cores
-    /// in three runs (`docs/performance.md`). The numbers are the same either way.
+    /// its start): 14–45 % more steps per second at `N = 65 536` on two cores
+    /// in four runs (`docs/performance.md`). The numbers are the same either way.
     pub fn step(&mut self, actions: &[f32]) -> Result<(), BoxWorldError> {
         let n = self.len();
         check_len("actions", actions.len(), 2 * n)?;
