@@ -233,16 +233,9 @@ fn identical_whether_the_caller_is_in_the_pool_or_not() {
     .join()
     .unwrap();
     assert!(outside == member, "a caller in the pool steps differently");
-    assert!(
-        outside
-            == run_with(
-                2,
-                Dynamics::Real,
-                TaskConfig::goal_directed(),
-                ShapingConfig::vector_field(),
-                Kernel::preferred()
-            )
-    );
+    let installed =
+        run_with(2, Dynamics::Real, TaskConfig::goal_directed(), ShapingConfig::vector_field(), Kernel::preferred());
+    assert!(outside == installed, "a step inside `install` differs");
 }
 
 #[test]
