@@ -37,19 +37,28 @@ fn batch(kernel: Kernel, n: usize) -> (Batch, Vec<f32>) {
     (batch, actions)
 }
 
-fn bench(c: &mut Criterion) {
-    let mut group = c.benchmark_group("boxworld_step");
+/// Every kernel at every size in one criterion group, each step run inside `pool`
+/// where one is given (the calling thread being one of its threads).
+fn step_group(c: &mut Criterion, name: &str, pool: Option<&rayon::ThreadPool>) {
+    let mut group = c.benchmark_group(name);
     for kernel in Kernel::supported() {
         for n in SIZES {
             let (mut batch, actions) = batch(kernel, n);
             group.throughput(Throughput::Elements(n as u64));
             group.bench_with_input(BenchmarkId::new(kernel.name(), n), &n, |b, _| {
-                b.iter(|| batch.step(&actions).unwrap())
+                let mut time = || b.iter(|| batch.step(&actions).unwrap());
+                match pool {
+                    Some(pool) => pool.install(time),
+                    None => time(),
+                }
             });
         }
     }
     group.finish();
+}
 
+fn bench(c: &mut Criterion) {
+    step_group(c, "boxworld_step", None);
     // From here on this thread is a thread of `pool` (it cannot leave it again), so
     // the steps above were all timed first.
     let pool = rayon::ThreadPoolBuilder::new()
@@ -57,17 +66,7 @@ fn bench(c: &mut Criterion) {
         .use_current_thread()
         .build()
         .expect("a thread pool");
-    let mut group = c.benchmark_group("boxworld_step_in_pool");
-    for kernel in Kernel::supported() {
-        for n in SIZES {
-            let (mut batch, actions) = batch(kernel, n);
-            group.throughput(Throughput::Elements(n as u64));
-            group.bench_with_input(BenchmarkId::new(kernel.name(), n), &n, |b, _| {
-                pool.install(|| b.iter(|| batch.step(&actions).unwrap()))
-            });
-        }
-    }
-    group.finish();
+    step_group(c, "boxworld_step_in_pool", Some(&pool));
 }
 
 criterion_group!(benches, bench);
