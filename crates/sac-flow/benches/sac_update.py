@@ -19,7 +19,9 @@ default Adam and with `fused=True`, seed-updates per second (`S` times that), th
 floating-point operations of one seed-update's matrix products (forward and
 backward, counted by `torch.utils.flop_counter`), and what fraction of the
 machine's ceiling that rate is: the ceiling is a large single-precision matrix
-product (2048^3) on the same threads, measured first.
+product (2048^3) on the same threads, measured first. `--ceiling-only` measures
+and prints that alone (`cargo xtask bench sac` does, before and after the whole
+run, to show how far the host's speed moved in between).
 """
 
 import argparse
@@ -244,9 +246,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seconds", type=float, default=5.0)
+    parser.add_argument("--ceiling-only", action="store_true",
+                        help="measure and print only the 2048^3 matrix product's rate")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
+    if args.ceiling_only:
+        print(json.dumps({"gemm_2048_gflops": gemm_ceiling(args.seconds), "threads": args.threads}), flush=True)
+        return
     actors = [
         ("gaussian", [1, 8], lambda s: Gaussian(s, 2, 2)),
         ("flow_k4", [1, 8], lambda s: Flow(s, 2, 2, 4)),
