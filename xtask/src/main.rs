@@ -555,6 +555,7 @@ fn output_of(mut cmd: Command) -> Result<String> {
     Ok(text)
 }
 
+/// The PyTorch peer of the SAC benchmark.
 fn sac_peer_script() -> PathBuf {
     root().join("crates/sac-flow/benches/sac_update.py")
 }

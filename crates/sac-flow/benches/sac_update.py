@@ -28,10 +28,14 @@ import argparse
 import json
 import math
 import time
+import warnings
 
-import torch
-import torch.nn as nn
-import torch.nn.functional as F
+# The venv holds torch alone; nothing here converts to or from numpy arrays.
+warnings.filterwarnings("ignore", message="Failed to initialize NumPy")
+
+import torch  # noqa: E402
+import torch.nn as nn  # noqa: E402
+import torch.nn.functional as F  # noqa: E402
 
 A_MAX = 0.1
 
