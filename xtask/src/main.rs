@@ -517,8 +517,14 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
     if !args.is_empty() {
         cmd.arg("--").args(args);
     }
-    let sac_peer = if matches!(suite, Suite::Sac | Suite::All) { Some(libtorch::venv()?) } else { None };
-    let ceiling_before = sac_peer.as_ref().map(gemm_ceiling).transpose()?;
+    // The SAC peer's environment, and the machine's ceiling before the run.
+    let sac_peer = if matches!(suite, Suite::Sac | Suite::All) {
+        let venv = libtorch::venv()?;
+        let before = gemm_ceiling(&venv)?;
+        Some((venv, before))
+    } else {
+        None
+    };
     run(cmd)?;
     if matches!(suite, Suite::Boxworld | Suite::All) {
         let venv = python::ensure("bench-numpy", &[NUMPY])?;
@@ -527,7 +533,7 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
         peer.arg(root().join("crates/boxworld/benches/numpy_step.py")).env("OMP_NUM_THREADS", "2");
         run(peer)?;
     }
-    if let (Some(venv), Some(before)) = (&sac_peer, ceiling_before) {
+    if let Some((venv, before)) = &sac_peer {
         eprintln!(
             "\nThe same update in PyTorch {} (eager, 2 threads, flushed denormals), for comparison:",
             libtorch::TORCH_VERSION
@@ -536,7 +542,7 @@ fn bench(suite: Suite, args: &[String]) -> Result<()> {
         peer.arg(sac_peer_script());
         let between = ceiling_of(&output_of(peer)?)?;
         let after = gemm_ceiling(venv)?;
-        eprintln!("\n{}", ceiling_drift(&[before, between, after]));
+        eprintln!("\n{}", ceiling_drift(&[*before, between, after]));
     }
     Ok(())
 }
