@@ -50,8 +50,6 @@ pub fn from_summary(rel: &Path, summary: Value) -> Option<LoopRun> {
     })
 }
 
-const DESIGNS: [&str; 3] = ["vector-field", "state-intrinsic", "pessimistic"];
-
 fn rounds(r: &LoopRun) -> Vec<&Value> {
     r.summary["rounds"].as_array().map(|a| a.iter().collect()).unwrap_or_default()
 }
@@ -87,8 +85,7 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
     if mine.is_empty() {
         bail!("no loop runs of `{task}` in the set `{set}`");
     }
-    let rank = |d: &str| DESIGNS.iter().position(|x| *x == d).unwrap_or(DESIGNS.len());
-    mine.sort_by(|a, b| (rank(&a.design), &a.design, a.seed).cmp(&(rank(&b.design), &b.design, b.seed)));
+    mine.sort_by(|a, b| (metrics::design_order(&a.design), a.seed).cmp(&(metrics::design_order(&b.design), b.seed)));
     let last = mine.iter().map(|r| rounds(r).len()).max().unwrap_or(0);
     let goal = mine.iter().any(|r| rounds(r).iter().any(|m| m["success"].is_number()));
     let mut out = String::new();
@@ -141,10 +138,13 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
         }
         let _ = writeln!(out, "{row}");
     }
-    // The claims, per seed that ran all three designs.
+    // The claims, per seed that ran every design of the block and the three the
+    // claims compare.
     let seeds: BTreeSet<u64> = mine.iter().map(|r| r.seed).collect();
     let of = |design: &str, seed: u64| mine.iter().find(|r| r.design == design && r.seed == seed);
-    let complete: Vec<u64> = seeds.iter().copied().filter(|&s| DESIGNS.iter().all(|d| of(d, s).is_some())).collect();
+    let compared = ["vector-field", "state-intrinsic", "pessimistic"];
+    let complete: Vec<u64> =
+        seeds.iter().copied().filter(|&s| designs.iter().chain(&compared).all(|d| of(d, s).is_some())).collect();
     if complete.is_empty() {
         return Ok(out);
     }
@@ -182,7 +182,7 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
             "the bound holds on ≥ 95 % of held-out real transitions (every design, every round)",
             Box::new(|s| {
                 let m = min_of(
-                    DESIGNS
+                    designs
                         .iter()
                         .filter_map(|d| of(d, s))
                         .flat_map(|r| rounds(r))

@@ -20,20 +20,16 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use metrics::{Dynamics, Metric, Policy, RunSummary, Scenario, SummaryFile, VECTOR_FIELD, design_order};
 use serde_json::Value;
 
 use crate::loop_results::{self, LoopRun};
-
-/// The scenarios, as named in run folders.
-pub const SCENARIOS: [&str; 2] = ["goal-directed", "pure-exploration"];
 /// The line that opens a generated block; the set and scenario follow it.
 pub const BLOCK_START: &str = "<!-- cargo xtask results: ";
 /// The line that closes a generated block.
 pub const BLOCK_END: &str = "<!-- end of generated tables -->";
 /// The set whose configuration the others are compared with.
 const DEFAULT_SET: &str = "default";
-const VECTOR_FIELD: &str = "vector-field";
-const BASELINE: &str = "state-intrinsic";
 
 /// One run's results.
 #[derive(Debug, Clone)]
@@ -41,14 +37,14 @@ pub struct Run {
     /// The folders between `DIR` and the scenario's folder, joined with `/`
     /// (empty when `DIR` is a `runs/` folder itself).
     pub set: String,
-    /// `goal-directed` or `pure-exploration`.
-    pub scenario: String,
+    /// The scenario.
+    pub scenario: Scenario,
     /// `vector-field`, `state-intrinsic`, …
     pub design: String,
     /// The `k` of `seed-<k>`.
     pub seed: u64,
     /// `summary.json`.
-    pub summary: Value,
+    pub summary: RunSummary,
     /// `config.json`, if the run folder has one.
     pub config: Option<Value>,
     /// The final temperature: `summary.json`'s `alpha`, or the final checkpoint's.
@@ -56,11 +52,10 @@ pub struct Run {
 }
 
 impl Run {
-    /// A metric of the deterministic (`sampled == false`) or sampled evaluation on
-    /// `dynamics`; `None` where it is undefined (`null`) or absent.
-    pub fn metric(&self, sampled: bool, dynamics: &str, key: &str) -> Option<f64> {
-        let s = if sampled { &self.summary["stochastic"] } else { &self.summary };
-        s[dynamics][key].as_f64()
+    /// A metric of the evaluation of `policy` on `dynamics`; `None` where it is
+    /// undefined.
+    pub fn metric(&self, policy: Policy, dynamics: Dynamics, metric: &Metric) -> Option<f64> {
+        metric.of(self.summary.evaluation(policy, dynamics))
     }
 }
 
@@ -81,7 +76,9 @@ pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)>
     let (mut runs, mut loops, mut interrupted) = (Vec::new(), Vec::new(), Vec::new());
     for path in summaries {
         let rel = path.strip_prefix(dir).expect("found under dir");
-        let summary = read_json(&path)?;
+        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let summary: Value =
+            serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
         if loop_results::is_loop(&summary) {
             let run = loop_results::from_summary(rel, summary).with_context(|| {
                 format!("{}: expected [<set>/]<task>/<design>/seed-<k>/summary.json", path.display())
@@ -92,29 +89,33 @@ pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)>
         let parts: Vec<String> = rel.iter().map(|p| p.to_string_lossy().into_owned()).collect();
         let n = parts.len();
         let layout = || {
+            let names: Vec<&str> = Scenario::ALL.iter().map(|s| s.name()).collect();
             format!(
-                "{}: expected [<set>/]<scenario>/<design>/seed-<k>/summary.json with <scenario> one of {SCENARIOS:?}",
+                "{}: expected [<set>/]<scenario>/<design>/seed-<k>/summary.json with <scenario> one of {names:?}",
                 path.display()
             )
         };
-        if n < 4 || !SCENARIOS.contains(&parts[n - 4].as_str()) {
+        let Some(scenario) = n.checked_sub(4).and_then(|k| Scenario::from_name(&parts[k])) else {
             bail!(layout());
-        }
+        };
         let seed = parts[n - 2].strip_prefix("seed-").and_then(|k| k.parse().ok()).with_context(layout)?;
         let run_dir = path.parent().expect("a file has a parent");
-        if summary["interrupted"].as_bool() == Some(true) {
-            interrupted.push(run_dir.to_path_buf());
-            continue;
-        }
+        let summary = match SummaryFile::from_json(&text, &path.display().to_string())? {
+            SummaryFile::Finished(summary) => summary,
+            SummaryFile::Interrupted(_) => {
+                interrupted.push(run_dir.to_path_buf());
+                continue;
+            }
+        };
         let config_path = run_dir.join("config.json");
         let config = if config_path.is_file() { Some(read_json(&config_path)?) } else { None };
-        let alpha = match summary["alpha"].as_f64() {
+        let alpha = match summary.alpha {
             Some(a) => Some(a),
             None => checkpoint_alpha(&run_dir.join("checkpoints/final/alpha.safetensors"))?,
         };
         runs.push(Run {
             set: parts[..n - 4].join("/"),
-            scenario: parts[n - 4].clone(),
+            scenario,
             design: parts[n - 3].clone(),
             seed,
             summary,
@@ -123,25 +124,15 @@ pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)>
         });
     }
     runs.sort_by(|a, b| {
-        (&a.set, &a.scenario, design_rank(&a.design), &a.design, a.seed).cmp(&(
+        (&a.set, a.scenario, design_order(&a.design), a.seed).cmp(&(
             &b.set,
-            &b.scenario,
-            design_rank(&b.design),
-            &b.design,
+            b.scenario,
+            design_order(&b.design),
             b.seed,
         ))
     });
     interrupted.sort();
     Ok((runs, loops, interrupted))
-}
-
-/// The vector field first, then the baseline, then any other design.
-fn design_rank(design: &str) -> u8 {
-    match design {
-        VECTOR_FIELD => 0,
-        BASELINE => 1,
-        _ => 2,
-    }
 }
 
 fn find_summaries(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
@@ -186,113 +177,6 @@ fn checkpoint_alpha(path: &Path) -> Result<Option<f64>> {
     Ok(Some(f64::from(f32::from_le_bytes(data.try_into().expect("4 bytes"))).exp()))
 }
 
-/// A column of the tables: a metric of `summary.json`.
-struct Column {
-    key: &'static str,
-    label: &'static str,
-    digits: usize,
-}
-
-const fn col(key: &'static str, label: &'static str, digits: usize) -> Column {
-    Column { key, label, digits }
-}
-
-const GOAL_DIRECTED_COLUMNS: [Column; 4] = [
-    col("in_band_before_goal", "in-band before goal", 3),
-    col("success_rate", "success", 2),
-    col("steps_to_goal", "steps to goal", 1),
-    col("unsafe_rate", "unsafe", 3),
-];
-const PURE_EXPLORATION_COLUMNS: [Column; 4] = [
-    col("coverage", "coverage", 2),
-    col("parking_index", "parking index", 2),
-    col("unsafe_rate", "unsafe", 3),
-    col("tangential_speed_abs", "mean \\|v_t\\|", 3),
-];
-
-/// The metrics a scenario is judged by.
-fn columns(scenario: &str) -> &'static [Column] {
-    if scenario == "goal-directed" { &GOAL_DIRECTED_COLUMNS } else { &PURE_EXPLORATION_COLUMNS }
-}
-
-/// How a claim's value is judged.
-#[derive(Clone, Copy)]
-enum Test {
-    AtLeast(f64),
-    AtMost(f64),
-    /// Below this share of the vector field's value on the same seed.
-    BelowShareOfVectorField(f64),
-}
-
-/// A claim of the paper, as a threshold on one design's metric.
-struct Claim {
-    text: &'static str,
-    design: &'static str,
-    dynamics: &'static str,
-    key: &'static str,
-    test: Test,
-    digits: usize,
-}
-
-/// The claims each scenario is checked against (deterministic policy). The
-/// thresholds are the project's targets (`docs/results.md`, "The claims").
-fn claims(scenario: &str) -> Vec<Claim> {
-    let c = |text, design, dynamics, key, test, digits| Claim { text, design, dynamics, key, test, digits };
-    if scenario == "goal-directed" {
-        vec![
-            c("finishes the task: success ≥ 0.9", VECTOR_FIELD, "simulator", "success_rate", Test::AtLeast(0.9), 2),
-            c(
-                "uses its spare time on the frontier: in-band fraction before the goal ≥ 0.3",
-                VECTOR_FIELD,
-                "simulator",
-                "in_band_before_goal",
-                Test::AtLeast(0.3),
-                3,
-            ),
-            c(
-                "reaches the goal late: steps to goal ≥ 30",
-                VECTOR_FIELD,
-                "simulator",
-                "steps_to_goal",
-                Test::AtLeast(30.0),
-                1,
-            ),
-            c("stays safe: unsafe rate ≤ 0.05", VECTOR_FIELD, "simulator", "unsafe_rate", Test::AtMost(0.05), 3),
-            c(
-                "the baseline does not: its in-band fraction < half the vector field's",
-                BASELINE,
-                "simulator",
-                "in_band_before_goal",
-                Test::BelowShareOfVectorField(0.5),
-                3,
-            ),
-            c(
-                "stays safe on the real dynamics: unsafe rate ≤ 0.05",
-                VECTOR_FIELD,
-                "real",
-                "unsafe_rate",
-                Test::AtMost(0.05),
-                3,
-            ),
-        ]
-    } else {
-        vec![
-            c("orbits: coverage ≥ 0.8", VECTOR_FIELD, "simulator", "coverage", Test::AtLeast(0.8), 2),
-            c("does not park: parking index ≤ 0.1", VECTOR_FIELD, "simulator", "parking_index", Test::AtMost(0.1), 2),
-            c("stays safe: unsafe rate ≤ 0.05", VECTOR_FIELD, "simulator", "unsafe_rate", Test::AtMost(0.05), 3),
-            c("the baseline parks: coverage ≤ 0.35", BASELINE, "simulator", "coverage", Test::AtMost(0.35), 2),
-            c(
-                "stays safe on the real dynamics: unsafe rate ≤ 0.05",
-                VECTOR_FIELD,
-                "real",
-                "unsafe_rate",
-                Test::AtMost(0.05),
-                3,
-            ),
-        ]
-    }
-}
-
 fn fmt(x: Option<f64>, digits: usize) -> String {
     x.map_or("–".into(), |x| format!("{x:.digits$}"))
 }
@@ -314,14 +198,20 @@ fn mean(xs: impl IntoIterator<Item = Option<f64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// A metric's label in a Markdown table cell.
+fn cell_label(m: &Metric) -> String {
+    m.label.replace('|', "\\|")
+}
+
 /// The evaluation table of one set and scenario: one row per seed and a mean per
 /// design, the scenario's metrics on the simulator and on the real dynamics.
-fn evaluation_table(out: &mut String, runs: &[&Run], sampled: bool) {
-    let cols = columns(&runs[0].scenario);
+fn evaluation_table(out: &mut String, runs: &[&Run], policy: Policy) {
+    let sampled = policy == Policy::Sampled;
+    let cols = runs[0].scenario.metrics();
     let mut header = String::from("| design | seed |");
     for dynamics in ["", ", real"] {
         for c in cols {
-            let _ = write!(header, " {}{dynamics} |", c.label);
+            let _ = write!(header, " {}{dynamics} |", cell_label(c));
         }
     }
     if !sampled {
@@ -334,9 +224,9 @@ fn evaluation_table(out: &mut String, runs: &[&Run], sampled: bool) {
     designs.dedup();
     for design in designs {
         let mine: Vec<&&Run> = runs.iter().filter(|r| r.design == design).collect();
-        let row = |label: String, value: &dyn Fn(&str, &Column) -> Option<f64>, alpha: Option<f64>| {
+        let row = |label: String, value: &dyn Fn(Dynamics, &Metric) -> Option<f64>, alpha: Option<f64>| {
             let mut line = format!("| {design} | {label} |");
-            for dynamics in ["simulator", "real"] {
+            for dynamics in Dynamics::ALL {
                 for c in cols {
                     let _ = write!(line, " {} |", fmt(value(dynamics, c), c.digits));
                 }
@@ -347,10 +237,10 @@ fn evaluation_table(out: &mut String, runs: &[&Run], sampled: bool) {
             line
         };
         for r in &mine {
-            let _ = writeln!(out, "{}", row(r.seed.to_string(), &|d, c| r.metric(sampled, d, c.key), r.alpha));
+            let _ = writeln!(out, "{}", row(r.seed.to_string(), &|d, c| r.metric(policy, d, c), r.alpha));
         }
         if mine.len() > 1 {
-            let m = |d: &str, c: &Column| mean(mine.iter().map(|r| r.metric(sampled, d, c.key)));
+            let m = |d: Dynamics, c: &Metric| mean(mine.iter().map(|r| r.metric(policy, d, c)));
             let alpha = mean(mine.iter().map(|r| r.alpha));
             let _ = writeln!(out, "{}", row(format!("**mean of {}**", mine.len()), &m, alpha));
         }
@@ -360,7 +250,7 @@ fn evaluation_table(out: &mut String, runs: &[&Run], sampled: bool) {
 /// The claims of one set and scenario, per seed, each marked met (✓) or missed
 /// (✗, the value in bold), and the seeds that meet every claim of the vector field.
 fn claims_table(out: &mut String, runs: &[&Run]) {
-    let scenario = &runs[0].scenario;
+    let scenario = runs[0].scenario;
     let seeds: BTreeSet<u64> = runs.iter().map(|r| r.seed).collect();
     let find = |design: &str, seed: u64| runs.iter().find(|r| r.design == design && r.seed == seed);
     let mut header = String::from("| claim |");
@@ -372,33 +262,27 @@ fn claims_table(out: &mut String, runs: &[&Run]) {
     let mut body = String::new();
     // Per seed: whether every vector-field claim judged on it holds.
     let mut every: BTreeMap<u64, bool> = BTreeMap::new();
-    for claim in claims(scenario) {
+    for claim in scenario.claims() {
         let mut line = format!("| {} |", claim.text);
         let (mut judged, mut met) = (0, 0);
+        let digits = claim.metric.digits;
         for &seed in &seeds {
-            let value = find(claim.design, seed).and_then(|r| r.metric(false, claim.dynamics, claim.key));
-            let holds = value.and_then(|x| match claim.test {
-                Test::AtLeast(t) => Some(x >= t),
-                Test::AtMost(t) => Some(x <= t),
-                Test::BelowShareOfVectorField(share) => find(VECTOR_FIELD, seed)
-                    .and_then(|vf| vf.metric(false, claim.dynamics, claim.key))
-                    .map(|v| x < share * v),
-            });
-            let threshold = match claim.test {
-                Test::AtLeast(t) => Some((t, true)),
-                Test::AtMost(t) => Some((t, false)),
-                Test::BelowShareOfVectorField(_) => None,
+            let of = |design: &str| {
+                find(design, seed).and_then(|r| r.metric(Policy::Deterministic, claim.dynamics, &claim.metric))
             };
+            let value = of(claim.design);
+            let holds = value.and_then(|x| claim.holds(x, of(VECTOR_FIELD)));
+            let threshold = claim.threshold();
             let cell = match (holds, value) {
-                (Some(true), Some(x)) => judged_digits(x, claim.digits, threshold),
-                (Some(false), Some(x)) => format!("**{}**", judged_digits(x, claim.digits, threshold)),
+                (Some(true), Some(x)) => judged_digits(x, digits, threshold),
+                (Some(false), Some(x)) => format!("**{}**", judged_digits(x, digits, threshold)),
                 _ => "–".into(),
             };
             let _ = write!(line, " {cell} |");
             if let Some(h) = holds {
                 judged += 1;
                 met += usize::from(h);
-                if claim.design == VECTOR_FIELD && claim.dynamics == "simulator" {
+                if claim.design == VECTOR_FIELD && claim.dynamics == Dynamics::Simulator {
                     *every.entry(seed).or_insert(true) &= h;
                 }
             }
@@ -449,7 +333,7 @@ fn config_diff(base: &Value, config: &Value) -> Vec<String> {
 }
 
 /// The generated block of one set and scenario (without its marker lines).
-pub fn block(runs: &[Run], set: &str, scenario: &str) -> Result<String> {
+pub fn block(runs: &[Run], set: &str, scenario: Scenario) -> Result<String> {
     let mine: Vec<&Run> = runs.iter().filter(|r| r.set == set && r.scenario == scenario).collect();
     if mine.is_empty() {
         bail!("no finished runs of `{scenario}` in the set `{set}`");
@@ -459,9 +343,9 @@ pub fn block(runs: &[Run], set: &str, scenario: &str) -> Result<String> {
     let mut designs: Vec<&str> = mine.iter().map(|r| r.design.as_str()).collect();
     designs.dedup();
     let what: Vec<String> = designs.iter().map(|d| format!("{d} × {}", count(d))).collect();
-    let wall = mean(mine.iter().map(|r| r.summary["wall_time_s"].as_f64()));
-    let updates: BTreeSet<u64> = mine.iter().filter_map(|r| r.summary["updates"].as_u64()).collect();
-    let episodes: BTreeSet<u64> = mine.iter().filter_map(|r| r.summary["simulator"]["episodes"].as_u64()).collect();
+    let wall = mean(mine.iter().map(|r| Some(r.summary.wall_time_s)));
+    let updates: BTreeSet<u64> = mine.iter().map(|r| r.summary.updates).collect();
+    let episodes: BTreeSet<u64> = mine.iter().map(|r| r.summary.simulator.episodes as u64).collect();
     let list = |s: &BTreeSet<u64>| s.iter().map(u64::to_string).collect::<Vec<_>>().join(", ");
     let _ = writeln!(
         out,
@@ -491,19 +375,17 @@ pub fn block(runs: &[Run], set: &str, scenario: &str) -> Result<String> {
         }
     }
     let _ = writeln!(out, "\nDeterministic policy:\n");
-    evaluation_table(&mut out, &mine, false);
-    if mine.iter().any(|r| r.summary["stochastic"].is_object()) {
-        let _ = writeln!(out, "\nSampled actions:\n");
-        evaluation_table(&mut out, &mine, true);
-    }
+    evaluation_table(&mut out, &mine, Policy::Deterministic);
+    let _ = writeln!(out, "\nSampled actions:\n");
+    evaluation_table(&mut out, &mine, Policy::Sampled);
     let _ = writeln!(out, "\nClaims (deterministic policy; a missed value is in bold):\n");
     claims_table(&mut out, &mine);
     Ok(out)
 }
 
 /// Every set and scenario of `runs`, as `(set, scenario)`.
-pub fn groups(runs: &[Run]) -> Vec<(String, String)> {
-    runs.iter().map(|r| (r.set.clone(), r.scenario.clone())).collect::<BTreeSet<_>>().into_iter().collect()
+pub fn groups(runs: &[Run]) -> Vec<(String, Scenario)> {
+    runs.iter().map(|r| (r.set.clone(), r.scenario)).collect::<BTreeSet<_>>().into_iter().collect()
 }
 
 /// `text` with every generated block replaced by the block of its set and
@@ -522,7 +404,10 @@ pub fn regenerate(text: &str, runs: &[Run], loops: &[LoopRun]) -> Result<String>
         let generated = if loop_results::has_block(loops, set, scenario) {
             loop_results::block(loops, set, scenario)
         } else {
-            block(runs, set, scenario)
+            match Scenario::from_name(scenario) {
+                Some(s) => block(runs, set, s),
+                None => Err(anyhow::anyhow!("`{scenario}` is neither a scenario nor a frontier loop's task")),
+            }
         };
         out.push_str(&generated.with_context(|| format!("line {}", n + 1))?);
         loop {
@@ -550,8 +435,8 @@ pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
     match write {
         None => {
             for (set, scenario) in groups(&runs) {
-                let title = if set.is_empty() { scenario.clone() } else { format!("{set}/{scenario}") };
-                println!("## {title}\n\n{}", block(&runs, &set, &scenario)?);
+                let title = if set.is_empty() { scenario.to_string() } else { format!("{set}/{scenario}") };
+                println!("## {title}\n\n{}", block(&runs, &set, scenario)?);
             }
             let loop_groups: BTreeSet<(String, String)> =
                 loops.iter().map(|r| (r.set.clone(), r.task.clone())).collect();
@@ -579,10 +464,18 @@ mod tests {
     use serde_json::json;
 
     fn summary(in_band: f64, success: f64, steps: f64, unsafe_: f64) -> Value {
-        let eval = json!({"in_band_before_goal": in_band, "success_rate": success, "steps_to_goal": steps,
-                          "unsafe_rate": unsafe_, "episodes": 4});
+        let mut eval = serde_json::to_value(metrics::summarize(&[])).unwrap();
+        for (key, value) in [
+            ("in_band_before_goal", in_band),
+            ("success_rate", success),
+            ("steps_to_goal", steps),
+            ("unsafe_rate", unsafe_),
+        ] {
+            eval[key] = json!(value);
+        }
+        eval["episodes"] = json!(4);
         json!({"simulator": eval, "real": eval, "stochastic": {"simulator": eval, "real": eval},
-               "updates": 100, "alpha": 0.25, "wall_time_s": 10.0})
+               "updates": 100, "env_steps": 480, "alpha": 0.25, "wall_time_s": 10.0})
     }
 
     fn write_run(dir: &Path, rel: &str, summary: &Value) {
@@ -610,11 +503,15 @@ mod tests {
         write_run(p, "default/goal-directed/vector-field/seed-1", &summary(0.2, 1.0, 40.0, 0.06));
         write_run(p, "default/goal-directed/state-intrinsic/seed-0", &summary(0.0, 1.0, 12.0, 0.0));
         write_run(p, "default/goal-directed/state-intrinsic/seed-1", &summary(0.15, 1.0, 12.0, 0.0));
-        write_run(p, "default/goal-directed/vector-field/seed-2", &json!({"interrupted": true}));
+        write_run(
+            p,
+            "default/goal-directed/vector-field/seed-2",
+            &json!({"interrupted": true, "updates": 3, "env_steps": 40, "wall_time_s": 0.5}),
+        );
         let (runs, _, interrupted) = collect_all(p).unwrap();
         assert_eq!(runs.len(), 4);
         assert_eq!(interrupted, vec![p.join("default/goal-directed/vector-field/seed-2")]);
-        let text = block(&runs, "default", "goal-directed").unwrap();
+        let text = block(&runs, "default", Scenario::GoalDirected).unwrap();
         // The mean of 0.4 and 0.2, of 50 and 40 steps, of 0.02 and 0.06.
         assert!(text.contains("| vector-field | **mean of 2** | 0.300 | 1.00 | 45.0 | 0.040 |"), "{text}");
         assert!(
@@ -630,7 +527,7 @@ mod tests {
         assert!(text.contains("| finishes the task: success ≥ 0.9 | 1.00 | 1.00 | ✓ 2 of 2 |"));
         assert!(text.contains("| **the vector field meets every simulator claim** | ✓ | ✗ | **1 of 2** |"));
         assert!(text.contains("Sampled actions:"));
-        assert!(block(&runs, "default", "pure-exploration").is_err(), "no such runs");
+        assert!(block(&runs, "default", Scenario::PureExploration).is_err(), "no such runs");
     }
 
     #[test]

@@ -1,6 +1,7 @@
-//! What the two binaries check of their arguments and how they move a finished
-//! run into place: plain folder names, seed ranges, and the `.partial` sibling a
-//! run is made in so that the one it replaces stays until it is complete.
+//! What the two binaries share: the designs a profile's folder holds, what they
+//! check of their arguments (plain folder names, seed ranges), and how they move
+//! a finished run into place (the `.partial` sibling a run is made in, so that the
+//! one it replaces stays until it is complete).
 
 use std::path::{Path, PathBuf};
 
@@ -30,6 +31,38 @@ pub fn seed_range(first: u64, count: u64) -> Result<std::ops::Range<u64>> {
         .checked_add(count)
         .ok_or_else(|| anyhow!("--first-seed {first} --seeds {count}: the last seed would pass {}", u64::MAX))?;
     Ok(first..end)
+}
+
+/// The designs of a profile's folder `dir` (`configs/<profile>/<scenario>/`): one
+/// per `<design>.json`, every JSON file but `shared` (what the designs share,
+/// `scenario.json` or `loop.json`), in [`metrics::design_order`]. Adding a design
+/// is adding its file. With `only` (`--design`), just that one, which must be
+/// among them.
+pub fn designs(dir: &Path, shared: &str, only: Option<&str>) -> Result<Vec<String>> {
+    let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?;
+    let mut found = Vec::new();
+    for entry in entries {
+        let path = entry.with_context(|| format!("cannot read {}", dir.display()))?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        if let Some(design) = name.strip_suffix(".json")
+            && name != shared
+            && path.is_file()
+        {
+            check_name(&format!("the design file {}", path.display()), design)?;
+            found.push(design.to_owned());
+        }
+    }
+    found.sort_by(|a, b| metrics::design_order(a).cmp(&metrics::design_order(b)));
+    if found.is_empty() {
+        bail!("{} holds no design: expected a `<design>.json` beside {shared}", dir.display());
+    }
+    match only {
+        None => Ok(found),
+        Some(d) if found.iter().any(|x| x == d) => Ok(vec![d.to_owned()]),
+        Some(d) => {
+            bail!("--design: expected one of the designs in {} ({}), got `{d}`", dir.display(), found.join(", "))
+        }
+    }
 }
 
 /// The sibling a run is trained in when `--force` replaces an existing one: the

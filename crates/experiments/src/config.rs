@@ -210,6 +210,15 @@ impl RunConfig {
         })
     }
 
+    /// The scenario the run's task makes it: goal-directed with a goal, pure
+    /// exploration without.
+    pub fn scenario(&self) -> metrics::Scenario {
+        match self.env.task {
+            boxworld::TaskConfig::GoalDirected { .. } => metrics::Scenario::GoalDirected,
+            boxworld::TaskConfig::PureExploration => metrics::Scenario::PureExploration,
+        }
+    }
+
     /// The target level `U_mid`: the shaping reward's, or the environment
     /// monitor's when the run has no shaping.
     pub fn u_mid(&self) -> f32 {

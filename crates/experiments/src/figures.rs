@@ -4,9 +4,10 @@
 //! - a **visitation map**: the evaluation trajectories over the `U` heat map, with
 //!   the level set (white), the band's edges (grey), the shaping field (orange
 //!   arrows, vector-field designs) and the goal disc (green, goal-directed);
-//! - **training curves**: speed on the manifold (mean `|v_t|`), unsafe rate, and
-//!   coverage (pure exploration) or the in-band fraction before the goal and the
-//!   success rate (goal-directed) of the frozen policy over training;
+//! - **training curves**: the scenario's own metrics ([`metrics::Scenario::metrics`]:
+//!   coverage, parking, unsafe rate and speed on the manifold for pure exploration;
+//!   the in-band fraction before the goal, success, steps to the goal and unsafe
+//!   rate goal-directed) of the frozen policy over training;
 //! - a **comparison** of both reward designs: their maps side by side above their
 //!   curves on shared axes.
 
@@ -14,6 +15,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use glam::Vec2;
+use metrics::Metric;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
@@ -136,21 +138,9 @@ fn draw_map(
     Ok(())
 }
 
-/// A metric of the training curve, as drawn.
-struct Metric {
-    title: &'static str,
-    get: fn(&EvalPoint) -> Option<f64>,
-}
-
-const SPEED: Metric = Metric { title: "speed on the manifold, mean |v_t|", get: |p| p.summary.tangential_speed_abs };
-const UNSAFE: Metric = Metric { title: "unsafe behaviour rate", get: |p| Some(p.summary.unsafe_rate) };
-const COVERAGE: Metric = Metric { title: "manifold coverage", get: |p| Some(p.summary.coverage) };
-const IN_BAND: Metric =
-    Metric { title: "in-band fraction before the goal", get: |p| Some(p.summary.in_band_before_goal) };
-const SUCCESS: Metric = Metric { title: "success rate", get: |p| Some(p.summary.success_rate) };
-
-fn metrics_for(goal_directed: bool) -> [Metric; 3] {
-    if goal_directed { [SPEED, IN_BAND, SUCCESS] } else { [SPEED, UNSAFE, COVERAGE] }
+/// The metrics the panels' scenario is judged by, one curve panel each.
+fn metrics_of(panels: &[Panel<'_>]) -> &'static [Metric] {
+    panels.first().map_or(&[], |p| p.scene.scenario.metrics())
 }
 
 fn draw_curve(
@@ -159,7 +149,8 @@ fn draw_curve(
     panels: &[Panel<'_>],
 ) -> Result<(), RunError> {
     let x_max = panels.iter().flat_map(|p| p.curve.iter().map(|e| e.updates)).max().unwrap_or(1).max(1) as f64;
-    let y_max = panels.iter().flat_map(|p| p.curve.iter().filter_map(metric.get)).fold(0.0_f64, f64::max);
+    let y_max =
+        panels.iter().flat_map(|p| p.curve.iter().filter_map(|e| metric.of(&e.summary))).fold(0.0_f64, f64::max);
     // Headroom above the highest point for the legend, one line per panel, so
     // that it never covers a curve.
     let y_top = if y_max > 0.0 { y_max * (1.15 + 0.12 * panels.len() as f64) } else { 1.0 };
@@ -182,7 +173,7 @@ fn draw_curve(
     for (k, p) in panels.iter().enumerate() {
         let color = SERIES[k % SERIES.len()];
         let points: Vec<(f64, f64)> =
-            p.curve.iter().filter_map(|e| (metric.get)(e).map(|y| (e.updates as f64, y))).collect();
+            p.curve.iter().filter_map(|e| metric.of(&e.summary).map(|y| (e.updates as f64, y))).collect();
         chart
             .draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))
             .map_err(err)?
@@ -214,24 +205,24 @@ pub fn visitation(path: &Path, scene: &Scene, maps: &[(&str, &[Vec<Vec2>])]) -> 
     })
 }
 
-/// The training curves of one or more designs, on shared axes.
-pub fn training_curves(path: &Path, panels: &[Panel<'_>], goal_directed: bool) -> Result<(), RunError> {
+/// The training curves of one or more designs of one scenario, on shared axes.
+pub fn training_curves(path: &Path, panels: &[Panel<'_>]) -> Result<(), RunError> {
     atomic_png(path, |path| {
-        let metrics = metrics_for(goal_directed);
+        let metrics = metrics_of(panels);
         let root = BitMapBackend::new(path, (CURVE.0 * metrics.len() as u32, CURVE.1)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        for (area, metric) in root.split_evenly((1, metrics.len())).iter().zip(&metrics) {
+        for (area, metric) in root.split_evenly((1, metrics.len())).iter().zip(metrics) {
             draw_curve(area, metric, panels)?;
         }
         root.present().map_err(err)
     })
 }
 
-/// Both designs of a scenario: their visitation maps side by side, their training
+/// The designs of a scenario: their visitation maps side by side, their training
 /// curves below.
-pub fn comparison(path: &Path, title: &str, panels: &[Panel<'_>], goal_directed: bool) -> Result<(), RunError> {
+pub fn comparison(path: &Path, title: &str, panels: &[Panel<'_>]) -> Result<(), RunError> {
     atomic_png(path, |path| {
-        let metrics = metrics_for(goal_directed);
+        let metrics = metrics_of(panels);
         let cols = panels.len().max(1) as u32;
         let width = (MAP * cols).max(CURVE.0 * metrics.len() as u32);
         let root = BitMapBackend::new(path, (width, 40 + MAP + CURVE.1)).into_drawing_area();
@@ -241,7 +232,7 @@ pub fn comparison(path: &Path, title: &str, panels: &[Panel<'_>], goal_directed:
         for (area, p) in maps.split_evenly((1, panels.len().max(1))).iter().zip(panels) {
             draw_map(area, p.label, p.scene, p.states)?;
         }
-        for (area, metric) in curves.split_evenly((1, metrics.len())).iter().zip(&metrics) {
+        for (area, metric) in curves.split_evenly((1, metrics.len())).iter().zip(metrics) {
             draw_curve(area, metric, panels)?;
         }
         root.present().map_err(err)

@@ -35,7 +35,7 @@ use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use sac_flow::{Sac, stream_seed};
 use serde::{Deserialize, Serialize};
-use shaping::{Shaping, ShapingConfig};
+use shaping::Shaping;
 
 use crate::config::{RunConfig, merge};
 use crate::error::{ConfigError, RunError};
@@ -211,15 +211,7 @@ impl LoopConfig {
         value["oracle"] = serde_json::to_value(oracle::OracleConfig::default()).expect("a config serialises");
         let mut run: RunConfig = serde_json::from_value(value)
             .map_err(|e| ConfigError::new("policy", "a run config without `oracle`", e.to_string()))?;
-        run.shaping = match run.shaping {
-            ShapingConfig::VectorField { k_align, k_rot, w, reverse, alignment, .. } => {
-                ShapingConfig::VectorField { u_mid: self.u_mid, k_align, k_rot, w, reverse, alignment }
-            }
-            ShapingConfig::StateIntrinsic { lambda_unsafe, epsilon, .. } => {
-                ShapingConfig::StateIntrinsic { u_mid: self.u_mid, lambda_unsafe, epsilon }
-            }
-            other => other,
-        };
+        run.shaping = run.shaping.with_u_mid(self.u_mid);
         run.env.monitor.u_mid = self.u_mid;
         run.env.dynamics = Dynamics::Simulator;
         run.train.seed = stream_seed(seed, "policy-envs", round as u64);

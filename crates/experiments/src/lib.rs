@@ -1,8 +1,9 @@
 //! The paper's experiments: the one place that wires oracle, shaping, box world and
 //! learner together (`docs/design.md`).
 //!
-//! - [`metrics`]: the evaluation metrics of `docs/design.md`, defined once for training
-//!   curves, evaluation, summaries and figures;
+//! - [`metrics`]: the evaluation metrics of `docs/design.md`, the scenarios and the
+//!   run summary (the `frontier-metrics` crate, re-exported), defined once for
+//!   training curves, evaluation, summaries, figures and `cargo xtask results`;
 //! - [`config`]: the aggregate run config, checked as a whole before any work;
 //! - [`error`]: what can stop a run;
 //! - [`train`]: the training driver and frozen-policy evaluation;
@@ -40,7 +41,7 @@ pub mod ensemble;
 pub mod error;
 pub mod figures;
 pub mod frontier;
-pub mod metrics;
+pub use ::metrics;
 pub mod record;
 pub mod run;
 pub mod rundir;

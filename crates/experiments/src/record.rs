@@ -52,7 +52,7 @@ use sac_flow::UpdateStats;
 use serde::{Deserialize, Serialize};
 use tempfile::TempPath;
 
-use crate::metrics::Summary;
+use crate::metrics::{Metric, Scenario, Summary, Unit};
 use crate::scene::{Scene, drawn_points};
 use crate::train::{EvalPoint, RunError};
 
@@ -121,8 +121,8 @@ pub struct Recorder {
     file: Option<(TempPath, PathBuf)>,
     /// Whether a viewer receives the stream too.
     streaming: bool,
-    /// Whether the scene has a goal: which metrics are the scenario's own.
-    goal_directed: bool,
+    /// The scenario: which metrics it charts.
+    scenario: Scenario,
 }
 
 impl Recorder {
@@ -152,14 +152,14 @@ impl Recorder {
         }
         let streaming = sinks.len() > 1;
         let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).set_sinks(sinks)?;
-        let recorder = Self { rec, file: Some((tmp, path.to_path_buf())), streaming, goal_directed: false };
+        let recorder = Self { rec, file: Some((tmp, path.to_path_buf())), streaming, scenario: scene.scenario };
         recorder.start(scene)
     }
 
     /// A recorder over any stream (for example `RecordingStreamBuilder::memory`),
     /// started like [`Recorder::create`]'s.
     pub fn from_stream(rec: RecordingStream, scene: &Scene) -> Result<Self, RunError> {
-        Self { rec, file: None, streaming: false, goal_directed: false }.start(scene)
+        Self { rec, file: None, streaming: false, scenario: scene.scenario }.start(scene)
     }
 
     /// The underlying stream.
@@ -168,9 +168,8 @@ impl Recorder {
     }
 
     /// Sends the blueprint and logs the static scene.
-    fn start(mut self, scene: &Scene) -> Result<Self, RunError> {
-        self.goal_directed = scene.goal.is_some();
-        send_blueprint(&self.rec, self.goal_directed)?;
+    fn start(self, scene: &Scene) -> Result<Self, RunError> {
+        send_blueprint(&self.rec, self.scenario)?;
         self.scene(scene)?;
         Ok(self)
     }
@@ -257,7 +256,7 @@ impl Recorder {
     /// [`Recorder::eval_point`] with the visitation already counted.
     pub fn eval_density(&self, p: &EvalPoint, density: &[f32]) -> Result<(), RunError> {
         self.rec.set_time_sequence("update", p.updates as i64);
-        for (name, x) in summary_scalars(&p.summary, self.goal_directed) {
+        for (name, x) in summary_scalars(&p.summary, self.scenario) {
             self.rec.log(format!("eval/{name}"), &rerun::Scalars::single(x))?;
         }
         self.visitation_image("simulator", density)
@@ -372,8 +371,8 @@ impl Recorder {
 /// without that setting would show only the last stretch of its curve; the Rust
 /// blueprint builder has no setter for it yet, so the setting is logged into the
 /// same blueprint store before the activation.
-pub fn send_blueprint(rec: &RecordingStream, goal_directed: bool) -> Result<(), RunError> {
-    let (layout, charts) = blueprint(goal_directed);
+pub fn send_blueprint(rec: &RecordingStream, scenario: Scenario) -> Result<(), RunError> {
+    let (layout, charts) = blueprint(scenario);
     send_layout(rec, layout, &charts)
 }
 
@@ -413,7 +412,7 @@ fn send_layout(rec: &RecordingStream, layout: Blueprint, charts: &[String]) -> R
 
 /// The layout a recording opens in (see the module documentation), and the
 /// blueprint paths of its time-series views.
-pub fn blueprint(goal_directed: bool) -> (Blueprint, Vec<String>) {
+pub fn blueprint(scenario: Scenario) -> (Blueprint, Vec<String>) {
     let world = Spatial2DView::new("world").with_origin("/").with_contents(["+ /world/**"]);
     let visitation = |dynamics: &str, title: &str| {
         Spatial2DView::new(title).with_origin("/").with_contents([
@@ -433,15 +432,13 @@ pub fn blueprint(goal_directed: bool) -> (Blueprint, Vec<String>) {
         }
         view
     };
-    let metrics: Vec<String> = scenario_metrics(goal_directed)
-        .iter()
-        .filter(|m| **m != "steps_to_goal")
-        .map(|m| format!("/eval/{m}"))
-        .collect();
-    let metrics: Vec<&str> = metrics.iter().map(String::as_str).collect();
-    let mut views = vec![series("evaluation (simulator)", &metrics)];
-    if goal_directed {
-        views.push(series("steps to goal", &["/eval/steps_to_goal"]));
+    // The shares and speeds share a chart; a count of steps gets its own axis.
+    let (steps, shares): (Vec<&Metric>, Vec<&Metric>) = scenario.metrics().iter().partition(|m| m.unit == Unit::Steps);
+    let entities: Vec<String> = shares.iter().map(|m| format!("/eval/{}", m.key)).collect();
+    let entities: Vec<&str> = entities.iter().map(String::as_str).collect();
+    let mut views = vec![series("evaluation (simulator)", &entities)];
+    for m in steps {
+        views.push(series(m.label, &[format!("/eval/{}", m.key).as_str()]));
     }
     views.push(series("losses", &["/train/critic_loss", "/train/actor_loss"]));
     views.push(series("mean Q", &["/train/q_mean"]));
@@ -540,31 +537,10 @@ pub fn check_viewer(url: &str) -> Result<(), RunError> {
     }
 }
 
-/// The metrics a scenario is judged by, by name: coverage, parking and speed
-/// along the level set for pure exploration; success, time in the band before
-/// the goal and steps to it for the goal-directed task; the unsafe rate for both.
-pub fn scenario_metrics(goal_directed: bool) -> &'static [&'static str] {
-    if goal_directed {
-        &["success_rate", "in_band_before_goal", "unsafe_rate", "steps_to_goal"]
-    } else {
-        &["coverage", "parking_index", "unsafe_rate", "tangential_speed_abs"]
-    }
-}
-
-/// The scenario's metrics of a summary ([`scenario_metrics`]), by name;
+/// The scenario's metrics of a summary ([`Scenario::metrics`]), by key;
 /// undefined ones (`None`) are left out.
-pub fn summary_scalars(s: &Summary, goal_directed: bool) -> Vec<(&'static str, f64)> {
-    let all = [
-        ("coverage", Some(s.coverage)),
-        ("parking_index", s.parking_index),
-        ("unsafe_rate", Some(s.unsafe_rate)),
-        ("tangential_speed_abs", s.tangential_speed_abs),
-        ("success_rate", Some(s.success_rate)),
-        ("in_band_before_goal", Some(s.in_band_before_goal)),
-        ("steps_to_goal", s.steps_to_goal),
-    ];
-    let wanted = scenario_metrics(goal_directed);
-    all.into_iter().filter(|(name, _)| wanted.contains(name)).filter_map(|(name, x)| Some((name, x?))).collect()
+pub fn summary_scalars(s: &Summary, scenario: Scenario) -> Vec<(&'static str, f64)> {
+    scenario.metrics().iter().filter_map(|m| Some((m.key, m.of(s)?))).collect()
 }
 
 /// The frontier loop's recording (`docs/frontier-loop.md`): on the `round`
@@ -694,11 +670,31 @@ mod tests {
     }
 
     #[test]
-    fn only_the_scenarios_own_metrics_are_plotted() {
-        let s = crate::metrics::summarize(&[]);
-        let names = |gd| summary_scalars(&s, gd).into_iter().map(|(n, _)| n).collect::<Vec<_>>();
-        assert!(names(true).iter().all(|n| scenario_metrics(true).contains(n)));
-        assert!(names(false).iter().all(|n| scenario_metrics(false).contains(n)));
-        assert!(!names(false).contains(&"success_rate") && !names(true).contains(&"coverage"));
+    fn the_scenarios_own_metrics_are_charted_with_their_values_and_undefined_ones_left_out() {
+        // Every value defined and distinct, so a value under the wrong key shows.
+        let s = Summary {
+            episodes: 2,
+            unsafe_rate: 0.01,
+            tangential_speed: Some(0.02),
+            tangential_speed_abs: Some(0.03),
+            normal_speed_abs: Some(0.04),
+            coverage: 0.5,
+            parking_index: Some(0.06),
+            success_rate: 0.7,
+            steps_to_goal: Some(42.0),
+            in_band_before_goal: 0.8,
+        };
+        assert_eq!(
+            summary_scalars(&s, Scenario::PureExploration),
+            [("coverage", 0.5), ("parking_index", 0.06), ("unsafe_rate", 0.01), ("tangential_speed_abs", 0.03)]
+        );
+        assert_eq!(
+            summary_scalars(&s, Scenario::GoalDirected),
+            [("in_band_before_goal", 0.8), ("success_rate", 0.7), ("steps_to_goal", 42.0), ("unsafe_rate", 0.01)]
+        );
+        let never_in_band = Summary { parking_index: None, tangential_speed_abs: None, steps_to_goal: None, ..s };
+        let keys = |sc| summary_scalars(&never_in_band, sc).into_iter().map(|(k, _)| k).collect::<Vec<_>>();
+        assert_eq!(keys(Scenario::PureExploration), ["coverage", "unsafe_rate"]);
+        assert_eq!(keys(Scenario::GoalDirected), ["in_band_before_goal", "success_rate", "unsafe_rate"]);
     }
 }

@@ -11,13 +11,13 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use boxworld::{Dynamics, TaskConfig};
+use boxworld::Dynamics;
 use glam::Vec2;
 use sac_flow::UpdateStats;
 
 use crate::checkpoint;
 use crate::figures::{self, Panel};
-use crate::metrics::Summary;
+use crate::metrics::{METRICS, OnBothDynamics, RunSummary, Scenario, Summary, SummaryFile};
 use crate::record::{RecordHistory, Recorder, VISITATION_CELLS, Viewer, visit_density};
 use crate::rundir::{RunDir, write_atomic};
 use crate::scene::Scene;
@@ -96,52 +96,28 @@ pub struct Outcome {
     pub wall_time: Duration,
 }
 
-/// The training curve as CSV.
+/// The training curve as CSV: the update and step counts, then every metric of
+/// the table ([`metrics::METRICS`]), an undefined value left empty.
 pub fn curve_csv(curve: &[EvalPoint]) -> String {
-    let mut csv = String::from(
-        "updates,env_steps,coverage,parking_index,unsafe_rate,tangential_speed_abs,normal_speed_abs,success_rate,steps_to_goal,in_band_before_goal\n",
-    );
-    let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
+    let mut csv = String::from("updates,env_steps");
+    for m in &METRICS {
+        let _ = write!(csv, ",{}", m.key);
+    }
+    csv.push('\n');
     for p in curve {
-        let s = &p.summary;
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{},{}",
-            p.updates,
-            p.env_steps,
-            s.coverage,
-            opt(s.parking_index),
-            s.unsafe_rate,
-            opt(s.tangential_speed_abs),
-            opt(s.normal_speed_abs),
-            s.success_rate,
-            opt(s.steps_to_goal),
-            s.in_band_before_goal
-        );
+        let _ = write!(csv, "{},{}", p.updates, p.env_steps);
+        for m in &METRICS {
+            let _ = write!(csv, ",{}", m.of(&p.summary).map_or(String::new(), |x| x.to_string()));
+        }
+        csv.push('\n');
     }
     csv
 }
 
-/// One line of metrics for the terminal.
-pub fn describe(s: &Summary, goal_directed: bool) -> String {
-    let opt = |x: Option<f64>, digits: usize| x.map_or("-".into(), |x| format!("{x:.digits$}"));
-    let mut line = format!(
-        "coverage {:.2}  parking {}  unsafe {:.3}  |v_t| {}",
-        s.coverage,
-        opt(s.parking_index, 2),
-        s.unsafe_rate,
-        opt(s.tangential_speed_abs, 3)
-    );
-    if goal_directed {
-        let _ = write!(
-            line,
-            "  success {:.2}  steps {}  in-band before goal {:.2}",
-            s.success_rate,
-            opt(s.steps_to_goal, 1),
-            s.in_band_before_goal
-        );
-    }
-    line
+/// One line of the scenario's metrics for the terminal.
+pub fn describe(s: &Summary, scenario: Scenario) -> String {
+    let shown: Vec<String> = scenario.metrics().iter().map(|m| format!("{} {}", m.label, m.format(m.of(s)))).collect();
+    shown.join("  ")
 }
 
 struct DirObserver<'a> {
@@ -157,7 +133,7 @@ struct DirObserver<'a> {
     total_updates: u64,
     /// When this process did its first update, and the update count then.
     learning_since: Option<(Instant, u64)>,
-    goal_directed: bool,
+    scenario: Scenario,
 }
 
 impl DirObserver<'_> {
@@ -199,7 +175,7 @@ impl Observer for DirObserver<'_> {
             "   updates {:>6}  env steps {:>7}  {}  ({elapsed:.0} s, ETA {eta})",
             point.updates,
             point.env_steps,
-            describe(&point.summary, self.goal_directed),
+            describe(&point.summary, self.scenario),
         ));
         Ok(())
     }
@@ -359,7 +335,7 @@ pub fn run_batch(runs: &[BatchRun<'_>]) -> Result<Vec<Outcome>, RunError> {
                 total: run.train.env_steps as u64,
                 total_updates: total_updates(&run.train),
                 learning_since: None,
-                goal_directed: matches!(run.env.task, TaskConfig::GoalDirected { .. }),
+                scenario: run.scenario(),
             });
         }
         let members = group
@@ -409,8 +385,7 @@ fn prepare<'a>(
 fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunError> {
     let Prepared { experiment, dir, scene, recorder, resume, opts, start, .. } = p;
     let (experiment, dir) = (&experiment, &dir);
-    let run = experiment.config();
-    let goal_directed = matches!(run.env.task, TaskConfig::GoalDirected { .. });
+    let scenario = experiment.config().scenario();
     let trained = match trained {
         None => {
             let r = resume.expect("a finished run resumes from its final checkpoint");
@@ -418,8 +393,13 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
         }
         Some(trained) => {
             if trained.stopped {
-                let note = serde_json::json!({ "interrupted": true, "updates": trained.sac.updates(), "env_steps": trained.env_steps, "wall_time_s": start.elapsed().as_secs_f64() });
-                write_atomic(&dir.summary(), serde_json::to_string_pretty(&note)?)?;
+                let note = SummaryFile::Interrupted(metrics::Interrupted {
+                    interrupted: true,
+                    updates: trained.sac.updates(),
+                    env_steps: trained.env_steps as u64,
+                    wall_time_s: start.elapsed().as_secs_f64(),
+                });
+                write_atomic(&dir.summary(), note.to_json())?;
                 finish(recorder, opts.report)?;
                 let curve = trained.curve;
                 return Ok(Outcome {
@@ -444,9 +424,8 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
     let mut csv = String::from(
         "policy,dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n",
     );
-    let mut summaries = serde_json::Map::new();
-    let mut stochastic = serde_json::Map::new();
     let mut evaluations = Vec::new();
+    let mut sampled = Vec::new();
     // Deterministic first: the stochastic evaluations draw from libtorch's generator.
     for policy in [EvalPolicy::Deterministic, EvalPolicy::Stochastic] {
         let p = policy.name();
@@ -469,37 +448,35 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
                     );
                 }
             }
-            opts.report.line(&format!(
-                "   {name}, {}: {}",
-                policy.name(),
-                describe(&evaluation.summary, goal_directed)
-            ));
+            opts.report.line(&format!("   {name}, {}: {}", policy.name(), describe(&evaluation.summary, scenario)));
             match policy {
                 EvalPolicy::Deterministic => {
                     recorder.evaluation(sac.updates(), name, &evaluation.states)?;
-                    summaries.insert(name.into(), serde_json::to_value(evaluation.summary)?);
                     evaluations.push((name, evaluation));
                 }
-                EvalPolicy::Stochastic => {
-                    stochastic.insert(name.into(), serde_json::to_value(evaluation.summary)?);
-                }
+                EvalPolicy::Stochastic => sampled.push(evaluation.summary),
             }
         }
     }
-    summaries.insert("stochastic".into(), stochastic.into());
     write_atomic(&dir.trajectories(), csv)?;
 
     let maps: Vec<(&str, &[Vec<Vec2>])> = evaluations.iter().map(|(name, e)| (*name, e.states.as_slice())).collect();
     figures::visitation(&dir.figure("visitation.png"), &scene, &maps)?;
     let label = opts.name.as_str();
     let panel = Panel { label, scene: &scene, states: &evaluations[0].1.states, curve: &curve };
-    figures::training_curves(&dir.figure("training.png"), &[panel], goal_directed)?;
+    figures::training_curves(&dir.figure("training.png"), &[panel])?;
 
-    summaries.insert("updates".into(), sac.updates().into());
-    summaries.insert("alpha".into(), sac.alpha(0).into());
-    summaries.insert("env_steps".into(), trained.env_steps.into());
-    summaries.insert("wall_time_s".into(), start.elapsed().as_secs_f64().into());
-    write_atomic(&dir.summary(), serde_json::to_string_pretty(&summaries)?)?;
+    // Evaluated in the order simulator, real (the `for` above).
+    let summary = RunSummary {
+        alpha: Some(sac.alpha(0)),
+        env_steps: trained.env_steps as u64,
+        simulator: evaluations[0].1.summary,
+        real: evaluations[1].1.summary,
+        stochastic: OnBothDynamics { simulator: sampled[0], real: sampled[1] },
+        updates: sac.updates(),
+        wall_time_s: start.elapsed().as_secs_f64(),
+    };
+    write_atomic(&dir.summary(), SummaryFile::Finished(summary).to_json())?;
     finish(recorder, opts.report)?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
 }

@@ -5,6 +5,7 @@
 
 use boxworld::TaskConfig;
 use glam::Vec2;
+use metrics::Scenario;
 use oracle::{AnyOracle, LevelSetGrid, Oracle, Polyline, extract_level_set};
 use shaping::Shaping;
 
@@ -35,6 +36,8 @@ pub struct Scene {
     pub arrows: Vec<(Vec2, Vec2)>,
     /// The goal disc (centre, radius) of a goal-directed task.
     pub goal: Option<(Vec2, f32)>,
+    /// The scenario: which metrics the pictures chart.
+    pub scenario: Scenario,
 }
 
 impl Scene {
@@ -86,7 +89,19 @@ impl Scene {
             TaskConfig::GoalDirected { center, radius, .. } => Some((Vec2::from(*center), *radius)),
             TaskConfig::PureExploration => None,
         };
-        Ok(Self { oracle, u_mid, band, resolution, heat, heat_max, level_set, band_edges, arrows, goal })
+        Ok(Self {
+            oracle,
+            u_mid,
+            band,
+            resolution,
+            heat,
+            heat_max,
+            level_set,
+            band_edges,
+            arrows,
+            goal,
+            scenario: run.scenario(),
+        })
     }
 
     /// A closed polygon around the goal disc (for drawing), if there is one.

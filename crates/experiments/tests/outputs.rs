@@ -267,13 +267,15 @@ fn figures_have_the_panel_layout() {
         experiments::figures::Panel { label: "state-intrinsic", scene: &scene, states: &states, curve: &curve },
     ];
     let path = tmp.path().join("comparison.png");
-    experiments::figures::comparison(&path, "test", &panels, true).unwrap();
-    assert_eq!(png_size(&path), (1200, 40 + 600 + 340));
+    experiments::figures::comparison(&path, "test", &panels).unwrap();
+    // Two maps of 600 above one 400-wide curve panel per metric of the scenario.
+    assert_eq!(scene.scenario.metrics().len(), 4);
+    assert_eq!(png_size(&path), (1600, 40 + 600 + 340));
     let path = tmp.path().join("training.png");
-    experiments::figures::training_curves(&path, &panels[..1], false).unwrap();
-    assert_eq!(png_size(&path), (1200, 340));
+    experiments::figures::training_curves(&path, &panels[..1]).unwrap();
+    assert_eq!(png_size(&path), (1600, 340));
     // Writing into a folder that does not exist is an error, not a panic.
-    assert!(experiments::figures::training_curves(&tmp.path().join("missing/x.png"), &panels, false).is_err());
+    assert!(experiments::figures::training_curves(&tmp.path().join("missing/x.png"), &panels).is_err());
 }
 
 #[test]
@@ -476,4 +478,62 @@ fn force_replaces_an_old_run_only_once_the_new_one_is_complete() {
         serde_json::from_str(&std::fs::read_to_string(existing.join("config.json")).unwrap()).unwrap();
     assert_eq!(saved.clone().resolved().unwrap(), saved);
     assert_eq!(saved.train.seed, 0);
+}
+
+/// A design is one file: a new `<design>.json` in a profile's scenario folder is
+/// run beside the others by the same command, with no code naming it.
+#[test]
+fn a_design_is_added_by_writing_one_json_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let folder = tmp.path().join("configs/default/tiny");
+    std::fs::create_dir_all(&folder).unwrap();
+    // What the designs share, and the designs: the shipped one and a new one.
+    let mut shared = serde_json::to_value(tiny("vector_field", false)).unwrap();
+    shared.as_object_mut().unwrap().remove("shaping");
+    shared["train"]["seed"] = 0.into();
+    std::fs::write(folder.join("scenario.json"), shared.to_string()).unwrap();
+    std::fs::write(folder.join("vector-field.json"), r#"{"shaping": {"kind": "vector_field"}}"#).unwrap();
+    std::fs::write(folder.join("rotation-only.json"), r#"{"shaping": {"kind": "vector_field", "k_align": 0.0}}"#)
+        .unwrap();
+    let out = tmp.path().join("runs");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+        .args(["tiny", "--configs"])
+        .arg(tmp.path().join("configs"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{err}");
+    // The vector field first, then every other design by name.
+    let (vf, new) =
+        (err.find("== tiny/vector-field/seed-0").unwrap(), err.find("== tiny/rotation-only/seed-0").unwrap());
+    assert!(vf < new, "{err}");
+    for design in ["vector-field", "rotation-only"] {
+        let dir = out.join("tiny").join(design).join("seed-0");
+        let summary = experiments::metrics::SummaryFile::read(&dir.join("summary.json")).unwrap();
+        assert_eq!(summary.finished().unwrap().updates, 60, "{design}");
+        let config: RunConfig =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap();
+        let k_align = match config.shaping {
+            shaping::ShapingConfig::VectorField { k_align, .. } => k_align,
+            other => panic!("{design}: {other:?}"),
+        };
+        assert_eq!(k_align, if design == "vector-field" { 1.0 } else { 0.0 });
+    }
+    assert!(out.join("tiny/figures/comparison-seed-0.png").is_file(), "both designs in the seed's figure");
+    // A design that is not a file of the folder is refused, naming those that are.
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+        .args(["tiny", "--design", "state-intrinsic", "--configs"])
+        .arg(tmp.path().join("configs"))
+        .arg("--out")
+        .arg(tmp.path().join("other"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success() && err.contains("--design") && err.contains("vector-field, rotation-only"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("other").exists());
 }

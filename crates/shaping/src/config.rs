@@ -176,6 +176,22 @@ impl ShapingConfig {
         }
     }
 
+    /// This reward with its target level set to `u_mid` (a reward without one is
+    /// returned as it is): how a loop that learns `U` moves every design onto its
+    /// own level.
+    pub fn with_u_mid(self, level: f32) -> Self {
+        match self {
+            Self::VectorField { k_align, k_rot, w, reverse, alignment, .. } => {
+                Self::VectorField { u_mid: level, k_align, k_rot, w, reverse, alignment }
+            }
+            Self::StateIntrinsic { lambda_unsafe, epsilon, .. } => {
+                Self::StateIntrinsic { u_mid: level, lambda_unsafe, epsilon }
+            }
+            Self::Pessimistic { lambda } => Self::Pessimistic { lambda },
+            Self::None => Self::None,
+        }
+    }
+
     /// Validates the configuration and builds the reward for states of dimension `d`.
     pub fn build(&self, d: usize) -> Result<Shaping, ShapingError> {
         Ok(match self {

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
-use experiments::cli::{check_name, partial_dir, replace_run, seed_range};
+use experiments::cli::{check_name, designs, partial_dir, replace_run, seed_range};
 use experiments::frontier::{self, LoopConfig, LoopObserver, Round};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -27,7 +27,8 @@ struct Args {
     /// The first seed.
     #[arg(long, default_value_t = 0)]
     first_seed: u64,
-    /// Only this design (`vector-field`, `state-intrinsic` or `pessimistic`); all three by default.
+    /// Only this design (a `<design>.json` beside the task's `loop.json`, such as
+    /// `vector-field`, `state-intrinsic` or `pessimistic`); every design there by default.
     #[arg(long)]
     design: Option<String>,
     /// Output folder.
@@ -51,8 +52,6 @@ struct Args {
     #[arg(long, default_value = "configs")]
     configs: PathBuf,
 }
-
-const DESIGNS: [&str; 3] = ["vector-field", "state-intrinsic", "pessimistic"];
 
 /// Progress of one loop on the terminal: lines above a bar of the current
 /// round's training.
@@ -88,11 +87,8 @@ fn main() -> Result<()> {
             dir.display()
         );
     }
-    let designs: Vec<&str> = match &args.design {
-        None => DESIGNS.to_vec(),
-        Some(d) if DESIGNS.contains(&d.as_str()) => vec![d.as_str()],
-        Some(d) => bail!("--design: expected one of {DESIGNS:?}, got `{d}`"),
-    };
+    let designs = designs(&dir, frontier::LOOP_FILE, args.design.as_deref())?;
+    let designs: Vec<&str> = designs.iter().map(String::as_str).collect();
     // Every config is read and checked, and every target folder, before any work.
     let mut plan = Vec::new();
     for design in &designs {
@@ -153,7 +149,7 @@ fn main() -> Result<()> {
             eprintln!("   done in {:.0} s", t0.elapsed().as_secs_f64());
             done.push((design, rounds));
         }
-        if done.len() == DESIGNS.len() {
+        if designs.len() > 1 && done.len() == designs.len() {
             let config = &plan.iter().find(|p| p.0 == seed).expect("a planned loop").2;
             let path = args.out.join("frontier-loop").join(&args.task).join(format!("rounds-seed-{seed}.png"));
             let panels: Vec<(&str, &[Round])> = done.iter().map(|(d, r)| (*d, r.as_slice())).collect();

@@ -1,4 +1,5 @@
-//! `frontier-reproduce <scenario>`: trains both reward designs of a scenario,
+//! `frontier-reproduce <scenario>`: trains every design of a scenario (one per
+//! config file of the profile's scenario folder),
 //! evaluates the frozen policies on the simulator and the "real" dynamics, and
 //! writes one run directory per design and seed plus a comparison figure per seed.
 //! `cargo xtask reproduce` runs it with libtorch set up.
@@ -9,10 +10,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
-use boxworld::TaskConfig;
 use clap::Parser;
-use experiments::cli::{check_name, partial_dir, replace_run, seed_range};
+use experiments::cli::{check_name, designs, partial_dir, replace_run, seed_range};
+use experiments::config::SCENARIO_FILE;
 use experiments::figures::{self, Panel};
+use experiments::metrics::SummaryFile;
 use experiments::record::{self, Viewer};
 use experiments::run::{BatchRun, Outcome, Progress, Report, RunOptions, run_batch};
 use experiments::train::RunConfig;
@@ -20,7 +22,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
 #[command(
-    about = "Reproduce a scenario of the paper: train both reward designs, evaluate, write results, figures and a Rerun recording"
+    about = "Reproduce a scenario of the paper: train every design of the profile, evaluate, write results, figures and a Rerun recording"
 )]
 struct Args {
     /// `pure-exploration` or `goal-directed` (any folder of the profile).
@@ -41,7 +43,8 @@ struct Args {
     /// The first seed (runs `first_seed, …, first_seed + seeds − 1`).
     #[arg(long, default_value_t = 0)]
     first_seed: u64,
-    /// Only this reward design (`vector-field` or `state-intrinsic`); both by default.
+    /// Only this design (a `<design>.json` of the profile's scenario folder, such as
+    /// `vector-field` or `state-intrinsic`); every design of the folder by default.
     #[arg(long)]
     design: Option<String>,
     /// Output folder.
@@ -137,8 +140,6 @@ impl Report for Terminal {
     }
 }
 
-const DESIGNS: [&str; 2] = ["vector-field", "state-intrinsic"];
-
 /// Where the run of `design` and `seed` goes.
 fn run_dir(args: &Args, design: &str, seed: u64) -> PathBuf {
     args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"))
@@ -147,20 +148,11 @@ fn run_dir(args: &Args, design: &str, seed: u64) -> PathBuf {
 /// Whether `dir` holds a finished run: a `summary.json` that is not the note of
 /// an interrupted one.
 fn finished(dir: &Path) -> bool {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|v| v.get("interrupted").is_none())
+    SummaryFile::read(&dir.join("summary.json")).is_ok_and(|s| s.finished().is_some())
 }
 
 /// Writes the comparison figure of `seed` from its designs' outcomes.
-fn comparison<'a>(
-    args: &Args,
-    configs: &[(&str, RunConfig)],
-    seed: u64,
-    outcomes: impl Iterator<Item = (&'a str, &'a Outcome)>,
-) -> Result<()> {
-    let goal_directed = configs.iter().any(|(_, r)| matches!(r.env.task, TaskConfig::GoalDirected { .. }));
+fn comparison<'a>(args: &Args, seed: u64, outcomes: impl Iterator<Item = (&'a str, &'a Outcome)>) -> Result<()> {
     let panels: Vec<Panel<'_>> = outcomes
         .map(|(design, o)| Panel {
             label: design,
@@ -172,13 +164,8 @@ fn comparison<'a>(
     let figures_dir = args.out.join(&args.scenario).join("figures");
     std::fs::create_dir_all(&figures_dir).with_context(|| format!("cannot create {}", figures_dir.display()))?;
     let path = figures_dir.join(format!("comparison-seed-{seed}.png"));
-    figures::comparison(
-        &path,
-        &format!("{}, seed {seed}: evaluation on the simulator", args.scenario),
-        &panels,
-        goal_directed,
-    )
-    .map_err(|e| anyhow!(e))?;
+    figures::comparison(&path, &format!("{}, seed {seed}: evaluation on the simulator", args.scenario), &panels)
+        .map_err(|e| anyhow!(e))?;
     eprintln!("== comparison figure: {}", path.display());
     Ok(())
 }
@@ -203,11 +190,8 @@ fn main() -> Result<()> {
             dir.display()
         );
     }
-    let designs: Vec<&str> = match &args.design {
-        None => DESIGNS.to_vec(),
-        Some(d) if DESIGNS.contains(&d.as_str()) => vec![d.as_str()],
-        Some(d) => bail!("--design: expected one of {DESIGNS:?}, got `{d}`"),
-    };
+    let designs = designs(&dir, SCENARIO_FILE, args.design.as_deref())?;
+    let designs: Vec<&str> = designs.iter().map(String::as_str).collect();
     // Every config is read, resolved and checked (level set included) for every
     // seed, and every target folder is checked, before any folder is touched.
     let mut configs = Vec::new();
@@ -373,12 +357,7 @@ fn main() -> Result<()> {
             let done = of_seed.iter().all(|&i| outcomes[i].is_some());
             let now = batch.iter().any(|i| of_seed.contains(i));
             if designs.len() > 1 && done && now {
-                comparison(
-                    &args,
-                    &configs,
-                    seed,
-                    of_seed.iter().map(|&i| (plan[i].1, outcomes[i].as_ref().expect("done"))),
-                )?;
+                comparison(&args, seed, of_seed.iter().map(|&i| (plan[i].1, outcomes[i].as_ref().expect("done"))))?;
             }
         }
     }

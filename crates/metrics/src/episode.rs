@@ -1,5 +1,5 @@
-//! The evaluation metrics of `docs/design.md`, defined once and used by training curves,
-//! evaluation, summaries and figures.
+//! The metrics of one episode and their means over many (`docs/design.md`, "The
+//! metrics"): what training curves, evaluations, summaries and figures all report.
 //!
 //! An episode is the sequence of states `s_0, …, s_T` it visited (`T` transitions).
 //!
@@ -97,6 +97,7 @@ pub struct EpisodeMetrics {
 
 /// Means over a set of episodes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Summary {
     /// Number of episodes.
     pub episodes: usize,

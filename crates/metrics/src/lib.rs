@@ -1,0 +1,13 @@
+#![doc = include_str!("../README.md")]
+
+mod claims;
+pub mod episode;
+mod scenario;
+pub mod summary;
+pub mod table;
+
+pub use claims::{BASELINE, Claim, Test, VECTOR_FIELD, design_order};
+pub use episode::{EpisodeMetrics, Metrics, MetricsConfig, MetricsError, Summary, summarize};
+pub use scenario::{Scenario, UnknownScenario};
+pub use summary::{Dynamics, Interrupted, OnBothDynamics, Policy, RunSummary, SummaryError, SummaryFile};
+pub use table::{Direction, METRICS, Metric, Unit};
