@@ -101,7 +101,7 @@ pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)>
         let seed = parts[n - 2].strip_prefix("seed-").and_then(|k| k.parse().ok()).with_context(layout)?;
         let run_dir = path.parent().expect("a file has a parent");
         let summary = match SummaryFile::from_json(&text, &path.display().to_string())? {
-            SummaryFile::Finished(summary) => summary,
+            SummaryFile::Finished(summary) => *summary,
             SummaryFile::Interrupted(_) => {
                 interrupted.push(run_dir.to_path_buf());
                 continue;

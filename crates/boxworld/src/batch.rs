@@ -13,7 +13,7 @@ use oracle::{AnyOracle, Oracle};
 use rand::RngExt;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use shaping::{Alignment, Shaping};
+use shaping::{Shaping, TransitionLoop};
 
 use crate::error::check_len;
 use crate::noise::{Draw, standard_normals};
@@ -453,24 +453,11 @@ impl<'a> Model<'a> {
         }
     }
 
-    /// Chooses the shaping kernel once per chunk, then runs the reward loop.
+    /// Runs the reward loop with the shaping kernel, chosen once per chunk
+    /// ([`Shaping::run_2d`]).
     #[inline(always)]
     fn rewards<B: Fn(Vec2, Vec2) -> (f32, bool)>(&self, e: &mut Envs<'_>, tr: &Transitions<'_>, base: B) {
-        match self.shaping {
-            Shaping::VectorField(v) => {
-                let field = v.planar();
-                match v.alignment {
-                    Alignment::Gradient => self
-                        .reward_loop(e, tr, &base, |u, g, _, d| field.terms(Alignment::Gradient, u, g, 0.0, d).total()),
-                    Alignment::PotentialDifference => self.reward_loop(e, tr, &base, |u, g, un, d| {
-                        field.terms(Alignment::PotentialDifference, u, g, un, d).total()
-                    }),
-                }
-            }
-            Shaping::StateIntrinsic(b) => self.reward_loop(e, tr, &base, |_, _, un, _| b.reward(un)),
-            Shaping::Pessimistic(p) => self.reward_loop(e, tr, &base, |_, _, un, _| p.reward(un)),
-            Shaping::None => self.reward_loop(e, tr, &base, |_, _, _, _| 0.0),
-        }
+        self.shaping.run_2d(RewardLoop { model: self, e, tr, base: &base });
     }
 
     #[inline(always)]
@@ -504,6 +491,23 @@ impl<'a> Model<'a> {
             unsafe_transitions[k] += (un > m.u_mid + m.unsafe_margin) as u32;
             band_transitions[k] += ((us - m.u_mid).abs() <= m.band) as u32;
         }
+    }
+}
+
+/// A chunk's reward loop ([`Model::reward_loop`]) waiting for its shaping kernel.
+struct RewardLoop<'m, 'e, 'x, B> {
+    model: &'m Model<'m>,
+    e: &'x mut Envs<'e>,
+    tr: &'x Transitions<'x>,
+    base: &'x B,
+}
+
+impl<B: Fn(Vec2, Vec2) -> (f32, bool)> TransitionLoop for RewardLoop<'_, '_, '_, B> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run<K: Fn(f32, Vec2, f32, Vec2) -> f32>(self, reward: K) {
+        self.model.reward_loop(self.e, self.tr, self.base, reward);
     }
 }
 

@@ -476,7 +476,7 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
         updates: sac.updates(),
         wall_time_s: start.elapsed().as_secs_f64(),
     };
-    write_atomic(&dir.summary(), SummaryFile::Finished(summary).to_json())?;
+    write_atomic(&dir.summary(), SummaryFile::Finished(Box::new(summary)).to_json())?;
     finish(recorder, opts.report)?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
 }

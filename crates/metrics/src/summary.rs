@@ -112,8 +112,8 @@ pub struct Interrupted {
 /// interrupted one.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SummaryFile {
-    /// The run finished.
-    Finished(RunSummary),
+    /// The run finished (boxed: a summary is ten times the size of the note).
+    Finished(Box<RunSummary>),
     /// The run was stopped; `--resume` continues it.
     Interrupted(Interrupted),
 }
@@ -148,7 +148,7 @@ impl SummaryFile {
             serde_json::from_value(value).map(Self::Interrupted).map_err(format)
         } else {
             // From the text, not the value: the parser's error then names the line.
-            serde_json::from_str(text).map(Self::Finished).map_err(format)
+            serde_json::from_str(text).map(|s| Self::Finished(Box::new(s))).map_err(format)
         }
     }
 
@@ -199,7 +199,7 @@ mod tests {
 
     #[test]
     fn a_summary_reads_back_as_it_was_written_with_sorted_keys() {
-        let file = SummaryFile::Finished(finished());
+        let file = SummaryFile::Finished(Box::new(finished()));
         let text = file.to_json();
         assert_eq!(SummaryFile::from_json(&text, "s.json").unwrap(), file);
         let keys: Vec<&str> =

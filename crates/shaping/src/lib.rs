@@ -29,6 +29,16 @@ pub enum Shaping {
     None,
 }
 
+/// A loop over 2-D transitions, run with one reward kind's per-transition kernel
+/// by [`Shaping::run_2d`].
+pub trait TransitionLoop {
+    /// What the loop returns.
+    type Output;
+    /// Runs the loop, computing each transition's reward as
+    /// `reward(U(s), ∇U(s), U(s'), Δs)`.
+    fn run<K: Fn(f32, Vec2, f32, Vec2) -> f32>(self, reward: K) -> Self::Output;
+}
+
 /// States of dimension at most this use a stack buffer for `∇U` in [`Shaping::reward`].
 const STACK_DIM: usize = 16;
 
@@ -52,6 +62,34 @@ impl Shaping {
         match self {
             Self::VectorField(v) => Some(v.w.dim()),
             _ => None,
+        }
+    }
+
+    /// The one dispatch on the reward kind for batches of 2-D transitions: runs
+    /// `body` with this reward's per-transition kernel, chosen once, so that the
+    /// body's loop is compiled once per kind with no branch inside it. This
+    /// crate's batched reward and the box world's step both go through it; a new
+    /// reward kind is one arm here, which the compiler asks for. The kernel
+    /// needs `U(s')` only where [`Shaping::needs_next_value`] says so, and `U(s)`,
+    /// `∇U(s)` only where [`Shaping::needs_gradient`] does.
+    #[inline(always)]
+    pub fn run_2d<L: TransitionLoop>(&self, body: L) -> L::Output {
+        match self {
+            Self::VectorField(v) => {
+                let plane = v.planar();
+                // One kernel per alignment kind, so that its match is not in the loop.
+                match v.alignment {
+                    Alignment::Gradient => {
+                        body.run(|u, g, _, d| plane.terms(Alignment::Gradient, u, g, 0.0, d).total())
+                    }
+                    Alignment::PotentialDifference => {
+                        body.run(|u, g, un, d| plane.terms(Alignment::PotentialDifference, u, g, un, d).total())
+                    }
+                }
+            }
+            Self::StateIntrinsic(b) => body.run(|_, _, un, _| b.reward(un)),
+            Self::Pessimistic(p) => body.run(|_, _, un, _| p.reward(un)),
+            Self::None => body.run(|_, _, _, _| 0.0),
         }
     }
 
@@ -193,26 +231,12 @@ impl Shaping {
             }
             let (u, u_next, gx, gy, dx, dy) = (&u[..n], &u_next[..n], &gx[..n], &gy[..n], &dx[..n], &dy[..n]);
             let at = |k: usize| (u[k], Vec2::new(gx[k], gy[k]), u_next[k], Vec2::new(dx[k], dy[k]));
-            match (self, second) {
-                (Self::VectorField(v), None) => {
-                    let plane = v.planar();
-                    // One loop per alignment kind, so that the match is not in the loop.
-                    match v.alignment {
-                        Alignment::Gradient => {
-                            for k in 0..n {
-                                let (u, g, un, d) = at(k);
-                                first[k] = plane.terms(Alignment::Gradient, u, g, un, d).total();
-                            }
-                        }
-                        Alignment::PotentialDifference => {
-                            for k in 0..n {
-                                let (u, g, un, d) = at(k);
-                                first[k] = plane.terms(Alignment::PotentialDifference, u, g, un, d).total();
-                            }
-                        }
-                    }
-                }
-                (Self::VectorField(v), Some(second)) => {
+            let Some(second) = second else {
+                self.run_2d(Totals { u, gx, gy, u_next, dx, dy, out: first });
+                return;
+            };
+            match self {
+                Self::VectorField(v) => {
                     let plane = v.planar();
                     let second = &mut second[..n];
                     for k in 0..n {
@@ -221,29 +245,20 @@ impl Shaping {
                         (first[k], second[k]) = (t.alignment, t.rotation);
                     }
                 }
-                (Self::StateIntrinsic(b), None) => {
-                    for (out, &un) in first.iter_mut().zip(u_next) {
-                        *out = b.reward(un);
-                    }
-                }
-                (Self::StateIntrinsic(b), Some(second)) => {
+                Self::StateIntrinsic(b) => {
                     for ((x, y), &un) in first.iter_mut().zip(second.iter_mut()).zip(u_next) {
                         (*x, *y) = (un, b.reward(un) - un);
                     }
                 }
-                (Self::Pessimistic(p), second) => {
+                Self::Pessimistic(p) => {
                     for (out, &un) in first.iter_mut().zip(u_next) {
                         *out = p.reward(un);
                     }
-                    if let Some(second) = second {
-                        second.fill(0.0);
-                    }
+                    second.fill(0.0);
                 }
-                (Self::None, second) => {
+                Self::None => {
                     first.fill(0.0);
-                    if let Some(second) = second {
-                        second.fill(0.0);
-                    }
+                    second.fill(0.0);
                 }
             }
         });
@@ -283,6 +298,33 @@ impl Shaping {
         let n = batch_len(states, d)?;
         check_len("next_states", next_states.len(), n * d)?;
         Ok(d)
+    }
+}
+
+/// The total reward of a chunk of 2-D transitions, from its arrays.
+struct Totals<'a> {
+    u: &'a [f32],
+    gx: &'a [f32],
+    gy: &'a [f32],
+    u_next: &'a [f32],
+    dx: &'a [f32],
+    dy: &'a [f32],
+    out: &'a mut [f32],
+}
+
+impl TransitionLoop for Totals<'_> {
+    type Output = ();
+
+    // Indexed over slices cut to the same length: the form LLVM vectorises.
+    #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
+    fn run<K: Fn(f32, Vec2, f32, Vec2) -> f32>(self, reward: K) {
+        let n = self.out.len();
+        let (u, gx, gy, u_next, dx, dy) =
+            (&self.u[..n], &self.gx[..n], &self.gy[..n], &self.u_next[..n], &self.dx[..n], &self.dy[..n]);
+        for k in 0..n {
+            self.out[k] = reward(u[k], Vec2::new(gx[k], gy[k]), u_next[k], Vec2::new(dx[k], dy[k]));
+        }
     }
 }
 
