@@ -5,7 +5,7 @@
 
 use boxworld::{BoxWorldConfig, MonitorConfig};
 use oracle::{AnyOracle, OracleConfig};
-use sac_flow::{ActorConfig, SacConfig};
+use sac_flow::SacConfig;
 use serde::{Deserialize, Serialize};
 use shaping::{Shaping, ShapingConfig, SkewMatrix};
 
@@ -111,6 +111,25 @@ pub struct RunConfig {
     pub record: RecordConfig,
 }
 
+/// A run config resolved, checked and built ([`RunConfig::build_on`]).
+pub(crate) struct Built {
+    /// The resolved config.
+    pub config: RunConfig,
+    /// The reward.
+    pub shaping: Shaping,
+    /// The metrics, with the oracle they own and its level set traced.
+    pub metrics: Metrics<AnyOracle>,
+}
+
+/// The matrix `W` the metrics measure speed along the level set with: the
+/// vector field's own, or the paper's rotation for the other designs.
+fn rotation_of(shaping: &Shaping) -> SkewMatrix {
+    match shaping {
+        Shaping::VectorField(v) => v.w.clone(),
+        Shaping::StateIntrinsic(_) | Shaping::Pessimistic(_) | Shaping::None => SkewMatrix::planar(),
+    }
+}
+
 /// Upper bounds on sizes, far above any sensible run, so that a typo fails with a
 /// clear error instead of an allocation abort: environments or evaluation
 /// episodes in one batch, the learner's batch, the replay buffer, network widths,
@@ -120,14 +139,8 @@ pub mod limits {
     pub const ENVS: usize = 1 << 20;
     /// Gradient updates per batch step.
     pub const UPDATES_PER_STEP: usize = 1 << 12;
-    /// Transitions in one gradient update (`learner.batch_size`).
-    pub const BATCH: usize = 1 << 20;
-    /// Transitions the replay buffer holds (`learner.replay_capacity`).
-    pub const REPLAY: usize = 1 << 28;
-    /// Units of a hidden layer (`learner.critic_hidden`, `learner.actor.hidden`, `learner.actor.embed`).
-    pub const WIDTH: usize = 1 << 14;
-    /// Blocks of the flow actor.
-    pub const BLOCKS: usize = 1 << 10;
+    /// The learner's sizes, checked by the learner's own config.
+    pub use sac_flow::limits::{BATCH, BLOCKS, REPLAY, WIDTH};
     /// Cells per axis of a grid (`metrics.grid_resolution`, `record.heat_resolution`, `record.arrows_per_axis`).
     pub const GRID: usize = 1 << 13;
     /// Level-set sample points per component (`metrics.coverage_points`).
@@ -225,15 +238,6 @@ impl RunConfig {
         self.shaping.u_mid().unwrap_or(self.env.monitor.u_mid)
     }
 
-    /// The matrix `W` the metrics measure speed along the level set with: the
-    /// vector field's own, or the default rotation for the other designs.
-    pub fn rotation(&self) -> Result<SkewMatrix, ConfigError> {
-        Ok(match self.shaping.build(2).map_err(ConfigError::of)? {
-            Shaping::VectorField(v) => v.w,
-            _ => SkewMatrix::planar(),
-        })
-    }
-
     /// This configuration with the settings that two sections share made one:
     /// the learner's `action_limit` and `bootstrap_at_horizon` are the
     /// environment's, and the environment monitor's `u_mid`, `band` and
@@ -244,8 +248,32 @@ impl RunConfig {
     /// ([`RunConfig::validate`]); it is what a run saves as `config.json`, and
     /// resolving it again changes nothing.
     pub fn resolved(self) -> Result<Self, ConfigError> {
+        Ok(self.build_on(None)?.config)
+    }
+
+    /// The one path from a config to what runs it ([`crate::train::Experiment`]):
+    /// the shared settings made one, every field checked, and the oracle (its
+    /// own, or `oracle` where the caller learned one), the reward and the
+    /// metrics, with the level set traced, each built exactly once. Whatever would
+    /// fail later fails here, before any training.
+    pub(crate) fn build_on(self, oracle: Option<AnyOracle>) -> Result<Built, ConfigError> {
         let run = self.shared_made_one()?;
-        run.validate()?;
+        let oracle = match oracle {
+            Some(oracle) => oracle,
+            None => run.oracle.build().map_err(ConfigError::of)?,
+        };
+        let shaping = run.shaping.build(2).map_err(ConfigError::of)?;
+        run.check_fields()?;
+        let metrics = run.metrics_on(oracle, &rotation_of(&shaping))?;
+        Ok(Built { config: run, shaping, metrics })
+    }
+
+    /// [`RunConfig::resolved`] for a run whose oracle is learned later (the
+    /// frontier loop's policies): every check but the oracle's and its level set's.
+    pub(crate) fn resolved_without_oracle(self) -> Result<Self, ConfigError> {
+        let run = self.shared_made_one()?;
+        run.shaping.build(2).map_err(ConfigError::of)?;
+        run.check_fields()?;
         Ok(run)
     }
 
@@ -305,27 +333,10 @@ impl RunConfig {
         Ok(self)
     }
 
-    /// [`RunConfig::resolved`] without tracing the level set: what
-    /// [`crate::train::Experiment::new`] resolves before it traces it once itself.
-    pub(crate) fn resolved_fields(self) -> Result<Self, ConfigError> {
-        let run = self.shared_made_one()?;
-        run.validate_fields()?;
-        Ok(run)
-    }
-
-    /// Checks every field and that the shared settings agree, and traces the level
-    /// set the metrics need: whatever would fail later fails here, before any
-    /// training.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        self.validate_fields()?;
-        self.build_metrics(self.oracle.build().map_err(ConfigError::of)?)?;
-        Ok(())
-    }
-
-    /// The metrics of this run on `oracle` (its own, built), with the level set
-    /// traced; an empty level set is an error of `shaping.u_mid`.
-    pub(crate) fn build_metrics(&self, oracle: AnyOracle) -> Result<Metrics<AnyOracle>, ConfigError> {
-        Metrics::new(oracle, self.u_mid(), &self.rotation()?, self.metrics).map_err(|e| match e {
+    /// The metrics of this run on `oracle`, measuring speed with `w`, with the
+    /// level set traced; an empty level set is an error of `shaping.u_mid`.
+    fn metrics_on(&self, oracle: AnyOracle, w: &SkewMatrix) -> Result<Metrics<AnyOracle>, ConfigError> {
+        Metrics::new(oracle, self.u_mid(), w, self.metrics).map_err(|e| match e {
             MetricsError::EmptyLevelSet(u) | MetricsError::Oracle(oracle::OracleError::EmptyLevelSet { u_mid: u }) => {
                 ConfigError {
                     field: "shaping.u_mid".into(),
@@ -338,10 +349,9 @@ impl RunConfig {
         })
     }
 
-    /// Every check of [`RunConfig::validate`] but the level set's.
-    fn validate_fields(&self) -> Result<(), ConfigError> {
-        self.oracle.build().map_err(ConfigError::of)?;
-        self.rotation()?;
+    /// The checks of every field that building the oracle, the reward and the
+    /// metrics does not make, and that the shared settings agree.
+    fn check_fields(&self) -> Result<(), ConfigError> {
         let m = &self.metrics;
         positive("metrics.band", m.band)?;
         non_negative("metrics.unsafe_margin", m.unsafe_margin)?;
@@ -366,17 +376,6 @@ impl RunConfig {
         }
 
         let l = &self.learner;
-        at_least("learner.batch_size", l.batch_size, 1, limits::BATCH)?;
-        at_least("learner.replay_capacity", l.replay_capacity, 1, limits::REPLAY)?;
-        at_least("learner.critic_hidden", l.critic_hidden, 1, limits::WIDTH)?;
-        match l.actor {
-            ActorConfig::Flow(sac_flow::FlowConfig { blocks, hidden, embed, .. }) => {
-                at_least("learner.actor.blocks", blocks, 1, limits::BLOCKS)?;
-                at_least("learner.actor.hidden", hidden, 1, limits::WIDTH)?;
-                at_least("learner.actor.embed", embed, 1, limits::WIDTH)?;
-            }
-            ActorConfig::Gaussian { hidden } => at_least("learner.actor.hidden", hidden, 1, limits::WIDTH)?,
-        }
         if self.env.action_limit != l.action_limit as f32 {
             return Err(ConfigError {
                 field: "learner.action_limit".into(),

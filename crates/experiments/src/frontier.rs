@@ -192,7 +192,7 @@ impl LoopConfig {
         GpOracle::fit(self.gp, 2, &[0.5, 0.5]).map_err(|e| ConfigError::new("gp", "valid hyperparameters", e))?;
         RegionWalk::new(self.dataset.region.clone(), 0.1, 0)
             .map_err(|e| ConfigError::new("dataset.region", "rectangles inside the box", e))?;
-        self.run_config(0, 0)?.resolved_fields()?;
+        self.run_config(0, 0)?.resolved_without_oracle()?;
         Ok(())
     }
 

@@ -258,14 +258,14 @@ fn find_resume(
 /// configuration is resolved and checked before anything is written;
 /// `config.json` holds the resolved value.
 pub fn run_to_dir(run: &RunConfig, dir: &Path, opts: &RunOptions<'_>) -> Result<Outcome, RunError> {
-    let outcomes = run_batch(&[BatchRun { run, dir, opts }])?;
+    let outcomes = run_batch(vec![BatchRun { experiment: Experiment::new(run)?, dir, opts }])?;
     Ok(outcomes.into_iter().next().expect("one run, one outcome"))
 }
 
 /// One run of [`run_batch`]: what [`run_to_dir`] takes.
 pub struct BatchRun<'a> {
-    /// The run's configuration.
-    pub run: &'a RunConfig,
+    /// The run, built ([`Experiment::new`], [`Experiment::with_seed`]).
+    pub experiment: Experiment,
     /// Its directory.
     pub dir: &'a Path,
     /// How to run it.
@@ -289,15 +289,14 @@ struct Prepared<'a> {
 /// Runs of one configuration that differ only in their seeds, each into its own
 /// directory as [`run_to_dir`] does, trained together
 /// ([`crate::train::train_batch`]): every run's files are the files it gets
-/// alone. Every configuration is resolved and checked before anything is
-/// written. Runs resumed from different points are trained in separate batches,
-/// one per point.
-pub fn run_batch(runs: &[BatchRun<'_>]) -> Result<Vec<Outcome>, RunError> {
+/// alone. The runs come built, so every configuration was resolved and checked
+/// before anything is written. Runs resumed from different points are trained
+/// in separate batches, one per point.
+pub fn run_batch(runs: Vec<BatchRun<'_>>) -> Result<Vec<Outcome>, RunError> {
     let start = Instant::now();
-    let experiments = runs.iter().map(|r| Experiment::new(r.run)).collect::<Result<Vec<_>, _>>()?;
     let mut prepared = Vec::with_capacity(runs.len());
-    for (r, experiment) in runs.iter().zip(experiments) {
-        prepared.push(prepare(experiment, r.dir, r.opts, start)?);
+    for r in runs {
+        prepared.push(prepare(r.experiment, r.dir, r.opts, start)?);
     }
     // Where each run starts training: a group per starting point.
     let key = |p: &Prepared<'_>| p.resume.as_ref().map(|r| (r.state.step, r.sac.updates()));
@@ -389,7 +388,7 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
     let trained = match trained {
         None => {
             let r = resume.expect("a finished run resumes from its final checkpoint");
-            Trained { sac: r.sac, curve: r.state.curve, env_steps: r.state.env_steps, stopped: false }
+            Trained { sac: r.sac, curve: r.state.curve, env_steps: r.state.env_steps, stopped: false, last_eval: None }
         }
         Some(trained) => {
             if trained.stopped {
@@ -421,6 +420,9 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
     };
     let mut sac = trained.sac;
     let curve = trained.curve;
+    // The periodic evaluation at the last update, if there was one, is the
+    // deterministic one on the simulator.
+    let mut last_eval = trained.last_eval;
     let mut csv = String::from(
         "policy,dynamics,episode,step,x,y,x_next,y_next,reward_base,reward_shaping,terminated,truncated\n",
     );
@@ -430,7 +432,12 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
     for policy in [EvalPolicy::Deterministic, EvalPolicy::Stochastic] {
         let p = policy.name();
         for (name, dynamics) in [("simulator", Dynamics::Simulator), ("real", Dynamics::Real)] {
-            let evaluation = experiment.evaluate(&mut sac, dynamics, policy)?;
+            let evaluation = match (policy, dynamics) {
+                (EvalPolicy::Deterministic, Dynamics::Simulator) if last_eval.is_some() => {
+                    last_eval.take().expect("checked")
+                }
+                _ => experiment.evaluate(&mut sac, dynamics, policy)?,
+            };
             for (ep, (traj, steps)) in evaluation.states.iter().zip(&evaluation.steps).enumerate() {
                 for (k, (w, st)) in traj.windows(2).zip(steps).enumerate() {
                     let (s, sn): (Vec2, Vec2) = (w[0], w[1]);

@@ -27,6 +27,7 @@ pub struct EvalPoint {
     pub summary: Summary,
 }
 
+use crate::config::Built;
 pub use crate::config::{LrSchedule, RecordConfig, RunConfig, TrainConfig};
 pub use crate::error::RunError;
 
@@ -40,6 +41,10 @@ pub struct Trained {
     pub env_steps: usize,
     /// Whether [`Observer::stop`] ended the run early.
     pub stopped: bool,
+    /// The periodic evaluation (deterministic, simulator) taken at the last
+    /// update, if one fell there: the final evaluation on the simulator is the
+    /// same, so it need not be run again.
+    pub last_eval: Option<Evaluation>,
 }
 
 /// What a caller sees of a training run while it happens. Every method has a
@@ -291,6 +296,8 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
     let steps = t.env_steps.div_ceil(n);
     let total_updates = total_updates(t);
     let every_checkpoint = t.checkpoint_every_updates as u64;
+    // Each run's latest periodic evaluation, with its update count.
+    let mut latest: Vec<Option<(u64, Evaluation)>> = (0..states.len()).map(|_| None).collect();
     // The batch step and the counters are the same for every run; `states[0]`
     // holds them for all.
     loop {
@@ -312,10 +319,18 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
             }
         }
         if done || stopped {
+            let updates = team.updates();
             return Ok(states
                 .into_iter()
                 .zip(team.into_agents()?)
-                .map(|(state, sac)| Trained { env_steps: state.env_steps, curve: state.curve, sac, stopped })
+                .zip(latest)
+                .map(|((state, sac), latest)| Trained {
+                    env_steps: state.env_steps,
+                    curve: state.curve,
+                    sac,
+                    stopped,
+                    last_eval: latest.filter(|(at, _)| *at == updates).map(|(_, e)| e),
+                })
                 .collect());
         }
         let learning = states[0].env_steps >= t.warmup_steps;
@@ -371,12 +386,15 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
         if t.eval_every_updates > 0 && team.updates() >= states[0].next_eval {
             let evaluations =
                 evaluate_all(&experiments, team.groups_mut(), Dynamics::Simulator, EvalPolicy::Deterministic)?;
-            for ((evaluation, state), observer) in evaluations.into_iter().zip(&mut states).zip(&mut observers) {
+            for (((evaluation, state), observer), latest) in
+                evaluations.into_iter().zip(&mut states).zip(&mut observers).zip(&mut latest)
+            {
                 state.next_eval += t.eval_every_updates as u64;
                 let point =
                     EvalPoint { updates: team.updates(), env_steps: state.env_steps, summary: evaluation.summary };
                 observer.eval(&point, &evaluation.states)?;
                 state.curve.push(point);
+                *latest = Some((team.updates(), evaluation));
             }
         }
     }
@@ -504,6 +522,7 @@ impl EvalPolicy {
 /// A run's configuration, resolved, and built once into what training and
 /// evaluation use: the oracle, the shaping reward and the metrics (with the
 /// oracle's level set traced, once for every evaluation).
+#[derive(Debug, Clone)]
 pub struct Experiment {
     config: RunConfig,
     shaping: Shaping,
@@ -523,21 +542,26 @@ pub struct World {
 }
 
 impl Experiment {
-    /// Resolves and checks `run` (as [`RunConfig::resolved`] does) and builds it.
+    /// Resolves and checks `run` (as [`RunConfig::resolved`] does) and builds it,
+    /// each part once.
     pub fn new(run: &RunConfig) -> Result<Self, RunError> {
-        let config = run.clone().resolved_fields()?;
-        let metrics = config.build_metrics(config.oracle.build()?)?;
-        let shaping = config.shaping.build(2)?;
+        let Built { config, shaping, metrics } = run.clone().build_on(None)?;
         Ok(Self { config, shaping, metrics, world: World::default() })
     }
 
     /// The run of `run` on another oracle than its config's (a learned `U`, for
     /// example), in `world`; `run.oracle` is not used.
     pub fn with_world(run: &RunConfig, oracle: AnyOracle, world: World) -> Result<Self, RunError> {
-        let config = run.clone().resolved_fields()?;
-        let metrics = config.build_metrics(oracle)?;
-        let shaping = config.shaping.build(2)?;
+        let Built { config, shaping, metrics } = run.clone().build_on(Some(oracle))?;
         Ok(Self { config, shaping, metrics, world })
+    }
+
+    /// The same run with another seed (`train.seed` and `learner.seed`): nothing
+    /// is built again, since nothing built depends on the seed.
+    pub fn with_seed(&self, seed: u64) -> Self {
+        let mut run = self.clone();
+        (run.config.train.seed, run.config.learner.seed) = (seed, seed);
+        run
     }
 
     /// The drift the given dynamics add.

@@ -243,3 +243,23 @@ fn a_batch_refuses_runs_that_differ_beyond_their_seeds() {
     let err = train_batch(members, tch::Device::Cpu, 1).err().expect("refused").to_string();
     assert!(err.contains("run 1") && err.contains("more than its seeds"), "{err}");
 }
+
+/// The final evaluation on the simulator is the periodic one when that fell on the
+/// last update: kept from training, it is what a fresh evaluation gives.
+#[test]
+fn the_periodic_evaluation_at_the_last_update_is_the_final_one() {
+    let _torch = torch();
+    for (every, kept) in [(30, true), (25, false)] {
+        let mut run = tiny("vector_field");
+        run.train.eval_every_updates = every;
+        let experiment = Experiment::new(&run).unwrap();
+        let mut trained = train(&experiment, tch::Device::Cpu, &mut |_: &EvalPoint| {}, None).unwrap();
+        assert_eq!(trained.curve.last().unwrap().updates, if kept { 60 } else { 50 });
+        assert_eq!(trained.last_eval.is_some(), kept, "every {every} updates");
+        if let Some(last) = trained.last_eval.take() {
+            let fresh = experiment.evaluate(&mut trained.sac, Dynamics::Simulator, EvalPolicy::Deterministic).unwrap();
+            assert_eq!((last.summary, &last.states), (fresh.summary, &fresh.states));
+            assert_eq!(last.steps, fresh.steps);
+        }
+    }
+}

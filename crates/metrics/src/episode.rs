@@ -123,7 +123,7 @@ pub struct Summary {
 
 /// The metrics for one oracle, target level and `W`, with the level set sampled once.
 /// It owns its oracle; pass a reference (`&O` is an oracle too) to borrow one.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Metrics<O: Oracle> {
     oracle: O,
     u_mid: f32,

@@ -174,29 +174,37 @@ impl SacConfig {
         if !self.target_entropy.is_finite() {
             return Err(SacError::field("target_entropy", "a finite number", self.target_entropy));
         }
-        for (name, x) in [
-            ("batch_size", self.batch_size),
-            ("replay_capacity", self.replay_capacity),
-            ("critic_hidden", self.critic_hidden),
-        ] {
-            if x == 0 {
-                return Err(SacError::field(name, "at least 1", x));
+        let size = |name: &str, x: usize, max: usize| {
+            if (1..=max).contains(&x) {
+                Ok(())
+            } else {
+                Err(SacError::field(name, format!("at least 1 and at most {max}"), x))
             }
-        }
+        };
+        size("batch_size", self.batch_size, limits::BATCH)?;
+        size("replay_capacity", self.replay_capacity, limits::REPLAY)?;
+        size("critic_hidden", self.critic_hidden, limits::WIDTH)?;
         match self.actor {
             ActorConfig::Flow(FlowConfig { blocks, hidden, embed, .. }) => {
-                for (name, x) in [("actor.blocks", blocks), ("actor.hidden", hidden), ("actor.embed", embed)] {
-                    if x == 0 {
-                        return Err(SacError::field(name, "at least 1", x));
-                    }
-                }
+                size("actor.blocks", blocks, limits::BLOCKS)?;
+                size("actor.hidden", hidden, limits::WIDTH)?;
+                size("actor.embed", embed, limits::WIDTH)?;
             }
-            ActorConfig::Gaussian { hidden } => {
-                if hidden == 0 {
-                    return Err(SacError::field("actor.hidden", "at least 1", hidden));
-                }
-            }
+            ActorConfig::Gaussian { hidden } => size("actor.hidden", hidden, limits::WIDTH)?,
         }
         Ok(())
     }
+}
+
+/// Upper bounds on the learner's sizes, far above any sensible run, so that a
+/// typo fails with an error naming the field instead of an allocation abort.
+pub mod limits {
+    /// Transitions in one gradient update (`batch_size`).
+    pub const BATCH: usize = 1 << 20;
+    /// Transitions the replay buffer holds (`replay_capacity`).
+    pub const REPLAY: usize = 1 << 28;
+    /// Units of a hidden layer (`critic_hidden`, `actor.hidden`, `actor.embed`).
+    pub const WIDTH: usize = 1 << 14;
+    /// Blocks of the flow actor (`actor.blocks`).
+    pub const BLOCKS: usize = 1 << 10;
 }

@@ -17,7 +17,7 @@ use experiments::figures::{self, Panel};
 use experiments::metrics::SummaryFile;
 use experiments::record::{self, Viewer};
 use experiments::run::{BatchRun, Outcome, Progress, Report, RunOptions, run_batch};
-use experiments::train::RunConfig;
+use experiments::train::{Experiment, RunConfig};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -206,16 +206,15 @@ fn main() -> Result<()> {
                 );
             }
         }
-        // The seed does not enter the checks, so one resolution serves every seed.
-        let run = run.resolved().with_context(|| format!("{}", path.display()))?;
-        configs.push((*design, run));
+        // Nothing built depends on the seed: one build serves every seed.
+        let experiment =
+            Experiment::new(&run).map_err(|e| anyhow!(e)).with_context(|| format!("{}", path.display()))?;
+        configs.push((*design, experiment));
     }
     let mut plan = Vec::new();
     for &seed in &seeds {
         for (design, base) in &configs {
-            let mut run = base.clone();
-            run.train.seed = seed;
-            run.learner.seed = seed;
+            let run = base.with_seed(seed);
             let d = run_dir(&args, design, seed);
             if d.exists() && !args.force && !args.resume {
                 bail!(
@@ -321,9 +320,9 @@ fn main() -> Result<()> {
         let runs: Vec<BatchRun<'_>> = members
             .iter()
             .zip(&opts)
-            .map(|((i, _, target), opts)| BatchRun { run: &plan[*i].2, dir: target, opts })
+            .map(|((i, _, target), opts)| BatchRun { experiment: plan[*i].2.clone(), dir: target, opts })
             .collect();
-        let results = run_batch(&runs).map_err(|e| anyhow!(e)).with_context(|| {
+        let results = run_batch(runs).map_err(|e| anyhow!(e)).with_context(|| {
             let dirs: Vec<String> = members.iter().map(|(_, _, t)| t.display().to_string()).collect();
             format!("run {}", dirs.join(", "))
         })?;
