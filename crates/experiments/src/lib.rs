@@ -10,14 +10,12 @@
 //! - [`scene`], [`figures`], [`record`]: the static picture of a run, drawn as PNG
 //!   figures (plotters) and as a Rerun recording;
 //! - [`rundir`]: a run directory's layout and the one atomic writer;
-//! - [`cli`]: the binaries' argument checks and how they move a finished run into
-//!   place;
+//! - [`cli`]: what the binaries share: the designs of a profile's folder, their
+//!   argument checks and how they move a finished run into place;
 //! - [`run`]: one run end to end into its directory (what `cargo xtask reproduce`
 //!   does per design and seed);
 //! - [`frontier`]: the deploy → collect → retrain loop on a learned simulator and
-//!   oracle;
-//! - [`ensemble`]: a learned oracle, an ensemble of small networks whose
-//!   disagreement about the real dynamics' correction is `U`.
+//!   oracle.
 //!
 //! ```
 //! use experiments::metrics::{Metrics, MetricsConfig};
@@ -37,7 +35,6 @@
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
-pub mod ensemble;
 pub mod error;
 pub mod figures;
 pub mod frontier;
