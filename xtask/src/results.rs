@@ -578,17 +578,19 @@ mod tests {
         assert!(format!("{:#}", regenerate(&unknown, &runs, &[]).unwrap_err()).contains("line 1"));
     }
 
-    /// Every published table is what the committed runs give.
+    /// Every published table, current or archived, is what the committed runs give.
     #[test]
     fn docs_results_md_is_generated_from_docs_results() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
         let (runs, loops, interrupted) = collect_all(&root.join("docs/results")).unwrap();
         assert!(interrupted.is_empty(), "{interrupted:?}");
-        let text = std::fs::read_to_string(root.join("docs/results.md")).unwrap();
-        assert!(text.contains(BLOCK_START));
-        assert!(
-            regenerate(&text, &runs, &loops).unwrap() == text,
-            "docs/results.md is out of date: run `cargo xtask results --write docs/results.md`"
-        );
+        for page in ["docs/results.md", "docs/results/archive.md"] {
+            let text = std::fs::read_to_string(root.join(page)).unwrap();
+            assert!(text.contains(BLOCK_START), "{page}");
+            assert!(
+                regenerate(&text, &runs, &loops).unwrap() == text,
+                "{page} is out of date: run `cargo xtask results --write {page}`"
+            );
+        }
     }
 }
