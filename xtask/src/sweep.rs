@@ -20,6 +20,8 @@ use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 use serde_json::{Map, Value};
 
+use crate::{cargo_with_libtorch, release_binary, root, run};
+
 /// A sweep file.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -189,8 +191,9 @@ impl Sweep {
     /// Where `task` stands.
     pub fn state(&self, task: &Task) -> State {
         let dir = self.run_dir(task);
-        match fs::read_to_string(dir.join("summary.json")) {
-            Ok(s) if serde_json::from_str::<Value>(&s).is_ok_and(|v| v.get("interrupted").is_none()) => State::Done,
+        // Done when its summary reads as a finished run's (the types the run wrote it with).
+        match metrics::SummaryFile::read(&dir.join("summary.json")) {
+            Ok(summary) if summary.finished().is_some() => State::Done,
             _ if dir.exists() => State::Started,
             _ => State::New,
         }
@@ -442,6 +445,74 @@ fn write_json(path: &Path, value: &Value) -> Result<()> {
     crate::write_atomic(path, serde_json::to_string_pretty(value)?.as_bytes())
 }
 
+/// `cargo xtask sweep`: see `Task::Sweep` in `main.rs`.
+#[allow(clippy::too_many_arguments)]
+pub fn main(
+    file: &Path,
+    out: Option<&Path>,
+    workers: usize,
+    slurm: bool,
+    sbatch: &[String],
+    task_id: Option<usize>,
+    plan: bool,
+    binary: Option<PathBuf>,
+) -> Result<()> {
+    let sweep = Sweep::load(file, &root().join("configs"), out)?;
+    if let Some(id) = task_id {
+        // One array task: the binary was built (or named) by whoever submitted it.
+        let binary = binary.unwrap_or_else(release_binary);
+        sweep.write_configs()?;
+        let state = sweep.run_task(id, &binary)?;
+        let dir = sweep.run_dir(&sweep.tasks[id]);
+        match state {
+            State::Done => println!("task {id}: already done ({}), skipped", dir.display()),
+            _ => println!("task {id}: done ({})", dir.display()),
+        }
+        return Ok(());
+    }
+    sweep.print_plan();
+    if plan {
+        return Ok(());
+    }
+    // Refused before the build, not after it.
+    if slurm && !runs("sbatch") {
+        bail!("--slurm: `sbatch` cannot run on this machine; it needs a Slurm client ({SLURM_HINT})");
+    }
+    let binary = match binary {
+        Some(b) => b,
+        None => {
+            let mut build = cargo_with_libtorch()?;
+            build.args(["build", "--release", "--locked", "--package", "experiments", "--bin", "frontier-reproduce"]);
+            run(build)?;
+            release_binary()
+        }
+    };
+    let binary = std::path::absolute(&binary)?;
+    sweep.write_configs()?;
+    if !slurm {
+        return sweep.run_local(workers, &binary);
+    }
+    let script = sweep.write_sbatch(&std::env::current_exe()?, &binary)?;
+    let out = Command::new("sbatch").arg("--parsable").args(sbatch).arg(&script).output().map_err(|e| {
+        anyhow::anyhow!("cannot run `sbatch` ({e}): --slurm needs a Slurm client on this machine ({SLURM_HINT})")
+    })?;
+    if !out.status.success() {
+        bail!("`sbatch {}` failed: {}", script.display(), String::from_utf8_lossy(&out.stderr).trim());
+    }
+    let job = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    println!(
+        "submitted job array {job} ({} tasks, script {}): `squeue -j {job}` shows it, `cargo xtask sweep {} --out {} --plan` what is done",
+        sweep.tasks.len(),
+        script.display(),
+        file.display(),
+        sweep.out.display()
+    );
+    Ok(())
+}
+/// How to get a Slurm to try the sweep on.
+pub const SLURM_HINT: &str =
+    "for a one-node cluster on this machine, run `.ci/slurm-up` as root (Debian's slurmctld, slurmd and munge)";
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -564,10 +635,9 @@ mod tests {
                 "learner": {"actor": {"kind": "gaussian", "hidden": 16}, "critic_hidden": 16, "batch_size": 16}},
         "overlays": [{"name": "tau-0.005"}, {"name": "tau-0.05", "set": {"learner": {"tau": 0.05}}}]}"#;
 
-    fn finished_summary(dir: &Path) -> Value {
-        let s = read_json(&dir.join("summary.json")).unwrap();
-        assert!(s.get("simulator").is_some() && s.get("interrupted").is_none(), "{}: {s}", dir.display());
-        s
+    fn finished_summary(dir: &Path) -> metrics::RunSummary {
+        let s = metrics::SummaryFile::read(&dir.join("summary.json")).unwrap();
+        s.finished().cloned().unwrap_or_else(|| panic!("{}: {s:?} is not a finished run", dir.display()))
     }
 
     /// The binaries the Slurm test runs, from `cargo xtask test`.
@@ -638,12 +708,12 @@ mod tests {
         let s = s.unwrap();
         s.write_configs().unwrap();
         s.run_local(2, &binary).unwrap();
-        let summaries: Vec<Value> = s.tasks.iter().map(|t| finished_summary(&s.run_dir(t))).collect();
+        let summaries: Vec<metrics::RunSummary> = s.tasks.iter().map(|t| finished_summary(&s.run_dir(t))).collect();
         // A task whose summary is gone (a run killed before its end) is run again,
         // from its checkpoint, to the same numbers; the others are skipped.
         fs::remove_file(s.run_dir(&s.tasks[1]).join("summary.json")).unwrap();
         assert_eq!(s.state(&s.tasks[1]), State::Started);
         s.run_local(2, &binary).unwrap();
-        assert_eq!(finished_summary(&s.run_dir(&s.tasks[1]))["simulator"], summaries[1]["simulator"]);
+        assert_eq!(finished_summary(&s.run_dir(&s.tasks[1])).simulator, summaries[1].simulator);
     }
 }
