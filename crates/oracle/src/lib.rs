@@ -8,6 +8,8 @@ mod gp;
 mod grid;
 mod level_set;
 mod regularity;
+#[cfg(feature = "proptest")]
+pub mod strategies;
 
 pub use config::{AnyOracle, BumpConfig, OracleConfig};
 pub use error::{OracleError, check_len};

@@ -5,20 +5,15 @@
 #![allow(clippy::needless_range_loop)]
 
 use glam::Vec2;
-use oracle::{AnyOracle, BumpConfig, LevelSetGrid, Oracle, OracleConfig, extract_level_set};
+use oracle::{AnyOracle, LevelSetGrid, Oracle, OracleConfig, extract_level_set, strategies};
 use proptest::prelude::*;
 
-/// A bump in `d` dimensions with its center in `[0, 1]^d`.
-fn bump(d: usize) -> impl Strategy<Value = BumpConfig> {
-    (prop::collection::vec(0.0_f32..1.0, d), 0.05_f32..0.4, 0.2_f32..3.0)
-        .prop_map(|(center, sigma, amplitude)| BumpConfig { center, sigma, amplitude })
-}
-
-/// A sum of one to four bumps in 1 to 5 dimensions, and a state near them.
+/// A sum of one to four bumps in 1 to 5 dimensions, each with its center in
+/// `[0, 1]^d`, and a state near them.
 fn oracle_and_state() -> impl Strategy<Value = (AnyOracle, Vec<f32>)> {
     (1_usize..=5).prop_flat_map(|d| {
-        (prop::collection::vec(bump(d), 1..=4), prop::collection::vec(-0.2_f32..1.2, d))
-            .prop_map(|(bumps, s)| (OracleConfig::SumOfBumps { bumps }.build().expect("strategy gives valid bumps"), s))
+        let bump = strategies::bump(d, 0.0..1.0, 0.05..0.4, 0.2..3.0);
+        (strategies::sum_of_bumps(bump, 1..=4), prop::collection::vec(-0.2_f32..1.2, d))
     })
 }
 
@@ -67,10 +62,9 @@ proptest! {
 
     #[test]
     fn fast_2d_path_and_batches_agree_with_scalar_calls(
-        bumps in prop::collection::vec(bump(2), 1..=3),
+        u in strategies::sum_of_bumps(strategies::bump(2, 0.0..1.0, 0.05..0.4, 0.2..3.0), 1..=3),
         states in prop::collection::vec(-0.2_f32..1.2, 2..400),
     ) {
-        let u = OracleConfig::SumOfBumps { bumps }.build().unwrap();
         let states = &states[..states.len() / 2 * 2];
         let n = states.len() / 2;
         let (mut values, mut grads, mut only_values) = (vec![0.0; n], vec![0.0; 2 * n], vec![0.0; n]);

@@ -2,7 +2,7 @@
 //! claim 1, Lemma 1, and the signs of `α` and `β`.
 
 use glam::Vec2;
-use oracle::{AnyOracle, BumpConfig, LevelSetGrid, Oracle, OracleConfig, check_regularity, extract_level_set};
+use oracle::{AnyOracle, LevelSetGrid, Oracle, check_regularity, extract_level_set, strategies};
 use proptest::prelude::*;
 use shaping::{Alignment, Shaping, SkewMatrix, VectorField, alpha, beta, psi};
 
@@ -27,13 +27,9 @@ fn skew(d: usize) -> impl Strategy<Value = SkewMatrix> {
     ]
 }
 
+/// One to `max` bumps in `d` dimensions, well inside the unit box.
 fn bumps(d: usize, max: usize) -> impl Strategy<Value = AnyOracle> {
-    prop::collection::vec(
-        (prop::collection::vec(0.15_f32..0.85, d), 0.06_f32..0.25, 0.3_f32..2.0)
-            .prop_map(|(center, sigma, amplitude)| BumpConfig { center, sigma, amplitude }),
-        1..=max,
-    )
-    .prop_map(|bumps| OracleConfig::SumOfBumps { bumps }.build().unwrap())
+    strategies::sum_of_bumps(strategies::bump(d, 0.15..0.85, 0.06..0.25, 0.3..2.0), 1..=max)
 }
 
 /// A step of length 10^[−3, −1] in a random direction.
