@@ -199,18 +199,10 @@ fn release_binary() -> PathBuf {
     target_dir().join("release").join("frontier-reproduce")
 }
 
-/// Writes `bytes` to a temporary file beside `path` and renames it over `path`,
-/// so `path` is always either its old contents or all of the new. A file that
-/// existed keeps its mode (a temporary file is private to its owner).
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let mut tmp = tempfile::NamedTempFile::new_in(parent)?;
-    std::io::Write::write_all(&mut tmp, bytes)?;
-    if let Ok(meta) = std::fs::metadata(path) {
-        std::fs::set_permissions(tmp.path(), meta.permissions())?;
-    }
-    tmp.persist(path).with_context(|| format!("cannot replace {}", path.display()))?;
-    Ok(())
+/// A JSON file's contents, or an error naming the file.
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }
 
 mod bench;

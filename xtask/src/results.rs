@@ -108,7 +108,7 @@ pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)>
             }
         };
         let config_path = run_dir.join("config.json");
-        let config = if config_path.is_file() { Some(read_json(&config_path)?) } else { None };
+        let config = if config_path.is_file() { Some(crate::read_json(&config_path)?) } else { None };
         let alpha = match summary.alpha {
             Some(a) => Some(a),
             None => checkpoint_alpha(&run_dir.join("checkpoints/final/alpha.safetensors"))?,
@@ -150,11 +150,6 @@ fn find_summaries(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
         }
     }
     Ok(())
-}
-
-fn read_json(path: &Path) -> Result<Value> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
 }
 
 /// `exp(log_alpha)` from a checkpoint's `alpha.safetensors` (an 8-byte
@@ -451,7 +446,7 @@ pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
                 bail!("{}: no generated block (a line `{BLOCK_START}<set>/<scenario> -->`) to fill", file.display());
             }
             let new = regenerate(&text, &runs, &loops)?;
-            crate::write_atomic(file, new.as_bytes())?;
+            metrics::files::write_atomic(file, new.as_bytes())?;
             eprintln!("{}: {} generated blocks rewritten", file.display(), new.matches(BLOCK_START).count());
         }
     }

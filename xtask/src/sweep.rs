@@ -17,6 +17,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use metrics::files::merge;
 use serde::Deserialize;
 use serde_json::{Map, Value};
 
@@ -238,13 +239,13 @@ impl Sweep {
             let dst = self.overlay_configs(i).join(&f.profile).join(&f.scenario);
             fs::create_dir_all(&dst).with_context(|| format!("cannot create {}", dst.display()))?;
             let (general, shaping) = split(&f.set, &o.set);
-            let mut scenario = read_json(&src.join("scenario.json"))?;
-            merge(&mut scenario, &general);
+            let mut scenario = crate::read_json(&src.join("scenario.json"))?;
+            merge(&mut scenario, general.clone());
             write_json(&dst.join("scenario.json"), &scenario)?;
             for d in &f.designs {
-                let mut design = read_json(&src.join(format!("{d}.json")))?;
+                let mut design = crate::read_json(&src.join(format!("{d}.json")))?;
                 if let Some(s) = &shaping {
-                    merge(&mut design, &serde_json::json!({ "shaping": s }));
+                    merge(&mut design, serde_json::json!({ "shaping": s }));
                 }
                 write_json(&dst.join(format!("{d}.json")), &design)?;
             }
@@ -419,30 +420,13 @@ fn check_set(set: &Value, at: &str) -> Result<()> {
 /// `scenario.json` and the `shaping` section that goes into each design's file.
 fn split(common: &Value, overlay: &Value) -> (Value, Option<Value>) {
     let mut all = common.clone();
-    merge(&mut all, overlay);
+    merge(&mut all, overlay.clone());
     let shaping = all.as_object_mut().and_then(|m| m.remove("shaping"));
     (all, shaping)
 }
 
-/// Deep merge: objects key by key, anything else replaced.
-pub fn merge(base: &mut Value, over: &Value) {
-    match (base, over) {
-        (Value::Object(b), Value::Object(o)) => {
-            for (k, v) in o {
-                merge(b.entry(k.clone()).or_insert(Value::Null), v);
-            }
-        }
-        (b, o) => *b = o.clone(),
-    }
-}
-
-fn read_json(path: &Path) -> Result<Value> {
-    let text = fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))
-}
-
 fn write_json(path: &Path, value: &Value) -> Result<()> {
-    crate::write_atomic(path, serde_json::to_string_pretty(value)?.as_bytes())
+    Ok(metrics::files::write_atomic(path, serde_json::to_string_pretty(value)?)?)
 }
 
 /// `cargo xtask sweep`: see `Task::Sweep` in `main.rs`.
@@ -617,12 +601,12 @@ mod tests {
         let s = s.unwrap();
         s.write_configs().unwrap();
         let at = s.out.join("k2/configs/default/pure-exploration");
-        let scenario = read_json(&at.join("scenario.json")).unwrap();
+        let scenario = crate::read_json(&at.join("scenario.json")).unwrap();
         assert_eq!(scenario["train"]["env_steps"], 999);
         assert_eq!(scenario["train"]["n_envs"], 4);
         assert_eq!(scenario["train"]["warmup_steps"], 5000, "untouched fields stay");
         assert!(scenario.get("shaping").is_none());
-        let design = read_json(&at.join("vector-field.json")).unwrap();
+        let design = crate::read_json(&at.join("vector-field.json")).unwrap();
         assert_eq!(design["shaping"]["k_align"], 2.0);
         assert_eq!(design["shaping"]["kind"], "vector_field");
         assert_eq!(s.state(&s.tasks[0]), State::New);
@@ -679,7 +663,7 @@ mod tests {
                 t.id
             );
             finished_summary(&s.run_dir(t));
-            let config = read_json(&s.run_dir(t).join("config.json")).unwrap();
+            let config = crate::read_json(&s.run_dir(t).join("config.json")).unwrap();
             assert_eq!(config["learner"]["tau"], if t.overlay == 0 { 0.005 } else { 0.05 }, "task {}'s overlay", t.id);
             assert_eq!(config["train"]["env_steps"], 300);
         }

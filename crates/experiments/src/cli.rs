@@ -1,11 +1,72 @@
-//! What the two binaries share: the designs a profile's folder holds, what they
-//! check of their arguments (plain folder names, seed ranges), and how they move
-//! a finished run into place (the `.partial` sibling a run is made in, so that the
-//! one it replaces stays until it is complete).
+//! What the two binaries share: their common arguments ([`Common`]), the designs a
+//! profile's folder holds, what they check of their arguments (plain folder names,
+//! seed ranges), and how they move a finished run into place (the `.partial`
+//! sibling a run is made in, so that the one it replaces stays until it is
+//! complete).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
+
+/// The arguments of `frontier-reproduce` and `frontier-loop` alike (flattened into
+/// each binary's own).
+#[derive(Debug, Clone, clap::Args)]
+pub struct Common {
+    /// Config profile: a folder of `configs/` (`default`; `flow` for a 4-block flow
+    /// actor; `paper` for Table 1).
+    #[arg(long, default_value = "default")]
+    pub profile: String,
+    /// Number of seeds.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    /// The first seed (runs `first_seed, …, first_seed + seeds − 1`).
+    #[arg(long, default_value_t = 0)]
+    pub first_seed: u64,
+    /// Only this design (a `<design>.json` of the profile's folder, such as
+    /// `vector-field` or `state-intrinsic`); every design of the folder by default.
+    #[arg(long)]
+    pub design: Option<String>,
+    /// Output folder.
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// `cpu`, `cuda` (the first CUDA device), `cuda:N` or `auto`.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Replace existing run folders, each only once its replacement is complete.
+    #[arg(long)]
+    pub force: bool,
+    /// Continue every run of the command from its latest checkpoint (a loop: from
+    /// its last finished round): an unfinished run goes on exactly where it stopped
+    /// (and ends with the files the uninterrupted run would have written), a
+    /// finished one is kept, a missing one starts. Refused for a run whose config
+    /// differs from the one it was made with.
+    #[arg(long, conflicts_with = "force")]
+    pub resume: bool,
+    /// libtorch's CPU threads for the learner. The default, 1, makes a run's numbers
+    /// independent of the machine's core count: more threads split the matrix
+    /// products' sums differently, and the runs drift apart within a few thousand
+    /// updates. The environments always use every core (rayon) and stay
+    /// deterministic.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
+    pub learner_threads: i32,
+    /// The repository's `configs/` folder.
+    #[arg(long, default_value = "configs")]
+    pub configs: PathBuf,
+}
+
+impl Common {
+    /// Checks the arguments (`what` names the scenario or task argument, `name` its
+    /// value, which becomes part of paths), sets libtorch's threads, and gives the
+    /// seeds and the device.
+    pub fn check(&self, what: &str, name: &str) -> Result<(Vec<u64>, tch::Device)> {
+        check_name(what, name)?;
+        check_name("--profile", &self.profile)?;
+        let seeds = seed_range(self.first_seed, self.seeds)?.collect();
+        let device = sac_flow::parse_device(&self.device)?;
+        tch::set_num_threads(self.learner_threads);
+        Ok((seeds, device))
+    }
+}
 
 /// The most seeds one command runs.
 pub const MAX_SEEDS: u64 = 10_000;
@@ -78,7 +139,7 @@ pub fn replace_run(partial: &Path, dir: &Path) -> Result<()> {
     if !dir.exists() {
         return std::fs::rename(partial, dir).with_context(|| format!("cannot move {} into place", partial.display()));
     }
-    crate::rundir::exchange(partial, dir).map_err(|e| anyhow!(e))?;
+    crate::output::rundir::exchange(partial, dir).map_err(|e| anyhow!(e))?;
     std::fs::remove_dir_all(partial)
         .with_context(|| format!("cannot remove the replaced run, now in {}", partial.display()))
 }

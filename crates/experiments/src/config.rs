@@ -147,23 +147,7 @@ pub mod limits {
     pub const POINTS: usize = 1 << 20;
 }
 
-/// Merges `overlay` into `base`: objects key by key, recursively; any other value
-/// of the overlay (a number, a list, a string) replaces the base's.
-pub fn merge(base: &mut serde_json::Value, overlay: serde_json::Value) {
-    match (base, overlay) {
-        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
-            for (k, v) in o {
-                match b.get_mut(&k) {
-                    Some(slot) => merge(slot, v),
-                    None => {
-                        b.insert(k, v);
-                    }
-                }
-            }
-        }
-        (slot, v) => *slot = v,
-    }
-}
+pub use metrics::files::merge;
 
 /// The file name of what a profile's designs share in one scenario folder.
 pub const SCENARIO_FILE: &str = "scenario.json";

@@ -142,6 +142,12 @@ pub enum RunError {
     Json(#[from] serde_json::Error),
 }
 
+impl From<metrics::files::FileError> for RunError {
+    fn from(e: metrics::files::FileError) -> Self {
+        Self::Io { path: e.path, source: e.source }
+    }
+}
+
 impl From<rerun::RecordingStreamError> for RunError {
     fn from(e: rerun::RecordingStreamError) -> Self {
         Self::Record(e.to_string())

@@ -6,16 +6,16 @@
 //!   training curves, evaluation, summaries, figures and `cargo xtask results`;
 //! - [`config`]: the aggregate run config, checked as a whole before any work;
 //! - [`error`]: what can stop a run;
-//! - [`train`]: the training driver and frozen-policy evaluation;
-//! - [`scene`], [`figures`], [`record`]: the static picture of a run, drawn as PNG
-//!   figures (plotters) and as a Rerun recording;
-//! - [`rundir`]: a run directory's layout and the one atomic writer;
-//! - [`cli`]: what the binaries share: the designs of a profile's folder, their
-//!   argument checks and how they move a finished run into place;
+//! - [`train`]: the training driver, the experiment built once from its config,
+//!   frozen-policy evaluation and checkpoints;
+//! - [`output`]: the run directory and its one atomic writer, the PNG figures and
+//!   the Rerun recording;
 //! - [`run`]: one run end to end into its directory (what `cargo xtask reproduce`
 //!   does per design and seed);
 //! - [`frontier`]: the deploy → collect → retrain loop on a learned simulator and
-//!   oracle.
+//!   oracle, with its own recording;
+//! - [`cli`]: what the two binaries share: the designs of a profile's folder, the
+//!   common arguments, their checks and how a finished run moves into place.
 //!
 //! ```
 //! use experiments::metrics::{Metrics, MetricsConfig};
@@ -32,15 +32,11 @@
 //! assert!(e.coverage > 0.99 && e.parking_index == Some(0.0) && e.unsafe_rate == 0.0);
 //! ```
 
-pub mod checkpoint;
 pub mod cli;
 pub mod config;
 pub mod error;
-pub mod figures;
 pub mod frontier;
 pub use ::metrics;
-pub mod record;
+pub mod output;
 pub mod run;
-pub mod rundir;
-pub mod scene;
 pub mod train;

@@ -1,8 +1,8 @@
-//! One run end to end, written to its directory ([`crate::rundir`] has the
+//! One run end to end, written to its directory ([`crate::output::rundir`] has the
 //! layout): train, reporting progress, checkpoint on the configured cadence,
 //! evaluate the frozen policy on both dynamics, deterministically and with
 //! sampled actions, and write the metrics, trajectories, figures and Rerun
-//! recording. Every file goes through the atomic writer of [`crate::rundir`].
+//! recording. Every file goes through the atomic writer of [`crate::output::rundir`].
 //! A run can be continued from its latest checkpoint ([`RunOptions::resume`]),
 //! and then writes the files the uninterrupted run would have written.
 
@@ -15,12 +15,12 @@ use boxworld::Dynamics;
 use glam::Vec2;
 use sac_flow::UpdateStats;
 
-use crate::checkpoint;
-use crate::figures::{self, Panel};
 use crate::metrics::{METRICS, OnBothDynamics, RunSummary, Scenario, Summary, SummaryFile};
-use crate::record::{RecordHistory, Recorder, VISITATION_CELLS, Viewer, visit_density};
-use crate::rundir::{RunDir, write_atomic};
-use crate::scene::Scene;
+use crate::output::figures::{self, Panel};
+use crate::output::record::{RecordHistory, Recorder, VISITATION_CELLS, Viewer, visit_density};
+use crate::output::rundir::{RunDir, write_atomic};
+use crate::output::scene::Scene;
+use crate::train::checkpoint;
 use crate::train::{
     EvalPoint, EvalPolicy, Evaluation, Experiment, Member, Observer, RunConfig, RunError, Snapshot, Trained,
     total_updates, train_batch,

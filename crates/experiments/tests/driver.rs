@@ -2,7 +2,9 @@
 //! dynamics and reports metrics in their ranges.
 
 use boxworld::Dynamics;
-use experiments::train::{EvalPoint, EvalPolicy, Experiment, RunConfig, TrainConfig, train};
+use experiments::train::{EvalPoint, EvalPolicy, Experiment, RunConfig, train};
+
+mod common;
 
 /// libtorch's random generator is global to the process: tests that train take
 /// turns, so that each run draws from it alone.
@@ -11,23 +13,11 @@ fn torch() -> std::sync::MutexGuard<'static, ()> {
     TORCH.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The tests' tiny pure-exploration run, with seed 1 and an evaluation every 60
+/// updates.
 fn tiny(shaping: &str) -> RunConfig {
-    let mut run: RunConfig = serde_json::from_str(&format!(
-        r#"{{"oracle": {{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.12}}, "shaping": {{"kind": "{shaping}"}},
-            "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
-    ))
-    .unwrap();
-    run.train = TrainConfig {
-        n_envs: 4,
-        env_steps: 480,
-        warmup_steps: 240,
-        updates_per_step: 1,
-        eval_every_updates: 60,
-        eval_episodes: 3,
-        seed: 1,
-        lr_schedule: Default::default(),
-        checkpoint_every_updates: 0,
-    };
+    let mut run = common::tiny(shaping, false);
+    (run.train.seed, run.train.eval_every_updates) = (1, 60);
     run
 }
 
@@ -136,7 +126,7 @@ fn an_experiment_refuses_a_level_set_that_does_not_exist() {
     if let shaping::ShapingConfig::VectorField { u_mid, .. } = &mut run.shaping {
         *u_mid = 2.0;
     }
-    let err = Experiment::new(&run).err().expect("no level set at U = 2");
+    let err = Experiment::new(&run).expect_err("no level set at U = 2");
     assert!(err.to_string().contains("shaping.u_mid") && err.to_string().contains("empty"), "{err}");
 }
 

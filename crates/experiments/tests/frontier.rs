@@ -148,8 +148,13 @@ fn a_tiny_loop_writes_every_round() {
     let d1 = Transitions::load(&dir.path().join("data/D_1.csv")).unwrap();
     assert_eq!(d1.len(), rounds[1].metrics.transitions);
     assert!(lines.0.iter().any(|l| l.starts_with("round 0: deployed 4 episodes")), "{:?}", lines.0);
-    experiments::figures::frontier_rounds(&dir.path().join("rounds.png"), "test", &c, &[("vector-field", &rounds[..])])
-        .unwrap();
+    experiments::output::figures::frontier_rounds(
+        &dir.path().join("rounds.png"),
+        "test",
+        &c,
+        &[("vector-field", &rounds[..])],
+    )
+    .unwrap();
     assert!(std::fs::metadata(dir.path().join("rounds.png")).unwrap().len() > 10_000);
 
     // A loop stopped after its first round continues where it stopped, with the

@@ -4,46 +4,16 @@
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use experiments::record::{Recorder, Viewer};
+use experiments::output::record::{Recorder, Viewer};
+use experiments::output::scene::Scene;
 use experiments::run::{Progress, Report, RunOptions, run_to_dir};
-use experiments::scene::Scene;
-use experiments::train::{Experiment, RunConfig, TrainConfig, train};
+use experiments::train::{Experiment, RunConfig, train};
 
 mod common;
-use common::walk;
+use common::{tiny, walk};
 use glam::Vec2;
 use rerun::external::re_log_types::LogMsg;
 use rerun::log::Chunk;
-
-fn tiny(shaping: &str, goal: bool) -> RunConfig {
-    let (oracle, task, time) = if goal {
-        (
-            r#"{"kind": "sum_of_bumps", "bumps": [{"center": [0.5, 0.5], "sigma": 0.08}, {"center": [0.2, 0.8], "sigma": 0.08}]}"#,
-            r#"{"kind": "goal_directed"}"#,
-            r#""linear""#,
-        )
-    } else {
-        (r#"{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.12}"#, r#"{"kind": "pure_exploration"}"#, r#""none""#)
-    };
-    let mut run: RunConfig = serde_json::from_str(&format!(
-        r#"{{"oracle": {oracle}, "shaping": {{"kind": "{shaping}"}}, "env": {{"task": {task}, "time_embedding": {time}}},
-            "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
-    ))
-    .unwrap();
-    run.train = TrainConfig {
-        n_envs: 4,
-        env_steps: 480,
-        warmup_steps: 240,
-        updates_per_step: 1,
-        eval_every_updates: 30,
-        eval_episodes: 3,
-        seed: 3,
-        lr_schedule: Default::default(),
-        checkpoint_every_updates: 0,
-    };
-    run.record.log_every_updates = 20;
-    run
-}
 
 fn no_stop() -> AtomicBool {
     AtomicBool::new(false)
@@ -263,19 +233,19 @@ fn figures_have_the_panel_layout() {
     let curve =
         [experiments::train::EvalPoint { updates: 10, env_steps: 40, summary: experiments::metrics::summarize(&[]) }];
     let panels = [
-        experiments::figures::Panel { label: "vector-field", scene: &scene, states: &states, curve: &curve },
-        experiments::figures::Panel { label: "state-intrinsic", scene: &scene, states: &states, curve: &curve },
+        experiments::output::figures::Panel { label: "vector-field", scene: &scene, states: &states, curve: &curve },
+        experiments::output::figures::Panel { label: "state-intrinsic", scene: &scene, states: &states, curve: &curve },
     ];
     let path = tmp.path().join("comparison.png");
-    experiments::figures::comparison(&path, "test", &panels).unwrap();
+    experiments::output::figures::comparison(&path, "test", &panels).unwrap();
     // Two maps of 600 above one 400-wide curve panel per metric of the scenario.
     assert_eq!(scene.scenario.metrics().len(), 4);
     assert_eq!(png_size(&path), (1600, 40 + 600 + 340));
     let path = tmp.path().join("training.png");
-    experiments::figures::training_curves(&path, &panels[..1]).unwrap();
+    experiments::output::figures::training_curves(&path, &panels[..1]).unwrap();
     assert_eq!(png_size(&path), (1600, 340));
     // Writing into a folder that does not exist is an error, not a panic.
-    assert!(experiments::figures::training_curves(&tmp.path().join("missing/x.png"), &panels).is_err());
+    assert!(experiments::output::figures::training_curves(&tmp.path().join("missing/x.png"), &panels).is_err());
 }
 
 #[test]

@@ -14,9 +14,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use experiments::config::RunConfig;
-use experiments::record::{LEVEL_SET_COLOR, Recorder, SIMULATOR_COLOR, Viewer};
+use experiments::output::record::{LEVEL_SET_COLOR, Recorder, SIMULATOR_COLOR, Viewer};
+use experiments::output::scene::{Scene, drawn_points};
 use experiments::run::{RunOptions, run_to_dir};
-use experiments::scene::{Scene, drawn_points};
 use experiments::train::{Experiment, TrainConfig};
 use glam::Vec2;
 
@@ -281,7 +281,7 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
         .unwrap();
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     let deadline = Instant::now() + Duration::from_secs(30);
-    while experiments::record::check_viewer(&url).is_err() {
+    while experiments::output::record::check_viewer(&url).is_err() {
         assert!(Instant::now() < deadline, "the gRPC server did not start");
         std::thread::sleep(Duration::from_millis(200));
     }

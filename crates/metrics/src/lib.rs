@@ -2,6 +2,7 @@
 
 mod claims;
 pub mod episode;
+pub mod files;
 mod scenario;
 pub mod summary;
 pub mod table;

@@ -3,12 +3,11 @@
 //! folder per loop (`rounds.csv`, `summary.json`, the datasets, a figure and a
 //! Rerun recording) and a figure and a recording of the three designs per seed. `cargo xtask reproduce frontier-loop` runs it with libtorch set up.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
-use experiments::cli::{check_name, designs, partial_dir, replace_run, seed_range};
+use experiments::cli::{Common, designs, partial_dir, replace_run};
 use experiments::frontier::{self, LoopConfig, LoopObserver, Round};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -18,39 +17,8 @@ struct Args {
     /// `pure-exploration` or `goal-directed` (a folder of the profile's `frontier-loop/`).
     #[arg(long, default_value = "pure-exploration")]
     task: String,
-    /// Config profile: a folder of `configs/`.
-    #[arg(long, default_value = "default")]
-    profile: String,
-    /// Number of seeds.
-    #[arg(long, default_value_t = 1)]
-    seeds: u64,
-    /// The first seed.
-    #[arg(long, default_value_t = 0)]
-    first_seed: u64,
-    /// Only this design (a `<design>.json` beside the task's `loop.json`, such as
-    /// `vector-field`, `state-intrinsic` or `pessimistic`); every design there by default.
-    #[arg(long)]
-    design: Option<String>,
-    /// Output folder.
-    #[arg(long, default_value = "runs")]
-    out: PathBuf,
-    /// `cpu`, `cuda`, `cuda:N` or `auto`.
-    #[arg(long, default_value = "cpu")]
-    device: String,
-    /// Replace existing loop folders (each only once its replacement is complete).
-    #[arg(long)]
-    force: bool,
-    /// Continue every unfinished loop of the command from its last finished round
-    /// (a finished loop is kept, a missing one starts). Refused for a loop made with
-    /// another config.
-    #[arg(long, conflicts_with = "force")]
-    resume: bool,
-    /// libtorch's CPU threads for the learner (1: the numbers do not depend on the core count).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
-    learner_threads: i32,
-    /// The repository's `configs/` folder.
-    #[arg(long, default_value = "configs")]
-    configs: PathBuf,
+    #[command(flatten)]
+    common: Common,
 }
 
 /// Progress of one loop on the terminal: lines above a bar of the current
@@ -73,29 +41,26 @@ impl LoopObserver for Terminal {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    check_name("--task", &args.task)?;
-    check_name("--profile", &args.profile)?;
-    let seeds: Vec<u64> = seed_range(args.first_seed, args.seeds)?.collect();
-    let device = sac_flow::parse_device(&args.device)?;
-    tch::set_num_threads(args.learner_threads);
-    let dir = args.configs.join(&args.profile).join("frontier-loop").join(&args.task);
+    let (seeds, device) = args.common.check("--task", &args.task)?;
+    let dir = args.common.configs.join(&args.common.profile).join("frontier-loop").join(&args.task);
     if !dir.is_dir() {
         bail!(
             "no frontier-loop configs for task `{}` in profile `{}`: {} does not exist",
             args.task,
-            args.profile,
+            args.common.profile,
             dir.display()
         );
     }
-    let designs = designs(&dir, frontier::LOOP_FILE, args.design.as_deref())?;
+    let designs = designs(&dir, frontier::LOOP_FILE, args.common.design.as_deref())?;
     let designs: Vec<&str> = designs.iter().map(String::as_str).collect();
     // Every config is read and checked, and every target folder, before any work.
     let mut plan = Vec::new();
     for design in &designs {
         let config = LoopConfig::from_profile(&dir, design).map_err(|e| anyhow!(e))?;
         for &seed in &seeds {
-            let target = args.out.join("frontier-loop").join(&args.task).join(design).join(format!("seed-{seed}"));
-            if target.exists() && !args.force && !args.resume {
+            let target =
+                args.common.out.join("frontier-loop").join(&args.task).join(design).join(format!("seed-{seed}"));
+            if target.exists() && !args.common.force && !args.common.resume {
                 bail!(
                     "{} exists: pass --resume to continue it from its last finished round, or --force to replace it",
                     target.display()
@@ -119,7 +84,7 @@ fn main() -> Result<()> {
             // A loop runs in `seed-<k>.partial` and moves into place when complete, so a
             // replaced loop stays until its replacement is.
             let partial = partial_dir(target);
-            if args.resume && target.join("summary.json").is_file() && !partial.exists() {
+            if args.common.resume && target.join("summary.json").is_file() && !partial.exists() {
                 eprintln!("   finished in {}, kept", target.display());
                 // Read back (every round is finished) for the seed's figure.
                 let rounds = frontier::run_loop(config, seed, device, target, &mut terminal, true)
@@ -128,17 +93,22 @@ fn main() -> Result<()> {
                 done.push((design, rounds));
                 continue;
             }
-            if partial.exists() && !args.resume {
+            if partial.exists() && !args.common.resume {
                 std::fs::remove_dir_all(&partial).with_context(|| format!("cannot remove {}", partial.display()))?;
             }
             let t0 = Instant::now();
-            let rounds = frontier::run_loop(config, seed, device, &partial, &mut terminal, args.resume)
+            let rounds = frontier::run_loop(config, seed, device, &partial, &mut terminal, args.common.resume)
                 .map_err(|e| anyhow!(e))
                 .with_context(|| format!("loop {}", partial.display()))?;
             terminal.bar.finish_and_clear();
-            experiments::figures::frontier_rounds(&partial.join("rounds.png"), &name, config, &[(design, &rounds[..])])
-                .map_err(|e| anyhow!(e))?;
-            experiments::record::frontier_recording(
+            experiments::output::figures::frontier_rounds(
+                &partial.join("rounds.png"),
+                &name,
+                config,
+                &[(design, &rounds[..])],
+            )
+            .map_err(|e| anyhow!(e))?;
+            experiments::frontier::record::write(
                 &partial.join("recording.rrd"),
                 &name,
                 config,
@@ -151,9 +121,9 @@ fn main() -> Result<()> {
         }
         if designs.len() > 1 && done.len() == designs.len() {
             let config = &plan.iter().find(|p| p.0 == seed).expect("a planned loop").2;
-            let path = args.out.join("frontier-loop").join(&args.task).join(format!("rounds-seed-{seed}.png"));
+            let path = args.common.out.join("frontier-loop").join(&args.task).join(format!("rounds-seed-{seed}.png"));
             let panels: Vec<(&str, &[Round])> = done.iter().map(|(d, r)| (*d, r.as_slice())).collect();
-            experiments::figures::frontier_rounds(
+            experiments::output::figures::frontier_rounds(
                 &path,
                 &format!("frontier loop, {}, seed {seed}", args.task),
                 config,
@@ -161,7 +131,7 @@ fn main() -> Result<()> {
             )
             .map_err(|e| anyhow!(e))?;
             let recording = path.with_file_name(format!("recording-seed-{seed}.rrd"));
-            experiments::record::frontier_recording(
+            experiments::frontier::record::write(
                 &recording,
                 &format!("frontier loop, {}, seed {seed}", args.task),
                 config,

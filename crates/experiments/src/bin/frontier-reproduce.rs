@@ -11,11 +11,11 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
-use experiments::cli::{check_name, designs, partial_dir, replace_run, seed_range};
+use experiments::cli::{Common, designs, partial_dir, replace_run};
 use experiments::config::SCENARIO_FILE;
-use experiments::figures::{self, Panel};
 use experiments::metrics::SummaryFile;
-use experiments::record::{self, Viewer};
+use experiments::output::figures::{self, Panel};
+use experiments::output::record::{self, Viewer};
 use experiments::run::{BatchRun, Outcome, Progress, Report, RunOptions, run_batch};
 use experiments::train::{Experiment, RunConfig};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -27,54 +27,21 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 struct Args {
     /// `pure-exploration` or `goal-directed` (any folder of the profile).
     scenario: String,
-    /// Config profile: a folder of `configs/` (`default`; `flow` for a 4-block flow actor; `paper` for Table 1).
-    #[arg(long, default_value = "default")]
-    profile: String,
-    /// Number of seeds. The seeds of a design are trained together, as one batch
-    /// (one learner holding every seed's agent, one box-world batch holding every
-    /// seed's environments); each seed's files are the ones it gets alone.
-    #[arg(long, default_value_t = 1)]
-    seeds: u64,
+    #[command(flatten)]
+    common: Common,
     /// Train each run on its own, one after another, instead of a design's seeds as
-    /// one batch: the same files (with one learner thread, about the same wall
-    /// time; `docs/performance.md`).
+    /// one batch (one learner holding every seed's agent, one box-world batch
+    /// holding every seed's environments): the same files, since each seed of a
+    /// batch computes what it computes alone (with one learner thread, about the
+    /// same wall time; `docs/performance.md`).
     #[arg(long)]
     separate_seeds: bool,
-    /// The first seed (runs `first_seed, …, first_seed + seeds − 1`).
-    #[arg(long, default_value_t = 0)]
-    first_seed: u64,
-    /// Only this design (a `<design>.json` of the profile's scenario folder, such as
-    /// `vector-field` or `state-intrinsic`); every design of the folder by default.
-    #[arg(long)]
-    design: Option<String>,
-    /// Output folder.
-    #[arg(long, default_value = "runs")]
-    out: PathBuf,
-    /// `cpu`, `cuda` (the first CUDA device), `cuda:N` or `auto`.
-    #[arg(long, default_value = "cpu")]
-    device: String,
-    /// Replace existing run directories.
-    #[arg(long)]
-    force: bool,
-    /// Continue every run of the command from its latest checkpoint: an unfinished
-    /// run goes on exactly where it stopped (and ends with the files the
-    /// uninterrupted run would have written), a finished one is kept, a missing one
-    /// starts. Refused for a run whose config differs from the one it was made with.
-    #[arg(long, conflicts_with = "force")]
-    resume: bool,
     /// Start a Rerun viewer and stream the recordings to it (needs `rerun` on PATH).
     #[arg(long, conflicts_with = "connect")]
     spawn: bool,
     /// Stream the recordings to a running Rerun viewer (default URL if none given).
     #[arg(long, num_args = 0..=1, default_missing_value = record::DEFAULT_VIEWER_URL, value_name = "URL")]
     connect: Option<String>,
-    /// libtorch's CPU threads for the learner. The default, 1, makes a run's numbers
-    /// independent of the machine's core count: more threads split the matrix
-    /// products' sums differently, and the runs drift apart within a few thousand
-    /// updates. The environments always use every core (rayon) and stay
-    /// deterministic.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
-    learner_threads: i32,
     /// The threads a batch's seeds are spread over, each thread training its share
     /// of the seeds as one batch (default: one per core). Unlike
     /// `--learner-threads` this changes no number: with one learner thread (the
@@ -82,9 +49,6 @@ struct Args {
     /// effect on a lone seed or on a GPU.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     agent_threads: Option<u64>,
-    /// The repository's `configs/` folder.
-    #[arg(long, default_value = "configs")]
-    configs: PathBuf,
 }
 
 /// A run's report on the terminal: a progress bar (hidden when stderr is not a
@@ -142,7 +106,7 @@ impl Report for Terminal {
 
 /// Where the run of `design` and `seed` goes.
 fn run_dir(args: &Args, design: &str, seed: u64) -> PathBuf {
-    args.out.join(&args.scenario).join(design).join(format!("seed-{seed}"))
+    args.common.out.join(&args.scenario).join(design).join(format!("seed-{seed}"))
 }
 
 /// Whether `dir` holds a finished run: a `summary.json` that is not the note of
@@ -161,7 +125,7 @@ fn comparison<'a>(args: &Args, seed: u64, outcomes: impl Iterator<Item = (&'a st
             curve: &o.curve,
         })
         .collect();
-    let figures_dir = args.out.join(&args.scenario).join("figures");
+    let figures_dir = args.common.out.join(&args.scenario).join("figures");
     std::fs::create_dir_all(&figures_dir).with_context(|| format!("cannot create {}", figures_dir.display()))?;
     let path = figures_dir.join(format!("comparison-seed-{seed}.png"));
     figures::comparison(&path, &format!("{}, seed {seed}: evaluation on the simulator", args.scenario), &panels)
@@ -172,25 +136,21 @@ fn comparison<'a>(args: &Args, seed: u64, outcomes: impl Iterator<Item = (&'a st
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    check_name("scenario", &args.scenario)?;
-    check_name("--profile", &args.profile)?;
-    let seeds: Vec<u64> = seed_range(args.first_seed, args.seeds)?.collect();
-    let device = sac_flow::parse_device(&args.device)?;
-    tch::set_num_threads(args.learner_threads);
+    let (seeds, device) = args.common.check("scenario", &args.scenario)?;
     let agent_threads = match args.agent_threads {
         Some(n) => n as usize,
         None => std::thread::available_parallelism().map_or(1, usize::from),
     };
-    let dir = args.configs.join(&args.profile).join(&args.scenario);
+    let dir = args.common.configs.join(&args.common.profile).join(&args.scenario);
     if !dir.is_dir() {
         bail!(
             "no configs for scenario `{}` in profile `{}`: {} does not exist",
             args.scenario,
-            args.profile,
+            args.common.profile,
             dir.display()
         );
     }
-    let designs = designs(&dir, SCENARIO_FILE, args.design.as_deref())?;
+    let designs = designs(&dir, SCENARIO_FILE, args.common.design.as_deref())?;
     let designs: Vec<&str> = designs.iter().map(String::as_str).collect();
     // Every config is read, resolved and checked (level set included) for every
     // seed, and every target folder is checked, before any folder is touched.
@@ -216,7 +176,7 @@ fn main() -> Result<()> {
         for (design, base) in &configs {
             let run = base.with_seed(seed);
             let d = run_dir(&args, design, seed);
-            if d.exists() && !args.force && !args.resume {
+            if d.exists() && !args.common.force && !args.common.resume {
                 bail!(
                     "{} exists: pass --resume to continue it from its latest checkpoint, or --force to replace it",
                     d.display()
@@ -270,7 +230,7 @@ fn main() -> Result<()> {
                 std::process::exit(130);
             }
             let partial = partial_dir(d);
-            let target = if args.resume {
+            let target = if args.common.resume {
                 // The replacement a `--force` was training, else the run itself.
                 if partial.exists() {
                     partial.clone()
@@ -314,7 +274,7 @@ fn main() -> Result<()> {
                 name: name.clone(),
                 stop: &STOP,
                 report: terminal,
-                resume: args.resume,
+                resume: args.common.resume,
             })
             .collect();
         let runs: Vec<BatchRun<'_>> = members
@@ -363,7 +323,7 @@ fn main() -> Result<()> {
     eprintln!(
         "== all runs done in {:.0} s; results in {}",
         start.elapsed().as_secs_f64(),
-        args.out.join(&args.scenario).display()
+        args.common.out.join(&args.scenario).display()
     );
     Ok(())
 }

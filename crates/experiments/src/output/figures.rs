@@ -20,7 +20,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 
-use crate::scene::{Scene, drawn_points};
+use crate::output::scene::{Scene, drawn_points};
 use crate::train::{EvalPoint, RunError};
 
 /// One design's data for a figure.
@@ -55,11 +55,11 @@ fn register_font() {
 }
 
 /// Draws into a temporary PNG next to `path` and moves it into place
-/// ([`crate::rundir::write_with`]), so that an interrupted run never leaves a
+/// ([`crate::output::rundir::write_with`]), so that an interrupted run never leaves a
 /// half-drawn figure.
 fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
     register_font();
-    crate::rundir::write_with(path, draw)
+    crate::output::rundir::write_with(path, draw)
 }
 
 fn err(e: impl std::fmt::Display) -> RunError {

@@ -1,7 +1,8 @@
 //! A run's directory: where each file goes, and the one way every file gets
 //! there. A file is written under a temporary name in its own folder, synced to
-//! disk, and renamed into place; a folder (a checkpoint) is filled under a
-//! temporary name and swapped with the old one in a single step. So a file that
+//! disk, and renamed into place (`metrics::files`, which `cargo xtask` writes
+//! through too); a folder (a checkpoint) is filled under a temporary name and
+//! swapped with the old one in a single step. So a file that
 //! exists under its own name is complete, and a kill at any instant leaves the
 //! previous version or the new one, never neither.
 //!
@@ -17,8 +18,10 @@
 //! ```
 
 use std::fs::File;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
+
+use metrics::files::{parent, sync_dir};
+pub use metrics::files::{persist, temporary_next_to, write_atomic};
 
 use crate::error::RunError;
 
@@ -97,53 +100,8 @@ impl RunDir {
     }
 }
 
-fn parent(path: &Path) -> &Path {
-    match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    }
-}
-
 fn file_name(path: &Path) -> String {
     path.file_name().map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned())
-}
-
-/// Syncs a folder, so that a rename inside it survives a power cut.
-fn sync_dir(dir: &Path) -> Result<(), RunError> {
-    File::open(dir).and_then(|f| f.sync_all()).map_err(|e| RunError::io(dir, e))
-}
-
-/// A temporary path next to `path`, with the same extension (the PNG encoder and
-/// the Rerun file sink go by it). It is removed when dropped unless persisted.
-pub fn temporary_next_to(path: &Path) -> Result<tempfile::TempPath, RunError> {
-    let suffix = path.extension().map_or_else(String::new, |e| format!(".{}", e.to_string_lossy()));
-    let prefix = format!(".{}.", path.file_stem().map_or_else(|| "file".into(), |s| s.to_string_lossy()));
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(&prefix).suffix(&suffix);
-    // The mode `File::create` would give (0666 less the umask), not a temporary
-    // file's private 0600: the file is a result, for whoever may read the folder.
-    #[cfg(unix)]
-    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    builder
-        .tempfile_in(parent(path))
-        .map(tempfile::NamedTempFile::into_temp_path)
-        .map_err(|e| RunError::io(parent(path), e))
-}
-
-/// Moves a finished temporary file to `path`: synced, renamed, folder synced.
-pub fn persist(tmp: tempfile::TempPath, path: &Path) -> Result<(), RunError> {
-    File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| RunError::io(&*tmp, e))?;
-    tmp.persist(path).map_err(|e| RunError::io(path, e.error))?;
-    sync_dir(parent(path))
-}
-
-/// Writes `contents` to `path` atomically.
-pub fn write_atomic(path: &Path, contents: impl AsRef<[u8]>) -> Result<(), RunError> {
-    let tmp = temporary_next_to(path)?;
-    let mut f = File::create(&tmp).map_err(|e| RunError::io(&*tmp, e))?;
-    f.write_all(contents.as_ref()).map_err(|e| RunError::io(&*tmp, e))?;
-    drop(f);
-    persist(tmp, path)
 }
 
 /// Makes `path` atomically with `make`, which writes the file at the temporary
@@ -151,7 +109,7 @@ pub fn write_atomic(path: &Path, contents: impl AsRef<[u8]>) -> Result<(), RunEr
 pub fn write_with(path: &Path, make: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
     let tmp = temporary_next_to(path)?;
     make(&tmp)?;
-    persist(tmp, path)
+    Ok(persist(tmp, path)?)
 }
 
 /// Replaces the folder `path` with one that `make` fills (at the temporary path it
@@ -179,7 +137,7 @@ pub fn replace_dir(path: &Path, make: impl FnOnce(&Path) -> Result<(), RunError>
         let new = tmp.keep();
         std::fs::rename(&new, path).map_err(|e| RunError::io(path, e))?;
     }
-    sync_dir(dir)
+    Ok(sync_dir(dir)?)
 }
 
 /// Swaps the folders `a` and `b`: in one step on Linux (`renameat2` with
@@ -203,17 +161,6 @@ pub fn exchange(a: &Path, b: &Path) -> Result<(), RunError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_file_is_written_whole_and_leaves_no_temporary_behind() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("summary.json");
-        write_atomic(&path, "one").unwrap();
-        write_atomic(&path, "two").unwrap();
-        assert_eq!(std::fs::read_to_string(&path).unwrap(), "two");
-        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
-        assert_eq!(names, ["summary.json"]);
-    }
 
     #[test]
     fn a_failed_writer_leaves_the_old_file() {
@@ -243,16 +190,5 @@ mod tests {
         assert!(r.is_err());
         assert!(path.join("b").is_file());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
-    }
-
-    #[cfg(unix)]
-    #[test]
-    fn results_get_the_mode_of_an_ordinary_new_file() {
-        use std::os::unix::fs::PermissionsExt;
-        let dir = tempfile::tempdir().unwrap();
-        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
-        File::create(dir.path().join("plain")).unwrap();
-        write_atomic(&dir.path().join("summary.json"), "{}").unwrap();
-        assert_eq!(mode(&dir.path().join("summary.json")), mode(&dir.path().join("plain")));
     }
 }

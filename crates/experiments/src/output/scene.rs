@@ -1,5 +1,5 @@
 //! The static picture of a run, computed once and drawn by both the PNG figures
-//! ([`crate::figures`]) and the Rerun recording ([`crate::record`]): the `U` heat
+//! ([`crate::output::figures`]) and the Rerun recording ([`crate::output::record`]): the `U` heat
 //! map, the level set `U = U_mid`, the band edges `U = U_mid ± ε_band`, the shaping
 //! field as arrows, and the goal disc.
 

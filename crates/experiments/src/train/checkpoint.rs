@@ -12,7 +12,7 @@
 //! ```
 //!
 //! A checkpoint is written into a fresh folder and swapped in whole
-//! ([`crate::rundir::replace_dir`]): the folder under its own name is always a
+//! ([`crate::output::rundir::replace_dir`]): the folder under its own name is always a
 //! complete checkpoint.
 
 use std::path::Path;
@@ -22,8 +22,8 @@ use sac_flow::{ReplayBuffer, Sac};
 use serde::{Deserialize, Serialize};
 
 use crate::error::RunError;
-use crate::record::RecordHistory;
-use crate::rundir::replace_dir;
+use crate::output::record::RecordHistory;
+use crate::output::rundir::replace_dir;
 use crate::train::{LoopState, Resume, Snapshot};
 
 /// The contents of `state.json`.

@@ -5,16 +5,14 @@
 //! every seed's environments and one learner every seed's agent, and each seed
 //! computes exactly what it computes alone ([`train`]).
 
-use boxworld::{Batch, BatchState, BoxWorldConfig, Drift, Dynamics};
+use boxworld::{Batch, BatchState, Dynamics};
 use glam::Vec2;
-use oracle::AnyOracle;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use sac_flow::{ReplayBuffer, Sac, Team, UpdateStats, stream_seed};
 use serde::{Deserialize, Serialize};
-use shaping::Shaping;
 
-use crate::metrics::{EpisodeMetrics, Metrics, Summary, summarize};
+use crate::metrics::Summary;
 
 /// A point of the training curve.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -27,7 +25,13 @@ pub struct EvalPoint {
     pub summary: Summary,
 }
 
-use crate::config::Built;
+pub mod checkpoint;
+mod evaluate;
+mod experiment;
+
+pub use evaluate::{EvalPolicy, Evaluation, Stepped, evaluate_all};
+pub use experiment::{Experiment, World};
+
 pub use crate::config::{LrSchedule, RecordConfig, RunConfig, TrainConfig};
 pub use crate::error::RunError;
 
@@ -397,218 +401,5 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
                 *latest = Some((team.updates(), evaluation));
             }
         }
-    }
-}
-
-/// Runs `eval_episodes` episodes of each agent's frozen policy on `dynamics`,
-/// agent `k` of `learners` (their agents in order) in experiment `k`'s
-/// evaluation (the same starts every time), each learner acting in one call per
-/// step.
-pub fn evaluate_all(
-    experiments: &[&Experiment],
-    learners: &mut [Sac],
-    dynamics: Dynamics,
-    policy: EvalPolicy,
-) -> Result<Vec<Evaluation>, RunError> {
-    let agents: usize = learners.iter().map(Sac::agents).sum();
-    if experiments.len() != agents {
-        return Err(RunError::Batch(format!("{} evaluations for learners of {agents} agents", experiments.len())));
-    }
-    let mut runs: Vec<EvalRun> = experiments.iter().map(|e| e.eval_run(dynamics)).collect::<Result<_, _>>()?;
-    let horizon = experiments.iter().map(|e| e.config.env.horizon).max().unwrap_or(0);
-    let mut obs: Vec<f32> = Vec::new();
-    for _ in 0..horizon {
-        obs.clear();
-        runs.iter().for_each(|r| obs.extend_from_slice(&r.obs));
-        let actions = Sac::act_each(learners, &obs, policy == EvalPolicy::Deterministic)?;
-        let mut at = 0;
-        for r in &mut runs {
-            let len = r.obs.len() / r.batch.obs_dim() * 2;
-            r.step(&actions[at..at + len])?;
-            at += len;
-        }
-    }
-    Ok(runs.into_iter().zip(experiments).map(|(r, e)| r.finish(&e.metrics)).collect())
-}
-
-/// One experiment's evaluation in progress.
-struct EvalRun {
-    batch: Batch,
-    obs: Vec<f32>,
-    states: Vec<Vec<Vec2>>,
-    steps: Vec<Vec<Stepped>>,
-    ended: Vec<Option<bool>>,
-}
-
-impl EvalRun {
-    fn step(&mut self, actions: &[f32]) -> Result<(), RunError> {
-        let batch = &mut self.batch;
-        batch.step(actions)?;
-        for (k, fin) in batch.final_obs().chunks(batch.obs_dim()).enumerate() {
-            if self.ended[k].is_none() {
-                self.states[k].push(Vec2::new(fin[0], fin[1]));
-                let (terminated, truncated) = (batch.terminated()[k], batch.truncated()[k]);
-                self.steps[k].push(Stepped {
-                    base: batch.base_rewards()[k],
-                    shaping: batch.shaping_rewards()[k],
-                    terminated,
-                    truncated,
-                });
-                if terminated || truncated {
-                    self.ended[k] = Some(terminated);
-                }
-            }
-        }
-        self.obs.copy_from_slice(batch.obs());
-        Ok(())
-    }
-
-    fn finish(self, metrics: &Metrics<AnyOracle>) -> Evaluation {
-        let episodes: Vec<EpisodeMetrics> =
-            self.states.iter().zip(&self.ended).map(|(s, e)| metrics.episode(s, e.unwrap_or(false))).collect();
-        Evaluation { summary: summarize(&episodes), episodes, states: self.states, steps: self.steps }
-    }
-}
-
-/// What an evaluation measured.
-#[derive(Debug, Clone)]
-pub struct Evaluation {
-    /// The summary over all episodes.
-    pub summary: Summary,
-    /// Each episode's metrics.
-    pub episodes: Vec<EpisodeMetrics>,
-    /// Each episode's visited states `s_0, …, s_T`.
-    pub states: Vec<Vec<Vec2>>,
-    /// Each episode's transitions as the environment stepped them: `steps[e][k]`
-    /// is the transition from `states[e][k]` to `states[e][k + 1]`.
-    pub steps: Vec<Vec<Stepped>>,
-}
-
-/// One evaluation transition's rewards and flags, as the environment reported them.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stepped {
-    /// The task's reward.
-    pub base: f32,
-    /// The shaping reward of the run's design (not paid to the frozen policy,
-    /// recorded for analysis).
-    pub shaping: f32,
-    /// The episode ended at the goal.
-    pub terminated: bool,
-    /// The episode ended at the horizon.
-    pub truncated: bool,
-}
-
-/// How the frozen policy picks its actions in an evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EvalPolicy {
-    /// The deterministic action (the tanh-Gaussian's mean, the flow's image of `z = 0`).
-    Deterministic,
-    /// A sample of the policy, as a deployed SAC agent is often run. It draws from
-    /// libtorch's generator, so it belongs after training, where it cannot change
-    /// the training run.
-    Stochastic,
-}
-
-impl EvalPolicy {
-    /// Its name in files: `deterministic` or `stochastic`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Deterministic => "deterministic",
-            Self::Stochastic => "stochastic",
-        }
-    }
-}
-
-/// A run's configuration, resolved, and built once into what training and
-/// evaluation use: the oracle, the shaping reward and the metrics (with the
-/// oracle's level set traced, once for every evaluation).
-#[derive(Debug, Clone)]
-pub struct Experiment {
-    config: RunConfig,
-    shaping: Shaping,
-    metrics: Metrics<AnyOracle>,
-    world: World,
-}
-
-/// The drifts the two dynamics add to the nominal box world (none by default):
-/// the simulator's learned correction, and the structured part of the "real"
-/// world the learner never sees.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct World {
-    /// Added to every simulator step (training, and evaluation on the simulator).
-    pub simulator: Option<Drift>,
-    /// Added to every real step (evaluation on the real dynamics).
-    pub real: Option<Drift>,
-}
-
-impl Experiment {
-    /// Resolves and checks `run` (as [`RunConfig::resolved`] does) and builds it,
-    /// each part once.
-    pub fn new(run: &RunConfig) -> Result<Self, RunError> {
-        let Built { config, shaping, metrics } = run.clone().build_on(None)?;
-        Ok(Self { config, shaping, metrics, world: World::default() })
-    }
-
-    /// The run of `run` on another oracle than its config's (a learned `U`, for
-    /// example), in `world`; `run.oracle` is not used.
-    pub fn with_world(run: &RunConfig, oracle: AnyOracle, world: World) -> Result<Self, RunError> {
-        let Built { config, shaping, metrics } = run.clone().build_on(Some(oracle))?;
-        Ok(Self { config, shaping, metrics, world })
-    }
-
-    /// The same run with another seed (`train.seed` and `learner.seed`): nothing
-    /// is built again, since nothing built depends on the seed.
-    pub fn with_seed(&self, seed: u64) -> Self {
-        let mut run = self.clone();
-        (run.config.train.seed, run.config.learner.seed) = (seed, seed);
-        run
-    }
-
-    /// The drift the given dynamics add.
-    pub fn drift(&self, dynamics: Dynamics) -> Option<Drift> {
-        match dynamics {
-            Dynamics::Simulator => self.world.simulator.clone(),
-            Dynamics::Real => self.world.real.clone(),
-        }
-    }
-
-    /// The resolved configuration: what the run saves as `config.json`.
-    pub fn config(&self) -> &RunConfig {
-        &self.config
-    }
-
-    /// The uncertainty oracle `U`.
-    pub fn oracle(&self) -> &AnyOracle {
-        self.metrics.oracle()
-    }
-
-    /// The shaping reward of the run's design.
-    pub fn shaping(&self) -> &Shaping {
-        &self.shaping
-    }
-
-    /// The metrics, with the level set traced.
-    pub fn metrics(&self) -> &Metrics<AnyOracle> {
-        &self.metrics
-    }
-
-    /// Runs `eval_episodes` episodes of the frozen policy (a one-agent learner) on
-    /// `dynamics`, from the evaluation's own random stream (the same starts every
-    /// time).
-    pub fn evaluate(&self, sac: &mut Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
-        Ok(evaluate_all(&[self], std::slice::from_mut(sac), dynamics, policy)?.pop().expect("one evaluation"))
-    }
-
-    /// The evaluation's environments, reset, with nothing recorded yet.
-    fn eval_run(&self, dynamics: Dynamics) -> Result<EvalRun, RunError> {
-        let run = &self.config;
-        let n = run.train.eval_episodes;
-        let env = BoxWorldConfig { dynamics, ..run.env.clone() };
-        let mut batch =
-            Batch::new(env, self.oracle().clone(), self.shaping.clone(), n, stream_seed(run.train.seed, "eval", 0))?;
-        batch.set_drift(self.drift(dynamics));
-        let states: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
-        let obs = batch.obs().to_vec();
-        Ok(EvalRun { batch, obs, states, steps: vec![Vec::new(); n], ended: vec![None; n] })
     }
 }

@@ -1,6 +1,9 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests (each test file uses some of them).
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+
+use experiments::train::{RunConfig, TrainConfig};
 
 /// Every file and folder under `dir`, depth first.
 pub fn walk(dir: &Path) -> Vec<PathBuf> {
@@ -13,4 +16,37 @@ pub fn walk(dir: &Path) -> Vec<PathBuf> {
         out.push(p);
     }
     out
+}
+
+/// A run small enough for a test: a 32-unit Gaussian actor, 480 environment
+/// steps on 4 environments, an evaluation of 3 episodes every 30 updates, seed 3;
+/// pure exploration on one bump, or goal-directed on two (`goal`).
+pub fn tiny(shaping: &str, goal: bool) -> RunConfig {
+    let (oracle, task, time) = if goal {
+        (
+            r#"{"kind": "sum_of_bumps", "bumps": [{"center": [0.5, 0.5], "sigma": 0.08}, {"center": [0.2, 0.8], "sigma": 0.08}]}"#,
+            r#"{"kind": "goal_directed"}"#,
+            r#""linear""#,
+        )
+    } else {
+        (r#"{"kind": "gaussian", "center": [0.5, 0.5], "sigma": 0.12}"#, r#"{"kind": "pure_exploration"}"#, r#""none""#)
+    };
+    let mut run: RunConfig = serde_json::from_str(&format!(
+        r#"{{"oracle": {oracle}, "shaping": {{"kind": "{shaping}"}}, "env": {{"task": {task}, "time_embedding": {time}}},
+            "learner": {{"actor": {{"kind": "gaussian", "hidden": 32}}, "critic_hidden": 32, "batch_size": 32}}}}"#
+    ))
+    .unwrap();
+    run.train = TrainConfig {
+        n_envs: 4,
+        env_steps: 480,
+        warmup_steps: 240,
+        updates_per_step: 1,
+        eval_every_updates: 30,
+        eval_episodes: 3,
+        seed: 3,
+        lr_schedule: Default::default(),
+        checkpoint_every_updates: 0,
+    };
+    run.record.log_every_updates = 20;
+    run
 }

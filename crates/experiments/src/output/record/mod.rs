@@ -36,41 +36,33 @@
 //! time. A viewer that goes away mid-run costs only its own stream: training
 //! goes on and the file keeps everything. All logging happens on the caller's
 //! thread (`set_time` is per thread).
+//!
+//! The layout is built in `blueprint`, the viewer is started or probed in
+//! `viewer`; the frontier loop's recording, which shares the helpers here, lives
+//! with the loop ([`crate::frontier::record`]).
 
 use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use rerun::RecordingStream;
-use rerun::blueprint::components::{PanelState, PlayState};
-use rerun::blueprint::{
-    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView, TimePanel, TimeSeriesView,
-    Vertical,
-};
 use rerun::sink::{FileSink, GrpcSink, LogSink};
 use sac_flow::UpdateStats;
 use serde::{Deserialize, Serialize};
 use tempfile::TempPath;
 
-use crate::metrics::{Metric, Scenario, Summary, Unit};
-use crate::scene::{Scene, drawn_points};
-use crate::train::{EvalPoint, RunError};
+use crate::error::RunError;
+use crate::metrics::{Scenario, Summary};
+use crate::output::rundir;
+use crate::output::scene::{Scene, drawn_points};
+use crate::train::EvalPoint;
 
-/// Where a recording streams besides its file.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
-pub enum Viewer {
-    /// Only the file.
-    #[default]
-    None,
-    /// Start a Rerun viewer (the `rerun` binary on `PATH`) and stream to it.
-    Spawn,
-    /// Stream to a running viewer at this gRPC URL
-    /// (`rerun+http://127.0.0.1:9876/proxy` is the viewer's default).
-    Connect(String),
-}
+mod blueprint;
+mod viewer;
 
-/// The default URL of a local Rerun viewer.
-pub const DEFAULT_VIEWER_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+pub use blueprint::{blueprint, send_blueprint};
+pub(crate) use blueprint::{opening_at_the_end, send_layout};
+pub use viewer::{DEFAULT_VIEWER_URL, Viewer, check_viewer, spawn_viewer};
 
 /// The application id of every frontier recording.
 pub const APPLICATION_ID: &str = "frontier";
@@ -87,19 +79,6 @@ pub const VISITATION_CELLS: usize = 64;
 
 /// The dynamics an evaluation ran on, as named in entity paths.
 const DYNAMICS: [&str; 2] = ["simulator", "real"];
-
-/// Starts a Rerun viewer for [`Viewer::Spawn`] (once per process is enough: later
-/// recordings connect to the same viewer).
-pub fn spawn_viewer() -> Result<(), RunError> {
-    match rerun::spawn(&rerun::SpawnOptions::default()) {
-        Ok(_) => Ok(()),
-        Err(e) => Err(RunError::Record(format!(
-            "--spawn: cannot start the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` \
-             (the `rerun` binary must be on PATH; `cargo xtask reproduce` does this), or leave --spawn out \
-             and open the recording later with `cargo xtask viewer <run>/recording.rrd`"
-        ))),
-    }
-}
 
 /// What a recording logged during training, kept so that a run continued from a
 /// checkpoint can write a recording that holds all of it: the mean training
@@ -131,7 +110,7 @@ impl Recorder {
     /// starts with the blueprint and the scene. With [`Viewer::Spawn`], call
     /// [`spawn_viewer`] first.
     pub fn create(name: &str, path: &Path, viewer: &Viewer, scene: &Scene) -> Result<Self, RunError> {
-        let tmp = crate::rundir::temporary_next_to(path)?;
+        let tmp = rundir::temporary_next_to(path)?;
         let file: Box<dyn LogSink> = Box::new(
             FileSink::new(&*tmp)
                 .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?,
@@ -360,117 +339,15 @@ impl Recorder {
         // The file's footer is written when the last handle to the stream goes.
         drop(rec);
         if let Some((tmp, path)) = file {
-            crate::rundir::persist(tmp, &path)?;
+            rundir::persist(tmp, &path)?;
         }
         Ok(warning)
     }
 }
 
-/// Sends [`blueprint`] to `rec`, activated, with every chart's time axis set to
-/// the whole timeline. The viewer opens a recording at its end, and a chart
-/// without that setting would show only the last stretch of its curve; the Rust
-/// blueprint builder has no setter for it yet, so the setting is logged into the
-/// same blueprint store before the activation.
-pub fn send_blueprint(rec: &RecordingStream, scenario: Scenario) -> Result<(), RunError> {
-    let (layout, charts) = blueprint(scenario);
-    send_layout(rec, layout, &charts)
-}
-
-/// Sends `layout` to `rec`, activated, with the time axis of every chart of
-/// `charts` (blueprint paths) set to the whole timeline (see [`send_blueprint`]).
-fn send_layout(rec: &RecordingStream, layout: Blueprint, charts: &[String]) -> Result<(), RunError> {
-    use rerun::external::re_log_types::LogMsg;
-    use rerun::external::re_sdk_types::blueprint::archetypes::TimeAxis;
-    use rerun::external::re_sdk_types::blueprint::components::TimeRange;
-
-    let (staging, storage) = rerun::RecordingStreamBuilder::new(APPLICATION_ID).memory()?;
-    layout.send(&staging, rerun::blueprint::BlueprintActivation::default())?;
-    let mut msgs = storage.take();
-    let activation =
-        msgs.iter().position(|m| matches!(m, LogMsg::BlueprintActivationCommand(_))).map(|k| msgs.remove(k));
-    let Some(LogMsg::BlueprintActivationCommand(activation)) = activation else {
-        return Err(RunError::Record("the blueprint came without its activation command".into()));
-    };
-    let id = activation.blueprint_id.clone();
-    msgs.retain(|m| m.store_id() == &id);
-    let (axes, axes_storage) = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
-        .recording_id(id.recording_id().clone())
-        .blueprint()
-        .memory()?;
-    axes.set_time_sequence("blueprint", 0);
-    let everything = rerun::datatypes::TimeRange {
-        start: rerun::datatypes::TimeRangeBoundary::Infinite,
-        end: rerun::datatypes::TimeRangeBoundary::Infinite,
-    };
-    for chart in charts {
-        axes.log(format!("{chart}/TimeAxis"), &TimeAxis::new().with_view_range(TimeRange(everything)))?;
-    }
-    msgs.extend(axes_storage.take().into_iter().filter(|m| matches!(m, LogMsg::ArrowMsg(..)) && m.store_id() == &id));
-    rec.send_blueprint(msgs, activation);
-    Ok(())
-}
-
-/// The layout a recording opens in (see the module documentation), and the
-/// blueprint paths of its time-series views.
-pub fn blueprint(scenario: Scenario) -> (Blueprint, Vec<String>) {
-    let world = Spatial2DView::new("world").with_origin("/").with_contents(["+ /world/**"]);
-    let visitation = |dynamics: &str, title: &str| {
-        Spatial2DView::new(title).with_origin("/").with_contents([
-            format!("+ /visitation/{dynamics}"),
-            "+ /visitation/box".into(),
-            "+ /world/level_set".into(),
-            "+ /world/goal".into(),
-        ])
-    };
-    let mut charts = Vec::new();
-    let mut series = |title: &str, entities: &[&str]| {
-        let view = ContainerLike::from(
-            TimeSeriesView::new(title).with_origin("/").with_contents(entities.iter().map(|e| format!("+ {e}"))),
-        );
-        if let ContainerLike::View(v) = &view {
-            charts.push(v.blueprint_path().to_string());
-        }
-        view
-    };
-    // The shares and speeds share a chart; a count of steps gets its own axis.
-    let (steps, shares): (Vec<&Metric>, Vec<&Metric>) = scenario.metrics().iter().partition(|m| m.unit == Unit::Steps);
-    let entities: Vec<String> = shares.iter().map(|m| format!("/eval/{}", m.key)).collect();
-    let entities: Vec<&str> = entities.iter().map(String::as_str).collect();
-    let mut views = vec![series("evaluation (simulator)", &entities)];
-    for m in steps {
-        views.push(series(m.label, &[format!("/eval/{}", m.key).as_str()]));
-    }
-    views.push(series("losses", &["/train/critic_loss", "/train/actor_loss"]));
-    views.push(series("mean Q", &["/train/q_mean"]));
-    views.push(series("temperature α, entropy", &["/train/alpha", "/train/entropy"]));
-    let maps = Vertical::new([
-        visitation("simulator", "visitation, simulator").into(),
-        visitation("real", "visitation, real dynamics").into(),
-    ]);
-    let root =
-        Horizontal::new([world.into(), maps.into(), Vertical::new(views).into()]).with_column_shares([2.0, 1.0, 1.4]);
-    // At the end: the final policy, and the whole training curve.
-    (opening_at_the_end(root, "update"), charts)
-}
-
-/// A layout of exactly `root` (no automatic views, the side panels and the time
-/// panel collapsed) that opens at the end of `timeline`.
-fn opening_at_the_end(root: impl Into<ContainerLike>, timeline: &str) -> Blueprint {
-    Blueprint::new(root)
-        .with_auto_views(false)
-        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
-        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
-        .with_time_panel(
-            TimePanel::new()
-                .with_state(PanelState::Collapsed)
-                .with_timeline(timeline)
-                .with_play_state(PlayState::Following),
-        )
-}
-
 /// An image of `cells`² pixels with the scale that makes it cover the unit
 /// square: static, or at the current time.
-fn log_unit_image(
+pub(crate) fn log_unit_image(
     rec: &RecordingStream,
     path: &str,
     cells: usize,
@@ -487,16 +364,16 @@ fn log_unit_image(
     Ok(())
 }
 
-fn side(cells: usize) -> Result<[u32; 2], RunError> {
+pub(crate) fn side(cells: usize) -> Result<[u32; 2], RunError> {
     let n = u32::try_from(cells).map_err(|_| RunError::Record(format!("image size {cells} overflows u32")))?;
     Ok([n, n])
 }
 
-fn color([r, g, b]: [u8; 3]) -> rerun::Color {
+pub(crate) fn color([r, g, b]: [u8; 3]) -> rerun::Color {
     rerun::Color::from_rgb(r, g, b)
 }
 
-fn to_points(p: &[Vec2]) -> Vec<[f32; 2]> {
+pub(crate) fn to_points(p: &[Vec2]) -> Vec<[f32; 2]> {
     p.iter().map(|v| [v.x, v.y]).collect()
 }
 
@@ -515,141 +392,10 @@ pub fn visit_density(states: &[Vec<Vec2>], cells: usize) -> Vec<f32> {
     counts.into_iter().map(|c| if total > 0 { c as f32 / total as f32 } else { 0.0 }).collect()
 }
 
-/// Checks that a viewer listens at a `rerun+http://host:port/…` URL (for
-/// `--connect`), so that a missing viewer is an error before training, not a
-/// stalled stream after it.
-pub fn check_viewer(url: &str) -> Result<(), RunError> {
-    let rest = url
-        .split_once("://")
-        .map(|(_, r)| r)
-        .ok_or_else(|| RunError::Record(format!("--connect: `{url}` is not a URL such as {DEFAULT_VIEWER_URL}")))?;
-    let authority = rest.split('/').next().unwrap_or(rest);
-    let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(authority)
-        .map_err(|e| RunError::Record(format!("--connect: cannot resolve `{authority}` of `{url}` (expected host:port, as in {DEFAULT_VIEWER_URL}): {e}")))?
-        .collect();
-    let timeout = std::time::Duration::from_secs(2);
-    if addrs.iter().any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok()) {
-        Ok(())
-    } else {
-        Err(RunError::Record(format!(
-            "--connect: no Rerun viewer listens at {url}; start one (`cargo xtask viewer`), or use --spawn"
-        )))
-    }
-}
-
 /// The scenario's metrics of a summary ([`Scenario::metrics`]), by key;
 /// undefined ones (`None`) are left out.
 pub fn summary_scalars(s: &Summary, scenario: Scenario) -> Vec<(&'static str, f64)> {
     scenario.metrics().iter().filter_map(|m| Some((m.key, m.of(s)?))).collect()
-}
-
-/// The frontier loop's recording (`docs/frontier-loop.md`): on the `round`
-/// timeline, for each design, the simulator's true error `‖d − ĝ_k‖` as an image,
-/// the edge of the known region `U_k = U_mid` (white) and the round's deployed
-/// episodes (red); and the known area, the unsafe fraction and the bound's hit
-/// rate of every design as charts. It opens at the last round, one map per
-/// design side by side above the charts. Written to `path` through a temporary
-/// file.
-pub fn frontier_recording(
-    path: &Path,
-    name: &str,
-    config: &crate::frontier::LoopConfig,
-    designs: &[(&str, &[crate::frontier::Round])],
-) -> Result<(), RunError> {
-    use oracle::{LevelSetGrid, extract_level_set};
-    let tmp = crate::rundir::temporary_next_to(path)?;
-    let sink = FileSink::new(&*tmp)
-        .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?;
-    let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
-        .recording_name(name)
-        .set_sinks(vec![Box::new(sink) as Box<dyn LogSink>])?;
-    let maps: Vec<ContainerLike> = designs
-        .iter()
-        .map(|(d, _)| Spatial2DView::new(*d).with_origin("/").with_contents([format!("+ /{d}/**")]).into())
-        .collect();
-    let mut charts = Vec::new();
-    let mut series = |title: &str, metric: &str| {
-        let view = ContainerLike::from(
-            TimeSeriesView::new(title)
-                .with_origin("/")
-                .with_contents(designs.iter().map(|(d, _)| format!("+ /metrics/{metric}/{d}"))),
-        );
-        if let ContainerLike::View(v) = &view {
-            charts.push(v.blueprint_path().to_string());
-        }
-        view
-    };
-    let views = vec![
-        series("known area (U < U_mid)", "known_area"),
-        series("unsafe fraction of deployed steps", "unsafe_fraction"),
-        series("bound's hit rate on held-out real steps", "bound_hit_rate"),
-    ];
-    let root = Vertical::new([Horizontal::new(maps).into(), Horizontal::new(views).into()]).with_row_shares([2.0, 1.0]);
-    let layout = opening_at_the_end(root, "round");
-    send_layout(&rec, layout, &charts)?;
-    let cells = 64;
-    let center =
-        |k: usize| Vec2::new(((k % cells) as f32 + 0.5) / cells as f32, ((k / cells) as f32 + 0.5) / cells as f32);
-    let top = (0..cells * cells).map(|k| config.world.drift(center(k)).length()).fold(f32::MIN_POSITIVE, f32::max);
-    const SERIES: [[u8; 3]; 3] = [[214, 39, 40], [31, 119, 180], [44, 160, 44]];
-    for (i, (design, rounds)) in designs.iter().enumerate() {
-        // One colour per design in every chart, as in the PNG figure.
-        for metric in ["known_area", "unsafe_fraction", "bound_hit_rate"] {
-            let path = format!("metrics/{metric}/{design}");
-            let c = color(SERIES[i % SERIES.len()]);
-            rec.log_static(
-                path.clone(),
-                &rerun::SeriesLines::new().with_colors([c]).with_names([*design]).with_widths([2.0]),
-            )?;
-            rec.log_static(path, &rerun::SeriesPoints::new().with_colors([c]).with_marker_sizes([4.0]))?;
-        }
-        // The paper's orientation: `y` up.
-        rec.log_static(*design, &rerun::Transform3D::from_translation_scale([0.0, 1.0, 0.0], [1.0, -1.0, 1.0]))?;
-        rec.log_static(
-            format!("{design}/box"),
-            &rerun::LineStrips2D::new([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]])
-                .with_colors([rerun::Color::from_rgb(90, 90, 90)]),
-        )?;
-        for round in rounds.iter() {
-            let m = &round.metrics;
-            rec.set_time_sequence("round", m.round as i64);
-            let rgb: Vec<u8> = (0..cells * cells)
-                .flat_map(|k| {
-                    let s = center(k);
-                    let e = (config.world.drift(s) - round.model.correction.at(s)).length();
-                    let c = ViridisRGB.get_color_normalized(e, 0.0, top);
-                    [c.0, c.1, c.2]
-                })
-                .collect();
-            log_unit_image(&rec, &format!("{design}/error"), cells, rerun::Image::from_rgb24(rgb, side(cells)?), true)?;
-            let edge =
-                extract_level_set(&round.model.u, config.u_mid, &LevelSetGrid::unit_square(96)).unwrap_or_default();
-            rec.log(
-                format!("{design}/known_edge"),
-                &rerun::LineStrips2D::new(edge.iter().map(|c| to_points(&drawn_points(c))))
-                    .with_colors([color(LEVEL_SET_COLOR)])
-                    .with_radii([0.003])
-                    .with_draw_order(20.0),
-            )?;
-            rec.log(
-                format!("{design}/deployed"),
-                &rerun::LineStrips2D::new(round.paths.iter().map(|p| to_points(p)))
-                    .with_colors([rerun::Color::from_rgb(230, 50, 50)])
-                    .with_radii([0.0015])
-                    .with_draw_order(30.0),
-            )?;
-            let mut scalars = vec![("known_area", m.known_area), ("bound_hit_rate", m.bound_hit_rate)];
-            if m.deployed_steps > 0 {
-                scalars.push(("unsafe_fraction", m.unsafe_fraction));
-            }
-            for (metric, x) in scalars {
-                rec.log(format!("metrics/{metric}/{design}"), &rerun::Scalars::single(x))?;
-            }
-        }
-    }
-    rec.flush_blocking().map_err(|e| RunError::Record(e.to_string()))?;
-    drop(rec);
-    crate::rundir::persist(tmp, path)
 }
 
 #[cfg(test)]

@@ -1,0 +1,148 @@
+//! Step 4 of a round and what it measures: the frozen policy on the real world,
+//! the bound's hit rate and the round's metrics.
+
+use std::collections::HashSet;
+
+use boxworld::{Batch, BoxWorldConfig, Drift, Dynamics, TimeEmbedding, Transitions};
+use glam::Vec2;
+use oracle::{AnyOracle, Oracle};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use sac_flow::Sac;
+use shaping::Shaping;
+
+use super::model::{Model, step_error};
+use super::{LoopConfig, RoundMetrics, WorldConfig};
+use crate::error::RunError;
+
+/// The cells of an `m × m` grid over the box that `states` (flat `[x, y, …]`) visit.
+pub(super) fn cells(states: &[f32], m: usize) -> HashSet<(usize, usize)> {
+    let cell = |x: f32| ((x * m as f32) as usize).min(m - 1);
+    states.chunks_exact(2).map(|p| (cell(p[0]), cell(p[1]))).collect()
+}
+
+/// What a deployment collected.
+pub struct Deployment {
+    /// The transitions of every episode up to its end.
+    pub data: Transitions,
+    /// Steps where the simulator's error exceeded the bound.
+    pub unsafe_steps: usize,
+    /// Episodes that reached the goal.
+    pub successes: usize,
+    /// Each episode's visited states.
+    pub paths: Vec<Vec<Vec2>>,
+}
+
+/// Runs `episodes` episodes of the frozen policy `sac` on the real world from the
+/// deployment's random stream, one episode per environment.
+pub fn deploy(
+    sac: &mut Sac,
+    env: &BoxWorldConfig,
+    model: &Model,
+    world: &Drift,
+    episodes: usize,
+    seed: u64,
+) -> Result<Deployment, RunError> {
+    let env = BoxWorldConfig { dynamics: Dynamics::Simulator, ..env.clone() };
+    let limit = env.action_limit;
+    let mut batch = Batch::new(env.clone(), AnyOracle::Grid(model.u.clone()), Shaping::None, episodes, seed)?;
+    batch.set_drift(Some(world.clone()));
+    let mut data = Transitions::new(2);
+    let (mut unsafe_steps, mut successes) = (0, 0);
+    let mut paths: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
+    let mut ended = vec![false; episodes];
+    let mut obs = batch.obs().to_vec();
+    for _ in 0..env.horizon {
+        let before = batch.positions().to_vec();
+        let actions = sac.act(&obs, true)?;
+        batch.step(&actions)?;
+        let od = batch.obs_dim();
+        for k in 0..episodes {
+            if ended[k] {
+                continue;
+            }
+            let fin = &batch.final_obs()[k * od..k * od + 2];
+            let (s, a, sn) = (
+                Vec2::new(before[2 * k], before[2 * k + 1]),
+                Vec2::new(actions[2 * k], actions[2 * k + 1]),
+                Vec2::new(fin[0], fin[1]),
+            );
+            data.push_batch(&s.to_array(), &a.to_array(), &sn.to_array()).expect("finite values");
+            paths[k].push(sn);
+            if step_error(model, s, a, sn, limit) > model.bound_scale * model.u.value(&s.to_array()) {
+                unsafe_steps += 1;
+            }
+            if batch.terminated()[k] {
+                successes += 1;
+            }
+            ended[k] = batch.terminated()[k] || batch.truncated()[k];
+        }
+        obs.copy_from_slice(batch.obs());
+    }
+    Ok(Deployment { data, unsafe_steps, successes, paths })
+}
+
+/// Fraction of held-out real transitions where the bound holds: starts on a grid
+/// over the box, uniform random actions, one real step each.
+pub(super) fn bound_hit_rate(
+    config: &LoopConfig,
+    model: &Model,
+    world: &Drift,
+    env: &BoxWorldConfig,
+    seed: u64,
+) -> Result<f64, RunError> {
+    let m = config.check_per_axis;
+    let limit = env.action_limit;
+    let check_env =
+        BoxWorldConfig { dynamics: Dynamics::Simulator, time_embedding: TimeEmbedding::None, ..env.clone() };
+    let mut batch = Batch::new(check_env, AnyOracle::Grid(model.u.clone()), Shaping::None, m * m, seed)?;
+    batch.set_drift(Some(world.clone()));
+    let starts: Vec<f32> =
+        (0..m * m).flat_map(|k| [((k % m) as f32 + 0.5) / m as f32, ((k / m) as f32 + 0.5) / m as f32]).collect();
+    batch.reset_to(&starts)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let actions: Vec<f32> = (0..2 * m * m).map(|_| rng.random_range(-limit..=limit)).collect();
+    batch.step(&actions)?;
+    let held = (0..m * m)
+        .filter(|&k| {
+            let s = Vec2::new(starts[2 * k], starts[2 * k + 1]);
+            let a = Vec2::new(actions[2 * k], actions[2 * k + 1]);
+            let sn = Vec2::new(batch.final_obs()[2 * k], batch.final_obs()[2 * k + 1]);
+            step_error(model, s, a, sn, limit) <= model.bound_scale * model.u.value(&s.to_array())
+        })
+        .count();
+    Ok(held as f64 / (m * m) as f64)
+}
+
+/// The round's fit metrics (everything but what a deployment adds).
+pub(super) fn measure(
+    config: &LoopConfig,
+    round: usize,
+    data: &Transitions,
+    model: &Model,
+    world: &WorldConfig,
+    hit: f64,
+) -> RoundMetrics {
+    let m = config.area_cells;
+    let centers = (0..m * m).map(|k| Vec2::new(((k % m) as f32 + 0.5) / m as f32, ((k / m) as f32 + 0.5) / m as f32));
+    let (mut known, mut error) = (0usize, 0.0_f64);
+    for s in centers {
+        known += (model.u.value(&s.to_array()) < config.u_mid) as usize;
+        error += f64::from((world.drift(s) - model.correction.at(s)).length());
+    }
+    // Assumption 1, checked with g0 = 0: the report's smallest gradient is the number.
+    let regular = oracle::check_regularity(&model.u, config.u_mid, 0.0, &oracle::LevelSetGrid::unit_square(128)).ok();
+    RoundMetrics {
+        round,
+        transitions: data.len(),
+        known_area: known as f64 / (m * m) as f64,
+        sim_error: error / (m * m) as f64,
+        bound_scale: model.bound_scale,
+        bound_hit_rate: hit,
+        level_set_min_grad: regular.map(|r| r.min_grad_norm),
+        new_area: 0.0,
+        unsafe_fraction: 0.0,
+        success: None,
+        deployed_steps: 0,
+    }
+}

@@ -1,0 +1,92 @@
+//! A run's configuration built once into what training and evaluation use.
+
+use boxworld::{Drift, Dynamics};
+use oracle::AnyOracle;
+use sac_flow::Sac;
+use shaping::Shaping;
+
+use super::{EvalPolicy, Evaluation, evaluate_all};
+use crate::config::{Built, RunConfig};
+use crate::error::RunError;
+use crate::metrics::Metrics;
+
+/// A run's configuration, resolved, and built once into what training and
+/// evaluation use: the oracle, the shaping reward and the metrics (with the
+/// oracle's level set traced, once for every evaluation).
+#[derive(Debug, Clone)]
+pub struct Experiment {
+    pub(super) config: RunConfig,
+    shaping: Shaping,
+    metrics: Metrics<AnyOracle>,
+    pub(super) world: World,
+}
+
+/// The drifts the two dynamics add to the nominal box world (none by default):
+/// the simulator's learned correction, and the structured part of the "real"
+/// world the learner never sees.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct World {
+    /// Added to every simulator step (training, and evaluation on the simulator).
+    pub simulator: Option<Drift>,
+    /// Added to every real step (evaluation on the real dynamics).
+    pub real: Option<Drift>,
+}
+
+impl Experiment {
+    /// Resolves and checks `run` (as [`RunConfig::resolved`] does) and builds it,
+    /// each part once.
+    pub fn new(run: &RunConfig) -> Result<Self, RunError> {
+        let Built { config, shaping, metrics } = run.clone().build_on(None)?;
+        Ok(Self { config, shaping, metrics, world: World::default() })
+    }
+
+    /// The run of `run` on another oracle than its config's (a learned `U`, for
+    /// example), in `world`; `run.oracle` is not used.
+    pub fn with_world(run: &RunConfig, oracle: AnyOracle, world: World) -> Result<Self, RunError> {
+        let Built { config, shaping, metrics } = run.clone().build_on(Some(oracle))?;
+        Ok(Self { config, shaping, metrics, world })
+    }
+
+    /// The same run with another seed (`train.seed` and `learner.seed`): nothing
+    /// is built again, since nothing built depends on the seed.
+    pub fn with_seed(&self, seed: u64) -> Self {
+        let mut run = self.clone();
+        (run.config.train.seed, run.config.learner.seed) = (seed, seed);
+        run
+    }
+
+    /// The drift the given dynamics add.
+    pub fn drift(&self, dynamics: Dynamics) -> Option<Drift> {
+        match dynamics {
+            Dynamics::Simulator => self.world.simulator.clone(),
+            Dynamics::Real => self.world.real.clone(),
+        }
+    }
+
+    /// The resolved configuration: what the run saves as `config.json`.
+    pub fn config(&self) -> &RunConfig {
+        &self.config
+    }
+
+    /// The uncertainty oracle `U`.
+    pub fn oracle(&self) -> &AnyOracle {
+        self.metrics.oracle()
+    }
+
+    /// The shaping reward of the run's design.
+    pub fn shaping(&self) -> &Shaping {
+        &self.shaping
+    }
+
+    /// The metrics, with the level set traced.
+    pub fn metrics(&self) -> &Metrics<AnyOracle> {
+        &self.metrics
+    }
+
+    /// Runs `eval_episodes` episodes of the frozen policy (a one-agent learner) on
+    /// `dynamics`, from the evaluation's own random stream (the same starts every
+    /// time).
+    pub fn evaluate(&self, sac: &mut Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
+        Ok(evaluate_all(&[self], std::slice::from_mut(sac), dynamics, policy)?.pop().expect("one evaluation"))
+    }
+}
