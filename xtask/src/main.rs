@@ -199,10 +199,11 @@ fn release_binary() -> PathBuf {
     target_dir().join("release").join("frontier-reproduce")
 }
 
-/// A JSON file's contents, or an error naming the file.
+/// A JSON file's contents, or an error naming the file (a key named twice in
+/// one object is refused: `metrics::files::parse_json`).
 fn read_json(path: &Path) -> Result<serde_json::Value> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
+    metrics::files::parse_json(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }
 
 mod bench;

@@ -126,6 +126,8 @@ impl Sweep {
         let path = std::path::absolute(path).with_context(|| format!("{}: not a usable path", path.display()))?;
         let text =
             fs::read_to_string(&path).with_context(|| format!("cannot read the sweep file {}", path.display()))?;
+        // A key named twice is refused first (serde would keep the last).
+        metrics::files::parse_json(&text).with_context(|| format!("{}: not a valid sweep file", path.display()))?;
         let file: SweepFile =
             serde_json::from_str(&text).with_context(|| format!("{}: not a valid sweep file", path.display()))?;
         let here = path.parent().expect("a file has a folder");

@@ -152,10 +152,12 @@ pub use metrics::files::merge;
 /// The file name of what a profile's designs share in one scenario folder.
 pub const SCENARIO_FILE: &str = "scenario.json";
 
-fn read_json(path: &std::path::Path) -> Result<serde_json::Value, RunError> {
+/// A config file's JSON (a key named twice in one object is refused, with its
+/// line: `metrics::files::parse_json`).
+pub(crate) fn read_json(path: &std::path::Path) -> Result<serde_json::Value, RunError> {
     let text = std::fs::read_to_string(path).map_err(|e| RunError::io(path, e))?;
-    serde_json::from_str(&text)
-        .map_err(|e| RunError::ConfigFile { path: path.into(), problem: format!("not JSON: {e}") })
+    metrics::files::parse_json(&text)
+        .map_err(|e| RunError::ConfigFile { path: path.into(), problem: format!("not valid JSON: {e}") })
 }
 
 fn at_least(field: &str, x: usize, lo: usize, hi: usize) -> Result<(), ConfigError> {
@@ -349,13 +351,33 @@ impl RunConfig {
         let t = &self.train;
         at_least("train.n_envs", t.n_envs, 1, limits::ENVS)?;
         at_least("train.env_steps", t.env_steps, 1, usize::MAX / 2)?;
-        at_least("train.updates_per_step", t.updates_per_step, 0, limits::UPDATES_PER_STEP)?;
+        at_least("train.updates_per_step", t.updates_per_step, 1, limits::UPDATES_PER_STEP)?;
         at_least("train.eval_episodes", t.eval_episodes, 1, limits::ENVS)?;
         if t.warmup_steps >= t.env_steps {
             return Err(ConfigError::new(
                 "train.warmup_steps",
                 format!("below train.env_steps ({}), or the learner never acts", t.env_steps),
                 t.warmup_steps,
+            ));
+        }
+        // Each step moves all `n_envs` environments, so the learner acts in
+        // ⌈env_steps/n_envs⌉ − ⌈warmup_steps/n_envs⌉ steps: none when both round up
+        // to the same step, and a run would end with no update at all.
+        if crate::train::total_updates(t) == 0 {
+            return Err(ConfigError::new(
+                "train.env_steps",
+                format!(
+                    "enough steps for one update after the warm-up: with train.n_envs {} every step moves {} \
+                     environments, and train.warmup_steps {} already takes step {} of {}; raise env_steps above {} \
+                     or lower n_envs",
+                    t.n_envs,
+                    t.n_envs,
+                    t.warmup_steps,
+                    t.warmup_steps.div_ceil(t.n_envs),
+                    t.env_steps.div_ceil(t.n_envs),
+                    t.warmup_steps.div_ceil(t.n_envs) * t.n_envs,
+                ),
+                t.env_steps,
             ));
         }
 

@@ -202,7 +202,7 @@ fn leaves(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) 
 }
 
 /// The fields in which two configs differ, as `field: A there, B here`.
-fn config_differences(saved: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
+pub(crate) fn config_differences(saved: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
     let (mut a, mut b) = (Vec::new(), Vec::new());
     leaves("", saved, &mut a);
     leaves("", now, &mut b);
@@ -216,6 +216,29 @@ fn config_differences(saved: &serde_json::Value, now: &serde_json::Value) -> Vec
         .filter(|k| a.get(*k) != b.get(*k))
         .map(|k| format!("{k}: {} in the run, {} now", a.get(k).unwrap_or(&missing), b.get(k).unwrap_or(&missing)))
         .collect()
+}
+
+/// Checks that the run in `dir` was made with `run`'s (resolved) config, as
+/// `--resume` needs of every run it continues or keeps, finished or not: the
+/// differing fields are named. A run folder without a readable `config.json`
+/// cannot be checked, and is refused.
+pub fn same_config(dir: &Path, run: &RunConfig) -> Result<(), RunError> {
+    let refuse = |problem: String| RunError::Resume { dir: dir.to_path_buf(), problem };
+    let path = RunDir::at(dir).config();
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| refuse(format!("its config.json cannot be read ({e}), so the run cannot be checked")))?;
+    let saved: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| refuse(format!("its config.json is not JSON ({e})")))?;
+    // Through the text, as `config.json` was written: `f32` fields keep their decimals.
+    let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(run)?)?;
+    let differences = config_differences(&saved, &now);
+    if !differences.is_empty() {
+        return Err(refuse(format!(
+            "it was made with another config; a resumed run must be the same run. Differences:\n  {}",
+            differences.join("\n  ")
+        )));
+    }
+    Ok(())
 }
 
 /// Where a run in `dir` continues from: its final checkpoint when training had
@@ -234,21 +257,7 @@ fn find_resume(
     } else {
         return Ok(None);
     };
-    let refuse = |problem: String| RunError::Resume { dir: dir.root().to_path_buf(), problem };
-    let path = dir.config();
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| refuse(format!("its config.json cannot be read ({e}), so the checkpoint cannot be checked")))?;
-    let saved: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| refuse(format!("its config.json is not JSON ({e})")))?;
-    // Through the text, as `config.json` was written: `f32` fields keep their decimals.
-    let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(run)?)?;
-    let differences = config_differences(&saved, &now);
-    if !differences.is_empty() {
-        return Err(refuse(format!(
-            "it was made with another config; a resumed run must be the same run. Differences:\n  {}",
-            differences.join("\n  ")
-        )));
-    }
+    same_config(dir.root(), run)?;
     let (resume, history) = checkpoint::load(&from, device)?;
     Ok(Some((resume, history, finished)))
 }

@@ -32,6 +32,7 @@ fn every_bad_value_names_its_field() {
         ("goal-directed", "/train/n_envs", huge.clone(), "train.n_envs"),
         ("goal-directed", "/train/eval_episodes", json!(0), "train.eval_episodes"),
         ("goal-directed", "/train/warmup_steps", json!(10_000_000), "train.warmup_steps"),
+        ("goal-directed", "/train/updates_per_step", json!(0), "train.updates_per_step"),
         ("goal-directed", "/learner/batch_size", huge.clone(), "learner.batch_size"),
         ("goal-directed", "/learner/critic_hidden", huge.clone(), "learner.critic_hidden"),
         ("goal-directed", "/learner/replay_capacity", huge.clone(), "learner.replay_capacity"),
@@ -58,6 +59,16 @@ fn every_bad_value_names_its_field() {
     }
     let e = error(with("goal-directed", "/train/n_envs", json!(0)));
     assert_eq!(e.to_string(), "train.n_envs: must be at least 1 and at most 1048576, got 0");
+    // 1 000 environments with 480 steps: the warm-up's 240 and the whole run both
+    // end in the first step, so not one update would be made.
+    let mut v = shipped("pure-exploration", "vector-field");
+    (v["train"]["n_envs"], v["train"]["env_steps"], v["train"]["warmup_steps"]) = (json!(1000), json!(480), json!(240));
+    let e = error(serde_json::from_value(v.clone()).unwrap());
+    assert_eq!(e.field, "train.env_steps", "{e}");
+    assert!(e.problem.contains("one update") && e.problem.contains("1000"), "{e}");
+    // One step more than the warm-up's makes one step of updates, and runs.
+    v["train"]["env_steps"] = json!(1001);
+    assert!(serde_json::from_value::<RunConfig>(v).unwrap().resolved().is_ok());
 }
 
 #[test]
@@ -103,6 +114,23 @@ fn a_design_file_is_merged_onto_the_scenario_file() {
     std::fs::write(tmp.path().join("vector-field.json"), r#"{"train": {"n_env": 4}}"#).unwrap();
     let err = RunConfig::from_profile(tmp.path(), "vector-field").unwrap_err().to_string();
     assert!(err.contains("scenario.json with") && err.contains("n_env"), "{err}");
+}
+
+/// A key named twice in a config file is refused with the key, the file and the
+/// line, in a design file and in the scenario file alike (serde_json alone keeps
+/// the last value).
+#[test]
+fn a_key_named_twice_is_refused_naming_key_file_and_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = shipped("goal-directed", "vector-field").to_string();
+    std::fs::write(tmp.path().join("scenario.json"), &whole).unwrap();
+    std::fs::write(tmp.path().join("vector-field.json"), "{\"train\": {\"n_envs\": 4,\n  \"n_envs\": 8}}").unwrap();
+    let err = RunConfig::from_profile(tmp.path(), "vector-field").unwrap_err().to_string();
+    assert!(err.contains("vector-field.json") && err.contains("duplicate key `n_envs` at line 2"), "{err}");
+    std::fs::write(tmp.path().join("vector-field.json"), "{}").unwrap();
+    std::fs::write(tmp.path().join("scenario.json"), whole.replacen('{', r#"{"env": {}, "#, 1)).unwrap();
+    let err = RunConfig::from_profile(tmp.path(), "vector-field").unwrap_err().to_string();
+    assert!(err.contains("scenario.json") && err.contains("duplicate key `env` at line 1"), "{err}");
 }
 
 #[test]

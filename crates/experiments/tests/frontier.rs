@@ -175,4 +175,9 @@ fn a_tiny_loop_writes_every_round() {
     other.deploy_episodes = 5;
     let err = frontier::run_loop(&other, 5, tch::Device::Cpu, dir.path(), &mut Lines(Vec::new()), true).unwrap_err();
     assert!(err.to_string().contains("another config"), "{err}");
+    // The check `--resume` makes of every loop before any work, finished or not,
+    // names the fields.
+    let err = frontier::same_config(dir.path(), &other).unwrap_err().to_string();
+    assert!(err.contains("deploy_episodes: 4 in the run, 5 now"), "{err}");
+    frontier::same_config(dir.path(), &c).unwrap();
 }

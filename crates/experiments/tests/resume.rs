@@ -197,6 +197,32 @@ fn a_resume_with_another_config_is_refused_and_names_the_fields() {
 /// seeds' checkpoint writes included, when they stand at different points and
 /// resume in separate batches) and resumed, it ends with every seed's files of
 /// the seeds trained one at a time (`--separate-seeds`), byte for byte.
+/// A finished run is checked against the config like an unfinished one: resumed
+/// with another config it is refused, naming the field, and left as it was; with
+/// its own config it is kept.
+#[test]
+fn a_finished_run_resumed_with_another_config_is_refused_and_kept_as_it_was() {
+    let run = tiny();
+    let s = Setup::new(&run);
+    s.finish(false);
+    let before = results(&s.dir());
+    let mut changed = run.clone();
+    changed.shaping =
+        serde_json::from_value(serde_json::json!({"kind": "vector_field", "u_mid": 0.5, "k_align": 2.0, "k_rot": 3.0}))
+            .unwrap();
+    std::fs::write(s.configs.join("default/tiny/vector-field.json"), serde_json::to_string(&changed).unwrap()).unwrap();
+    let out = s.start(true).wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("another config") && err.contains("shaping.k_align: 6.0 in the run, 2.0 now"), "{err}");
+    assert!(!err.contains("kept"), "{err}");
+    assert_eq!(results(&s.dir()), before, "the refused resume changed the finished run");
+    std::fs::write(s.configs.join("default/tiny/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
+    let err = s.finish(true);
+    assert!(err.contains("finished in") && err.contains("kept"), "{err}");
+    assert_eq!(results(&s.dir()), before);
+}
+
 #[test]
 fn a_batch_of_seeds_killed_and_resumed_writes_each_seeds_own_files() {
     let run = tiny();

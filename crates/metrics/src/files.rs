@@ -1,4 +1,6 @@
-//! The one way a result file is written, and the layering of JSON configs: shared
+//! The one way a result file is written, and the reading and layering of JSON
+//! configs (a key named twice in one object is an error, not "the last one
+//! wins"): shared
 //! by the runs (which write their summaries, curves and figures through it) and by
 //! the tools that read and write results without the learner (`cargo xtask`).
 //!
@@ -82,6 +84,88 @@ pub fn write_atomic(path: &Path, contents: impl AsRef<[u8]>) -> Result<(), FileE
     persist(tmp, path)
 }
 
+/// Parses JSON text as [`serde_json::from_str`] does, but refuses an object that
+/// names a key twice (serde_json keeps the last), naming the key, line and column:
+/// in a config, a duplicate key is a mistake whose one value silently goes unused.
+///
+/// ```
+/// let e = metrics::files::parse_json("{\"train\": {\"n_envs\": 4,\n \"n_envs\": 8}}").unwrap_err();
+/// assert_eq!(e.to_string(), "duplicate key `n_envs` at line 2 column 9");
+/// ```
+pub fn parse_json(text: &str) -> Result<serde_json::Value, serde_json::Error> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let value = serde::de::DeserializeSeed::deserialize(Strict, &mut de)?;
+    de.end()?;
+    Ok(value)
+}
+
+/// A JSON value whose objects name each key once.
+struct Strict;
+
+impl<'de> serde::de::DeserializeSeed<'de> for Strict {
+    type Value = serde_json::Value;
+
+    fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<Self::Value, D::Error> {
+        deserializer.deserialize_any(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for Strict {
+    type Value = serde_json::Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+
+    fn visit_bool<E>(self, v: bool) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_i64<E>(self, v: i64) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_u64<E>(self, v: u64) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_f64<E>(self, v: f64) -> Result<Self::Value, E> {
+        Ok(serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, serde_json::Value::Number))
+    }
+
+    fn visit_str<E>(self, v: &str) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_string<E>(self, v: String) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_unit<E>(self) -> Result<Self::Value, E> {
+        Ok(serde_json::Value::Null)
+    }
+
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+        let mut items = Vec::new();
+        while let Some(item) = seq.next_element_seed(Strict)? {
+            items.push(item);
+        }
+        Ok(serde_json::Value::Array(items))
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+        let mut object = serde_json::Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if object.contains_key(&key) {
+                return Err(serde::de::Error::custom(format!("duplicate key `{key}`")));
+            }
+            let value = map.next_value_seed(Strict)?;
+            object.insert(key, value);
+        }
+        Ok(serde_json::Value::Object(object))
+    }
+}
+
 /// Merges the JSON `overlay` into `base`: objects key by key, recursively; any
 /// other value of the overlay (a number, a list, a string, `null`) replaces the
 /// base's. This is how a design's config file lies over what its profile's
@@ -149,6 +233,24 @@ mod tests {
         File::create(dir.path().join("plain")).unwrap();
         write_atomic(&dir.path().join("summary.json"), "{}").unwrap();
         assert_eq!(mode(&dir.path().join("summary.json")), mode(&dir.path().join("plain")));
+    }
+
+    #[test]
+    fn a_key_named_twice_is_refused_at_any_depth_and_nothing_else_is() {
+        use serde_json::json;
+        let text = r#"{"a": 1, "b": [{"c": 2.5, "d": null}, true, "x"], "e": {"f": -3}}"#;
+        assert_eq!(parse_json(text).unwrap(), serde_json::from_str::<serde_json::Value>(text).unwrap());
+        assert_eq!(parse_json(r#"{"a": {"n": 1}, "b": {"n": 2}}"#).unwrap(), json!({"a": {"n": 1}, "b": {"n": 2}}));
+        for (text, key) in
+            [(r#"{"a": 1, "a": 2}"#, "a"), (r#"{"x": [{"k": 1, "k": 1}]}"#, "k"), (r#"{"o": {"p": {}, "p": 3}}"#, "p")]
+        {
+            let e = parse_json(text).unwrap_err().to_string();
+            assert!(e.starts_with(&format!("duplicate key `{key}` at line 1 column")), "{text}: {e}");
+        }
+        assert!(parse_json("{} {}").is_err(), "trailing characters");
+        // Numbers keep their value exactly, as serde_json's own parser gives them.
+        let n = r#"{"lr": 0.0003, "big": 18446744073709551615, "neg": -9223372036854775808}"#;
+        assert_eq!(parse_json(n).unwrap(), serde_json::from_str::<serde_json::Value>(n).unwrap());
     }
 
     #[test]

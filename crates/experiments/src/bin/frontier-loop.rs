@@ -66,6 +66,13 @@ fn main() -> Result<()> {
                     target.display()
                 );
             }
+            // Every loop `--resume` continues or keeps, finished or not, must be the
+            // loop this config makes: checked for all of them before any work.
+            if args.common.resume {
+                for made in [&target, &partial_dir(&target)] {
+                    frontier::same_config(made, &config).map_err(|e| anyhow!(e))?;
+                }
+            }
             plan.push((seed, *design, config.clone(), target));
         }
     }

@@ -182,6 +182,17 @@ fn main() -> Result<()> {
                     d.display()
                 );
             }
+            // Every run `--resume` continues or keeps, finished or not, must be the
+            // run this config makes: checked for all of them before any work. (A
+            // folder killed before its config was written holds nothing to keep,
+            // and starts again.)
+            if args.common.resume {
+                let partial = partial_dir(&d);
+                let made = |p: &Path| p.join("config.json").exists() || finished(p);
+                for made in [&d, &partial].into_iter().filter(|p| made(p)) {
+                    experiments::run::same_config(made, run.config()).map_err(|e| anyhow!(e))?;
+                }
+            }
             plan.push((seed, *design, run, d));
         }
     }

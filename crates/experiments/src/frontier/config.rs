@@ -1,7 +1,7 @@
 //! What a loop runs on: the real world, the first dataset, the loop's own settings
 //! and each round's run config, checked as a whole before any work.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use boxworld::{Dynamics, Rect, RegionWalk};
 use glam::Vec2;
@@ -9,7 +9,7 @@ use oracle::{GpConfig, GpOracle};
 use sac_flow::stream_seed;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{RunConfig, merge};
+use crate::config::{RunConfig, merge, read_json};
 use crate::error::{ConfigError, RunError};
 
 /// One swirl of the real world's drift:
@@ -109,16 +109,11 @@ impl LoopConfig {
     /// `<design>.json` (a run-config overlay, usually just `shaping`) merged onto
     /// its `policy`.
     pub fn from_profile(dir: &Path, design: &str) -> Result<Self, RunError> {
-        let read = |path: PathBuf| -> Result<serde_json::Value, RunError> {
-            let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
-            serde_json::from_str(&text)
-                .map_err(|e| RunError::ConfigFile { path: path.clone(), problem: format!("not valid JSON: {e}") })
-        };
         let path = dir.join(LOOP_FILE);
-        let value = read(path.clone())?;
+        let value = read_json(&path)?;
         let mut config: LoopConfig = serde_json::from_value(value)
             .map_err(|e| RunError::ConfigFile { path: path.clone(), problem: format!("not a loop config: {e}") })?;
-        let overlay = read(dir.join(format!("{design}.json")))?;
+        let overlay = read_json(&dir.join(format!("{design}.json")))?;
         merge(&mut config.policy, overlay);
         config.validate()?;
         Ok(config)

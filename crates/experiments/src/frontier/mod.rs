@@ -157,14 +157,8 @@ pub fn run_loop(
     config.validate()?;
     let config_json = serde_json::to_string_pretty(config)?;
     let saved = dir.join("config.json");
-    if resume && saved.is_file() {
-        let old = std::fs::read_to_string(&saved).map_err(|e| RunError::io(&saved, e))?;
-        if old != config_json {
-            return Err(RunError::Resume {
-                dir: dir.to_path_buf(),
-                problem: "the loop there was made with another config (its config.json differs)".into(),
-            });
-        }
+    if resume {
+        same_config(dir, config)?;
     }
     std::fs::create_dir_all(dir.join("data")).map_err(|e| RunError::io(dir, e))?;
     write_atomic(&saved, &config_json)?;
@@ -246,6 +240,29 @@ pub fn run_loop(
         write_rounds(dir, &rounds)?;
     }
     Ok(rounds)
+}
+
+/// Checks that the loop in `dir`, where it has written its config, was made with
+/// `config`, as `--resume` needs of every loop it continues or keeps, finished or
+/// not: the differing fields are named.
+pub fn same_config(dir: &Path, config: &LoopConfig) -> Result<(), RunError> {
+    let saved = dir.join("config.json");
+    if !saved.is_file() {
+        return Ok(());
+    }
+    let refuse = |problem: String| RunError::Resume { dir: dir.to_path_buf(), problem };
+    let text = std::fs::read_to_string(&saved).map_err(|e| RunError::io(&saved, e))?;
+    let old: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| refuse(format!("its config.json is not JSON ({e})")))?;
+    let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(config)?)?;
+    let differences = crate::run::config_differences(&old, &now);
+    if !differences.is_empty() {
+        return Err(refuse(format!(
+            "the loop there was made with another config; a resumed loop must be the same loop. Differences:\n  {}",
+            differences.join("\n  ")
+        )));
+    }
+    Ok(())
 }
 
 /// `rounds.csv` and `summary.json` of the rounds so far, each written whole.

@@ -32,6 +32,11 @@ pub struct RunDir {
 }
 
 impl RunDir {
+    /// The layout of the run directory `root`, which need not exist.
+    pub fn at(root: &Path) -> Self {
+        Self { root: root.to_path_buf() }
+    }
+
     /// Creates `root` and its sub-folders (existing ones are kept).
     pub fn create(root: &Path) -> Result<Self, RunError> {
         for sub in ["eval", "figures", "checkpoints"] {
