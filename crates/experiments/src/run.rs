@@ -492,8 +492,10 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
         updates: sac.updates(),
         wall_time_s: start.elapsed().as_secs_f64(),
     };
-    write_atomic(&dir.summary(), SummaryFile::Finished(Box::new(summary)).to_json())?;
+    // The recording is in place before `summary.json`, the last word: a run with a
+    // summary is complete, and one killed before it is finished by `--resume`.
     finish(recorder, opts.report)?;
+    write_atomic(&dir.summary(), SummaryFile::Finished(Box::new(summary)).to_json())?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
 }
 

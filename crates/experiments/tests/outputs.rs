@@ -167,14 +167,24 @@ fn a_run_writes_every_file_and_nothing_half_written() {
         assert!(dir.join(file).is_file(), "{file} missing");
     }
     assert!(!dir.join("checkpoints/latest").exists(), "the final checkpoint replaces the latest");
+    // What is being written has a hidden temporary name (`.<stem>.XXXXXX.<ext>`, a
+    // checkpoint folder `.latest.XXXXXX`): none may be left.
     let leftovers: Vec<_> = walk(&dir)
         .into_iter()
         .filter(|p| {
             p.file_name()
-                .is_some_and(|n| n.to_string_lossy().contains(".tmp") || n.to_string_lossy().contains("partial"))
+                .is_some_and(|n| n.to_string_lossy().starts_with('.') || n.to_string_lossy().contains("partial"))
         })
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
+    // `summary.json` is the last word: written after every other file of the run,
+    // so a run that has one is complete (a kill just before it leaves a run that
+    // `--resume` finishes).
+    let modified = |p: &Path| std::fs::metadata(p).unwrap().modified().unwrap();
+    let summary_at = modified(&dir.join("summary.json"));
+    for p in walk(&dir).into_iter().filter(|p| p.is_file() && !p.ends_with("summary.json")) {
+        assert!(modified(&p) <= summary_at, "{} was written after summary.json", p.display());
+    }
     assert_eq!(png_size(&dir.join("figures/visitation.png")), (1200, 600), "simulator and real side by side");
     let curve = std::fs::read_to_string(dir.join("train_metrics.csv")).unwrap();
     assert_eq!(curve.lines().count(), 1 + outcome.curve.len());
@@ -348,24 +358,50 @@ fn ctrl_c_stops_the_command_and_keeps_the_checkpoint_and_metrics() {
     let sac = sac_flow::Sac::load(&dir.join("checkpoints/latest"), tch::Device::Cpu).unwrap();
     assert_eq!(sac.updates(), updates, "the checkpoint is the learner at the stop");
     assert!(std::fs::read_to_string(dir.join("train_metrics.csv")).unwrap().lines().count() >= 2);
-    assert!(dir.join("recording.rrd").is_file() && !dir.join("recording.rrd.tmp").exists());
+    assert!(dir.join("recording.rrd").is_file());
+    let hidden: Vec<_> = walk(&dir)
+        .into_iter()
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+        .collect();
+    assert!(hidden.is_empty(), "temporary files left: {hidden:?}");
 }
 
 /// A second `Ctrl-C` ends the command at once, with status 130 and no panic,
 /// whatever the learner is doing; the checkpoint written before stays loadable.
 #[test]
 fn a_second_ctrl_c_exits_at_once_without_a_panic() {
+    use std::io::BufRead as _;
     let tmp = tempfile::tempdir().unwrap();
-    let (child, dir) = start_long_run(tmp.path());
+    let (mut child, dir) = start_long_run(tmp.path());
     let pid = child.id().to_string();
-    for _ in 0..2 {
-        assert!(std::process::Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
-        std::thread::sleep(std::time::Duration::from_millis(5));
+    let interrupt = || assert!(std::process::Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    // The second signal goes once the first was taken (two signals sent together
+    // can arrive as one, which would test the graceful stop instead).
+    let (lines, heard) = std::sync::mpsc::channel();
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let reader = std::thread::spawn(move || {
+        for line in stderr.lines().map_while(Result::ok) {
+            lines.send(line).ok();
+        }
+    });
+    interrupt();
+    let mut err = String::new();
+    for line in heard.iter() {
+        err += &line;
+        err.push('\n');
+        if line.contains("stopping after this step") {
+            interrupt();
+            break;
+        }
     }
-    let output = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(130), "{err}");
+    let status = child.wait().unwrap();
+    reader.join().unwrap();
+    err.extend(heard.try_iter().map(|l| l + "\n"));
+    assert_eq!(status.code(), Some(130), "{err}");
     assert!(!err.contains("panicked"), "{err}");
+    // The immediate exit, not the graceful stop (which also ends with 130, but
+    // after the line "interrupted: …" and the note in summary.json).
+    assert!(err.contains("second Ctrl-C: exiting now") && !err.contains("interrupted:"), "{err}");
     sac_flow::Sac::load(&dir.join("checkpoints/latest"), tch::Device::Cpu).unwrap();
 }
 
