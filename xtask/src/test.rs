@@ -16,6 +16,7 @@ use crate::{cargo, cargo_with_libtorch, packages, run, target_dir, viewer};
 const WORKSPACE_TEST: [&str; 3] = ["test", "--workspace", "--locked"];
 /// `cargo xtask test [-- ARGS]`: every stage above, or with `ARGS` only the tests.
 pub fn main(args: &[String]) -> Result<()> {
+    let before = processes();
     // The style guide first, since it fails in seconds: the formatting of
     // `rustfmt.toml`.
     let mut fmt = cargo();
@@ -27,6 +28,12 @@ pub fn main(args: &[String]) -> Result<()> {
     for targets in [&[][..], &["--bench", "*"][..]] {
         let mut cmd = cargo_with_libtorch()?;
         cmd.args(WORKSPACE_TEST).args(targets);
+        // Every x86-64 machine this project runs on has AVX2: the box world's
+        // kernel tests fail where its kernel was not compared (a user on a CPU
+        // without it sets the variable empty).
+        if cfg!(target_arch = "x86_64") && std::env::var_os("FRONTIER_REQUIRE_KERNELS").is_none() {
+            cmd.env("FRONTIER_REQUIRE_KERNELS", "avx2");
+        }
         if !args.is_empty() {
             cmd.arg("--").args(args);
         }
@@ -48,7 +55,50 @@ pub fn main(args: &[String]) -> Result<()> {
     let mut doc = cargo_with_libtorch()?;
     doc.args(["doc", "--workspace", "--no-deps", "--locked"]).env("RUSTDOCFLAGS", "-D warnings");
     run(doc).context("rustdoc found warnings")?;
-    Ok(())
+    no_process_left(&before)
+}
+
+/// The processes running now, by pid, with their command lines (Linux's `/proc`;
+/// empty elsewhere).
+fn processes() -> std::collections::BTreeMap<u32, String> {
+    let Ok(entries) = std::fs::read_dir("/proc") else { return Default::default() };
+    entries
+        .filter_map(|e| {
+            let e = e.ok()?;
+            let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+            let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
+            Some((pid, String::from_utf8_lossy(&cmdline).replace('\0', " ").trim().to_string()))
+        })
+        .filter(|(_, c)| !c.is_empty())
+        .collect()
+}
+
+/// Fails if a process the suite started is still running: a viewer, one of our
+/// binaries, or anything run from the build folder. A test that leaks its child
+/// (a viewer it thought it killed, a run it lost track of) shows here. Processes
+/// get ten seconds to finish going away.
+fn no_process_left(before: &std::collections::BTreeMap<u32, String>) -> Result<()> {
+    let ours = |c: &str| {
+        c.contains("rerun")
+            || c.contains("frontier-reproduce")
+            || c.contains("frontier-loop")
+            || c.contains(&*target_dir().to_string_lossy())
+    };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    loop {
+        let left: Vec<String> = processes()
+            .into_iter()
+            .filter(|(pid, c)| !before.contains_key(pid) && *pid != std::process::id() && ours(c))
+            .map(|(pid, c)| format!("{pid}: {c}"))
+            .collect();
+        if left.is_empty() {
+            return Ok(());
+        }
+        if std::time::Instant::now() > deadline {
+            bail!("the suite left processes running:\n  {}", left.join("\n  "));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
 }
 /// Runs every example of the workspace with no arguments, in an empty temporary
 /// folder (for those that write a file): each is quick by design and fails on a

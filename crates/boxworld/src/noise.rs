@@ -293,7 +293,8 @@ mod tests {
     #[test]
     fn the_avx2_draw_is_the_plain_one() {
         if !std::arch::is_x86_feature_detected!("avx2") {
-            eprintln!("skipped: this CPU has no AVX2");
+            eprintln!("not compared: this CPU has no AVX2");
+            crate::tests::require_kernels(&[crate::Kernel::Portable]);
             return;
         }
         let (mut plain, mut avx2) = (streams(64), streams(64));

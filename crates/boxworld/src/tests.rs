@@ -250,7 +250,12 @@ fn identical_on_one_and_two_threads() {
 #[test]
 fn every_kernel_gives_the_same_trajectories() {
     let kernels = Kernel::supported();
-    eprintln!("kernels compared: {kernels:?}");
+    let missing: Vec<Kernel> = Kernel::ALL.into_iter().filter(|k| !kernels.contains(k)).collect();
+    eprintln!(
+        "kernels compared with the portable one: {:?}; not compared (this CPU lacks them): {missing:?}",
+        &kernels[1..]
+    );
+    require_kernels(&kernels);
     let shapings = [
         ShapingConfig::vector_field(),
         serde_json::from_str(r#"{"kind": "vector_field", "alignment": "potential_difference"}"#).unwrap(),
@@ -269,6 +274,22 @@ fn every_kernel_gives_the_same_trajectories() {
                 }
             }
         }
+    }
+}
+
+/// Fails unless every kernel named in `FRONTIER_REQUIRE_KERNELS` (a comma-separated
+/// list, which `cargo xtask test` sets to `avx2` on x86-64) is among `compared`: a
+/// kernel that cannot run here is reported as not compared, and where one is
+/// required that is a failure, not a pass.
+pub(crate) fn require_kernels(compared: &[Kernel]) {
+    let required = std::env::var("FRONTIER_REQUIRE_KERNELS").unwrap_or_default();
+    for name in required.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+        let k: Kernel = name.parse().unwrap_or_else(|e| panic!("FRONTIER_REQUIRE_KERNELS: {e}"));
+        assert!(
+            compared.contains(&k),
+            "the {k} kernel was not compared: this CPU does not run it, but FRONTIER_REQUIRE_KERNELS={required} \
+             requires it (set FRONTIER_REQUIRE_KERNELS= to run the suite on a CPU without it)"
+        );
     }
 }
 

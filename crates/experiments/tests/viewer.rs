@@ -71,35 +71,66 @@ fn viewer() -> PathBuf {
     )
 }
 
+/// A viewer started in a process group of its own. `rerun` (rerun-sdk's `bin/rerun`)
+/// is a Python entry script that runs the viewer binary as its child: killing the
+/// script alone leaves the viewer running, listening, orphaned. Killing the group
+/// ends both; it happens on drop too, so a failing test leaves no viewer behind.
+struct ViewerGroup(std::process::Child);
+
+impl ViewerGroup {
+    fn spawn(cmd: &mut Command) -> Self {
+        use std::os::unix::process::CommandExt as _;
+        Self(
+            cmd.process_group(0)
+                .spawn()
+                .unwrap_or_else(|e| panic!("cannot start the viewer {}: {e}", viewer().display())),
+        )
+    }
+
+    /// SIGKILL to every process of the group, then the script reaped.
+    fn kill(&mut self) {
+        let group = i32::try_from(self.0.id()).expect("a pid fits an i32");
+        // SAFETY: `kill` only sends a signal; a group already gone is ESRCH.
+        unsafe { libc::kill(-group, libc::SIGKILL) };
+        self.0.wait().ok();
+    }
+}
+
+impl Drop for ViewerGroup {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
 /// Renders `rrd` headless at 1600×1000 points, as `cargo xtask viewer` would show it.
 fn screenshot(rrd: &Path) -> Shot {
     let png = rrd.with_extension("png");
-    let mut child = Command::new(viewer())
-        // A port of its own: a viewer already listening (the user's, or another
-        // test's) must not take the recording.
-        .args(["--headless", "--port", "auto", "--bind", "127.0.0.1", "--renderer", "vulkan"])
-        .args(["--window-size", "1600x1000", "--screenshot-to"])
-        .arg(&png)
-        .arg(rrd)
-        // Without the notifications that would cover the top right of the window.
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot start the viewer {}: {e}", viewer().display()));
+    let mut child = ViewerGroup::spawn(
+        Command::new(viewer())
+            // A port of its own: a viewer already listening (the user's, or another
+            // test's) must not take the recording.
+            .args(["--headless", "--port", "auto", "--bind", "127.0.0.1", "--renderer", "vulkan"])
+            .args(["--window-size", "1600x1000", "--screenshot-to"])
+            .arg(&png)
+            .arg(rrd)
+            // Without the notifications that would cover the top right of the window.
+            .env("RUST_LOG", "error")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+    );
     let deadline = Instant::now() + Duration::from_secs(180);
     let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
+        if let Some(status) = child.0.try_wait().unwrap() {
             break status;
         }
         if Instant::now() > deadline {
-            child.kill().unwrap();
+            child.kill();
             panic!("the viewer took more than 180 s to render {}", rrd.display());
         }
         std::thread::sleep(Duration::from_millis(100));
     };
     let mut stderr = String::new();
-    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    std::io::Read::read_to_string(&mut child.0.stderr.take().unwrap(), &mut stderr).unwrap();
     assert!(
         status.success() && png.is_file(),
         "the viewer could not render {} ({status}); with no GPU it needs Debian's software Vulkan \
@@ -272,13 +303,13 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
     // A free port for the viewer's gRPC server (`rerun --serve-grpc`: the
     // viewer's receiving end, without a window).
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let mut server = Command::new(viewer())
-        .args(["--serve-grpc", "--bind", "127.0.0.1", "--port", &port.to_string()])
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut server = ViewerGroup::spawn(
+        Command::new(viewer())
+            .args(["--serve-grpc", "--bind", "127.0.0.1", "--port", &port.to_string()])
+            .env("RUST_LOG", "error")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     let deadline = Instant::now() + Duration::from_secs(30);
     while experiments::output::record::check_viewer(&url).is_err() {
@@ -298,8 +329,13 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
             assert!(Instant::now() < deadline, "the run never wrote its first evaluation");
             std::thread::sleep(Duration::from_millis(20));
         }
-        server.kill().unwrap();
-        server.wait().unwrap();
+        server.kill();
+        // Gone means its port is closed, not just its entry script reaped.
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            assert!(Instant::now() < deadline, "the viewer still listens on {port} after its group was killed");
+            std::thread::sleep(Duration::from_millis(50));
+        }
         Instant::now()
     });
     // It panics, naming the error, if the run does not go on without its viewer.
