@@ -303,15 +303,18 @@ fn config_defaults_are_table_1_and_every_field_is_json() {
     }
 }
 
+/// Building a learner flushes denormals on the thread that builds it (and so
+/// trains with it): the test never calls `flush_denormals` itself.
 #[test]
 fn denormals_are_flushed_on_the_learner_thread() {
+    let _g = lock();
     std::thread::spawn(|| {
         let tiny = std::hint::black_box(1e-39_f32);
-        assert!(tiny * std::hint::black_box(1.0_f32) != 0.0, "denormals are on by default");
-        flush_denormals();
+        assert!(tiny * std::hint::black_box(1.0_f32) != 0.0, "a new thread starts with denormals on");
+        let _sac = Sac::new(config(ActorConfig::Gaussian { hidden: 8 }), 3, 2, Device::Cpu).unwrap();
         let tiny = std::hint::black_box(1e-39_f32);
         #[cfg(target_arch = "x86_64")]
-        assert_eq!(tiny * std::hint::black_box(1.0_f32), 0.0);
+        assert_eq!(tiny * std::hint::black_box(1.0_f32), 0.0, "the learner's thread flushes denormals");
     })
     .join()
     .unwrap();
