@@ -230,9 +230,9 @@ impl RunConfig {
     /// `unsafe_margin` are the shaping's and the metrics'. A copy that was set to
     /// something else than its default and disagrees with the setting it copies is
     /// an error that names both fields, never silently overwritten. The result is
-    /// validated
-    /// ([`RunConfig::validate`]); it is what a run saves as `config.json`, and
-    /// resolving it again changes nothing.
+    /// checked as a whole, every field and the level set of its oracle, on the one
+    /// path that also builds a run ([`crate::train::Experiment::new`]); it is what
+    /// a run saves as `config.json`, and resolving it again changes nothing.
     pub fn resolved(self) -> Result<Self, ConfigError> {
         Ok(self.build_on(None)?.config)
     }
