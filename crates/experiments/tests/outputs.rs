@@ -334,8 +334,14 @@ fn start_long_run(tmp: &Path) -> (std::process::Child, std::path::PathBuf) {
         .unwrap();
     let dir = out.join("long/vector-field/seed-0");
     let started = std::time::Instant::now();
+    let mut child = child;
     while !dir.join("checkpoints/latest/state.json").exists() {
-        assert!(started.elapsed().as_secs() < 120, "no checkpoint after 2 minutes");
+        if started.elapsed().as_secs() >= 120 || child.try_wait().unwrap().is_some() {
+            // Not left running when the test fails.
+            child.kill().ok();
+            let out = child.wait_with_output().unwrap();
+            panic!("no checkpoint after {:?}: {}", started.elapsed(), String::from_utf8_lossy(&out.stderr));
+        }
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     (child, dir)
@@ -464,15 +470,36 @@ fn force_replaces_an_old_run_only_once_the_new_one_is_complete() {
     let existing = out.join("tiny/vector-field/seed-0");
     std::fs::create_dir_all(&existing).unwrap();
     std::fs::write(existing.join("summary.json"), "an old result").unwrap();
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"))
         .args(["tiny", "--design", "vector-field", "--force", "--configs"])
         .arg(&configs)
         .arg("--out")
         .arg(&out)
         .stderr(std::process::Stdio::null())
-        .status()
+        .spawn()
         .unwrap();
+    // While the new run trains (in `seed-0.partial`), the old one stays whole in
+    // its place, looked at every few milliseconds until the command ends.
+    let partial = out.join("tiny/vector-field/seed-0.partial");
+    let (mut looked, mut old_gone) = (0, None);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if partial.exists() {
+            looked += 1;
+            // The old result, or (once the two are swapped in one step) the new one.
+            let text = std::fs::read_to_string(existing.join("summary.json")).unwrap_or_default();
+            let new = serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| v["updates"] == 60);
+            if text != "an old result" && !new {
+                old_gone.get_or_insert(looked);
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    };
     assert!(status.success());
+    assert!(looked > 10, "the new run was seen training only {looked} times");
+    assert_eq!(old_gone, None, "the old run was gone while its replacement was still training");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(existing.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["updates"], 60, "the new run");

@@ -86,7 +86,12 @@ impl Setup {
             if child.try_wait().unwrap().is_some() {
                 return false;
             }
-            assert!(started.elapsed() < Duration::from_secs(300), "the condition never held");
+            if started.elapsed() >= Duration::from_secs(300) {
+                // Not left running when the test fails.
+                child.kill().ok();
+                child.wait().ok();
+                panic!("the condition never held");
+            }
             std::thread::sleep(Duration::from_micros(200));
         }
     }
@@ -146,8 +151,9 @@ fn a_run_killed_anywhere_and_resumed_writes_the_uninterrupted_runs_files() {
     assert!(mid_write >= 1, "no kill landed during a checkpoint write");
     // Killed between two checkpoints, later in training.
     assert!(s.kill_when(|d| updates_in(&d.join("checkpoints/latest")).is_some_and(|u| u >= 450)));
-    // Killed after training, during the final evaluation.
-    s.kill_when(|d| d.join("checkpoints/final").exists());
+    // Killed after training, during the final evaluation: before its summary.
+    assert!(s.kill_when(|d| d.join("checkpoints/final").exists()), "the run ended before the kill");
+    assert!(!s.dir().join("summary.json").exists(), "the kill fell after the run's last word");
     let err = s.finish(true);
     assert_eq!(results(&s.dir()), expected, "the resumed run differs from the uninterrupted one\n{err}");
     // Nothing is left under a temporary name, and the recording is whole.
