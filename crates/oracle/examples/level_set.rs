@@ -1,5 +1,8 @@
 //! The level sets `U = U_mid` of the paper's two oracle layouts, component by
 //! component, and the Assumption 1 check (`‖∇U‖ ≥ g0` on the level set) on each.
+//! It exits with a failure when a layout has no level set there, a traced point is
+//! off the level (`|U − U_mid| > 10⁻³`) or Assumption 1 fails, so that `cargo xtask
+//! test`, which runs it at `U_mid = 0.5`, checks the result, not only that it runs.
 //!
 //! ```sh
 //! cargo run --release -p frontier-oracle --example level_set            # U_mid = 0.5
@@ -26,12 +29,16 @@ fn main() -> ExitCode {
         Some(Err(a)) => return fail(&format!("U_mid must be a number strictly between 0 and 1, got {a:?}")),
     };
     let grid = LevelSetGrid::unit_square(RESOLUTION);
+    let mut failures = Vec::new();
     for (name, config) in
         [("pure exploration", OracleConfig::pure_exploration()), ("goal-directed", OracleConfig::goal_directed())]
     {
         let u = config.build().expect("the built-in layouts are valid");
         let curves = extract_level_set(&u, u_mid, &grid).expect("a 2-D oracle and a finite level");
         println!("{name}: U = {u_mid} has {} component(s) on a {RESOLUTION}×{RESOLUTION} grid", curves.len());
+        if curves.is_empty() {
+            failures.push(format!("{name}: no level set U = {u_mid}"));
+        }
         for (i, c) in curves.iter().enumerate() {
             let worst = c.points.iter().map(|p| (u.value(&p.to_array()) - u_mid).abs()).fold(0.0_f32, f32::max);
             let shape = if c.closed {
@@ -47,16 +54,26 @@ fn main() -> ExitCode {
                 format!("open curve from ({:.3}, {:.3}) to ({:.3}, {:.3}) on the box's edge", a.x, a.y, b.x, b.y)
             };
             println!("  #{i}: {shape}, {} points, length {:.4}, |U − U_mid| ≤ {worst:.1e}", c.points.len(), c.length());
+            if worst > 1e-3 {
+                failures.push(format!("{name}: component #{i} is off the level by {worst:.1e}"));
+            }
         }
         match check_regularity(&u, u_mid, G0, &grid) {
             Ok(r) => println!(
                 "  Assumption 1 holds: min ‖∇U‖ = {:.3} ≥ {G0} over {} points (at ({:.3}, {:.3}))",
                 r.min_grad_norm, r.points_checked, r.at[0], r.at[1]
             ),
-            Err(e) => println!("  Assumption 1 fails: {e}"),
+            Err(e) => {
+                println!("  Assumption 1 fails: {e}");
+                failures.push(format!("{name}: Assumption 1 fails"));
+            }
         }
     }
-    ExitCode::SUCCESS
+    if failures.is_empty() {
+        return ExitCode::SUCCESS;
+    }
+    eprintln!("error: {}", failures.join("; "));
+    ExitCode::FAILURE
 }
 
 fn fail(message: &str) -> ExitCode {
