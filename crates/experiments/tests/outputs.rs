@@ -248,9 +248,10 @@ fn figures_have_the_panel_layout() {
     ];
     let path = tmp.path().join("comparison.png");
     experiments::output::figures::comparison(&path, "test", &panels).unwrap();
-    // Two maps of 600 above one 400-wide curve panel per metric of the scenario.
+    // One 400-wide curve panel per metric of the scenario, and above them two maps,
+    // square (the box is a square): half the width each, and as tall.
     assert_eq!(scene.scenario.metrics().len(), 4);
-    assert_eq!(png_size(&path), (1600, 40 + 600 + 340));
+    assert_eq!(png_size(&path), (1600, 40 + 800 + 340));
     let path = tmp.path().join("training.png");
     experiments::output::figures::training_curves(&path, &panels[..1]).unwrap();
     assert_eq!(png_size(&path), (1600, 340));

@@ -225,10 +225,13 @@ pub fn comparison(path: &Path, title: &str, panels: &[Panel<'_>]) -> Result<(), 
         let metrics = metrics_of(panels);
         let cols = panels.len().max(1) as u32;
         let width = (MAP * cols).max(CURVE.0 * metrics.len() as u32);
-        let root = BitMapBackend::new(path, (width, 40 + MAP + CURVE.1)).into_drawing_area();
+        // The maps stay square (the box is a square): as wide as the row of curves
+        // makes each column, and as tall.
+        let side = width / cols;
+        let root = BitMapBackend::new(path, (width, 40 + side + CURVE.1)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let root = root.titled(title, ("sans-serif", 24)).map_err(err)?;
-        let (maps, curves) = root.split_vertically(MAP);
+        let (maps, curves) = root.split_vertically(side);
         for (area, p) in maps.split_evenly((1, panels.len().max(1))).iter().zip(panels) {
             draw_map(area, p.label, p.scene, p.states)?;
         }
