@@ -202,7 +202,7 @@ fn leaves(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) 
 }
 
 /// The fields in which two configs differ, as `field: A there, B here`.
-pub(crate) fn config_differences(saved: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
+fn config_differences(saved: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
     let (mut a, mut b) = (Vec::new(), Vec::new());
     leaves("", saved, &mut a);
     leaves("", now, &mut b);
@@ -218,6 +218,19 @@ pub(crate) fn config_differences(saved: &serde_json::Value, now: &serde_json::Va
         .collect()
 }
 
+/// The fields in which the `config.json` text `saved` differs from `now`, or
+/// `Err(problem)` when it is not JSON. Compared through `now`'s text, as
+/// `config.json` was written, so `f32` fields keep their decimals.
+pub(crate) fn saved_config_differences(
+    saved: &str,
+    now: &impl serde::Serialize,
+) -> Result<Result<Vec<String>, String>, RunError> {
+    let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(now)?)?;
+    Ok(serde_json::from_str::<serde_json::Value>(saved)
+        .map(|saved| config_differences(&saved, &now))
+        .map_err(|e| format!("its config.json is not JSON ({e})")))
+}
+
 /// Checks that the run in `dir` was made with `run`'s (resolved) config, as
 /// `--resume` needs of every run it continues or keeps, finished or not: the
 /// differing fields are named. A run folder without a readable `config.json`
@@ -227,11 +240,7 @@ pub fn same_config(dir: &Path, run: &RunConfig) -> Result<(), RunError> {
     let path = RunDir::at(dir).config();
     let text = std::fs::read_to_string(&path)
         .map_err(|e| refuse(format!("its config.json cannot be read ({e}), so the run cannot be checked")))?;
-    let saved: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| refuse(format!("its config.json is not JSON ({e})")))?;
-    // Through the text, as `config.json` was written: `f32` fields keep their decimals.
-    let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(run)?)?;
-    let differences = config_differences(&saved, &now);
+    let differences = saved_config_differences(&text, run)?.map_err(refuse)?;
     if !differences.is_empty() {
         return Err(refuse(format!(
             "it was made with another config; a resumed run must be the same run. Differences:\n  {}",

@@ -252,10 +252,7 @@ pub fn same_config(dir: &Path, config: &LoopConfig) -> Result<(), RunError> {
     }
     let refuse = |problem: String| RunError::Resume { dir: dir.to_path_buf(), problem };
     let text = std::fs::read_to_string(&saved).map_err(|e| RunError::io(&saved, e))?;
-    let old: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| refuse(format!("its config.json is not JSON ({e})")))?;
-    let now: serde_json::Value = serde_json::from_str(&serde_json::to_string(config)?)?;
-    let differences = crate::run::config_differences(&old, &now);
+    let differences = crate::run::saved_config_differences(&text, config)?.map_err(refuse)?;
     if !differences.is_empty() {
         return Err(refuse(format!(
             "the loop there was made with another config; a resumed loop must be the same loop. Differences:\n  {}",
