@@ -38,8 +38,10 @@ pub struct Common {
     /// Continue every run of the command from its latest checkpoint (a loop: from
     /// its last finished round): an unfinished run goes on exactly where it stopped
     /// (and ends with the files the uninterrupted run would have written), a
-    /// finished one is kept, a missing one starts. Refused for a run whose config
-    /// differs from the one it was made with.
+    /// finished one is kept (one that lost a file is completed from its final
+    /// checkpoint), a missing one starts. Refused for a run whose config differs
+    /// from the one it was made with, or whose checkpoint differs from its
+    /// manifest (the file is named).
     #[arg(long, conflicts_with = "force")]
     pub resume: bool,
     /// libtorch's CPU threads for the learner. The default, 1, makes a run's numbers

@@ -113,6 +113,14 @@ pub enum RunError {
         /// Why not.
         problem: String,
     },
+    /// A checkpoint folder that is not whole: a file missing, cut short or changed.
+    #[error("checkpoint {}: {problem}; it cannot be continued (--force starts the run over)", dir.display())]
+    Checkpoint {
+        /// The checkpoint folder.
+        dir: PathBuf,
+        /// What is wrong, naming the file.
+        problem: String,
+    },
     /// The uncertainty oracle.
     #[error(transparent)]
     Oracle(#[from] OracleError),

@@ -250,6 +250,45 @@ pub fn same_config(dir: &Path, run: &RunConfig) -> Result<(), RunError> {
     Ok(())
 }
 
+/// A run directory as `--resume` finds it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Finished {
+    /// No `summary.json` of a finished run: training or its final evaluation is
+    /// still to do.
+    No,
+    /// A finished run, whole: every file it owns is in place and its final
+    /// checkpoint matches its manifest. `--resume` keeps it.
+    Whole,
+    /// `summary.json` says finished but these files of the run (relative to its
+    /// folder) are missing. `--resume` makes the final evaluation and every file
+    /// again from the final checkpoint.
+    Missing(Vec<String>),
+}
+
+/// Whether the run in `dir` is finished and whole. A finished run whose final
+/// checkpoint does not match its manifest is an error naming the file: it can
+/// be neither kept as whole nor completed.
+pub fn finished(dir: &Path) -> Result<Finished, RunError> {
+    let dir = RunDir::at(dir);
+    if !SummaryFile::read(&dir.summary()).is_ok_and(|s| s.finished().is_some()) {
+        return Ok(Finished::No);
+    }
+    checkpoint::verify(&dir.checkpoint("final"))?;
+    let missing: Vec<String> = dir
+        .finished_files()
+        .iter()
+        .filter(|p| !p.is_file())
+        .map(|p| p.strip_prefix(dir.root()).unwrap_or(p).display().to_string())
+        .collect();
+    Ok(if missing.is_empty() { Finished::Whole } else { Finished::Missing(missing) })
+}
+
+/// Removes what a killed process left under temporary names in the run `dir`
+/// (a run that `--resume` keeps as it is).
+pub fn remove_temporaries(dir: &Path) -> Result<(), RunError> {
+    RunDir::at(dir).remove_temporaries()
+}
+
 /// Where a run in `dir` continues from: its final checkpoint when training had
 /// ended, else its latest one, else nowhere (a fresh start). A continued run
 /// must have been made with `run`'s config; the differing fields are named.
@@ -259,9 +298,11 @@ fn find_resume(
     device: tch::Device,
 ) -> Result<Option<(crate::train::Resume, RecordHistory, bool)>, RunError> {
     let (final_, latest) = (dir.checkpoint("final"), dir.checkpoint("latest"));
-    let (from, finished) = if checkpoint::is_resumable(&final_) {
+    // A checkpoint folder that exists is continued or refused, never passed over:
+    // `load` checks it against its manifest and names what is wrong.
+    let (from, finished) = if final_.exists() {
         (final_, true)
-    } else if checkpoint::is_resumable(&latest) {
+    } else if latest.exists() {
         (latest, false)
     } else {
         return Ok(None);
@@ -406,6 +447,8 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
     let trained = match trained {
         None => {
             let r = resume.expect("a finished run resumes from its final checkpoint");
+            // Every file is made again from the checkpoint, this one too.
+            write_atomic(&dir.train_metrics(), curve_csv(&r.state.curve))?;
             Trained { sac: r.sac, curve: r.state.curve, env_steps: r.state.env_steps, stopped: false, last_eval: None }
         }
         Some(trained) => {

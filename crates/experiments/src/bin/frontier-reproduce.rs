@@ -5,7 +5,7 @@
 //! `cargo xtask reproduce` runs it with libtorch set up.
 
 use std::cell::Cell;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -13,10 +13,9 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
 use experiments::cli::{Common, designs, partial_dir, replace_run};
 use experiments::config::SCENARIO_FILE;
-use experiments::metrics::SummaryFile;
 use experiments::output::figures::{self, Panel};
 use experiments::output::record::{self, Viewer};
-use experiments::run::{BatchRun, Outcome, Progress, Report, RunOptions, run_batch};
+use experiments::run::{self, BatchRun, Finished, Outcome, Progress, Report, RunOptions, run_batch};
 use experiments::train::{Experiment, RunConfig};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
@@ -109,12 +108,6 @@ fn run_dir(args: &Args, design: &str, seed: u64) -> PathBuf {
     args.common.out.join(&args.scenario).join(design).join(format!("seed-{seed}"))
 }
 
-/// Whether `dir` holds a finished run: a `summary.json` that is not the note of
-/// an interrupted one.
-fn finished(dir: &Path) -> bool {
-    SummaryFile::read(&dir.join("summary.json")).is_ok_and(|s| s.finished().is_some())
-}
-
 /// Writes the comparison figure of `seed` from its designs' outcomes.
 fn comparison<'a>(args: &Args, seed: u64, outcomes: impl Iterator<Item = (&'a str, &'a Outcome)>) -> Result<()> {
     let panels: Vec<Panel<'_>> = outcomes
@@ -188,9 +181,11 @@ fn main() -> Result<()> {
             // and starts again.)
             if args.common.resume {
                 let partial = partial_dir(&d);
-                let made = |p: &Path| p.join("config.json").exists() || finished(p);
-                for made in [&d, &partial].into_iter().filter(|p| made(p)) {
-                    experiments::run::same_config(made, run.config()).map_err(|e| anyhow!(e))?;
+                for made in [&d, &partial] {
+                    let finished = run::finished(made).map_err(|e| anyhow!(e))?;
+                    if made.join("config.json").exists() || finished != Finished::No {
+                        run::same_config(made, run.config()).map_err(|e| anyhow!(e))?;
+                    }
                 }
             }
             plan.push((seed, *design, run, d));
@@ -245,11 +240,22 @@ fn main() -> Result<()> {
                 // The replacement a `--force` was training, else the run itself.
                 if partial.exists() {
                     partial.clone()
-                } else if finished(d) {
-                    eprintln!("== {name}: finished in {}, kept", d.display());
-                    continue;
                 } else {
-                    d.clone()
+                    match run::finished(d).map_err(|e| anyhow!(e))? {
+                        Finished::Whole => {
+                            run::remove_temporaries(d).map_err(|e| anyhow!(e))?;
+                            eprintln!("== {name}: finished in {}, kept", d.display());
+                            continue;
+                        }
+                        Finished::Missing(files) => {
+                            eprintln!(
+                                "== {name}: finished, but {} missing: made again from checkpoints/final",
+                                files.join(", ")
+                            );
+                            d.clone()
+                        }
+                        Finished::No => d.clone(),
+                    }
                 }
             } else {
                 // An existing run (`--force`) stays until its replacement is complete.

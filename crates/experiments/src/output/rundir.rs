@@ -103,6 +103,19 @@ impl RunDir {
     pub fn figure(&self, name: &str) -> PathBuf {
         self.root.join("figures").join(name)
     }
+
+    /// The files a finished run owns besides `summary.json` (which is written
+    /// after all of them) and its final checkpoint (which its manifest checks).
+    pub fn finished_files(&self) -> [PathBuf; 6] {
+        [
+            self.config(),
+            self.train_metrics(),
+            self.trajectories(),
+            self.recording(),
+            self.figure("visitation.png"),
+            self.figure("training.png"),
+        ]
+    }
 }
 
 fn file_name(path: &Path) -> String {

@@ -9,12 +9,18 @@
 //! state.json                              the environments (positions, times, random streams, running
 //!                                         episode statistics), the driver (step, curve, warm-up stream,
 //!                                         statistics since the last report) and the recording's history
+//! manifest.json                           every other file's size and SHA-256, written last
 //! ```
 //!
 //! A checkpoint is written into a fresh folder and swapped in whole
 //! ([`crate::output::rundir::replace_dir`]): the folder under its own name is always a
-//! complete checkpoint.
+//! complete checkpoint. What can still happen to it afterwards — a file deleted,
+//! cut short or changed by hand, a disk error — is caught by the manifest, which
+//! [`load`] checks before it reads anything else: a checkpoint that differs from its
+//! manifest is an error naming the file, never a silently different run.
 
+use std::collections::BTreeMap;
+use std::io::Read;
 use std::path::Path;
 
 use boxworld::BatchState;
@@ -43,6 +49,102 @@ struct StateRef<'a> {
     recording: &'a RecordHistory,
 }
 
+/// The manifest's name in a checkpoint folder.
+pub const MANIFEST: &str = "manifest.json";
+
+/// The contents of `manifest.json`: every file of the checkpoint, by name.
+#[derive(Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Manifest {
+    files: BTreeMap<String, FileEntry>,
+}
+
+/// One file's size and SHA-256 (lower-case hex).
+#[derive(Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileEntry {
+    bytes: u64,
+    sha256: String,
+}
+
+/// The size and hash of the file at `path`.
+fn describe(path: &Path) -> std::io::Result<FileEntry> {
+    use sha2::Digest;
+    let mut file = std::fs::File::open(path)?;
+    let mut hasher = sha2::Sha256::new();
+    let mut buffer = vec![0u8; 1 << 20];
+    let mut bytes = 0u64;
+    loop {
+        let n = file.read(&mut buffer)?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buffer[..n]);
+        bytes += n as u64;
+    }
+    let sha256 = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    Ok(FileEntry { bytes, sha256 })
+}
+
+/// Writes `dir`'s manifest, listing every file now in it.
+fn write_manifest(dir: &Path) -> Result<(), RunError> {
+    let mut files = BTreeMap::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| RunError::io(dir, e))? {
+        let path = entry.map_err(|e| RunError::io(dir, e))?.path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if name != MANIFEST && path.is_file() {
+            files.insert(name, describe(&path).map_err(|e| RunError::io(&path, e))?);
+        }
+    }
+    let path = dir.join(MANIFEST);
+    std::fs::write(&path, serde_json::to_vec_pretty(&Manifest { files })?).map_err(|e| RunError::io(&path, e))
+}
+
+/// Checks that the checkpoint folder `dir` holds every file its manifest lists,
+/// each with the size and hash it was written with.
+pub fn verify(dir: &Path) -> Result<(), RunError> {
+    let broken = |problem: String| RunError::Checkpoint { dir: dir.to_path_buf(), problem };
+    let path = dir.join(MANIFEST);
+    let text = match std::fs::read(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(broken(format!(
+                "{MANIFEST} is missing (the folder is not a whole checkpoint, or a frontier older than the manifest wrote it)"
+            )));
+        }
+        Err(e) => return Err(RunError::io(&path, e)),
+    };
+    let manifest: Manifest = metrics::files::parse_json(&String::from_utf8_lossy(&text))
+        .and_then(serde_json::from_value)
+        .map_err(|e| broken(format!("{MANIFEST} is not a checkpoint manifest ({e})")))?;
+    if manifest.files.is_empty() {
+        return Err(broken(format!("{MANIFEST} lists no files")));
+    }
+    for (name, want) in &manifest.files {
+        if Path::new(name).file_name().is_none_or(|n| n != name.as_str()) || name == MANIFEST {
+            return Err(broken(format!("{MANIFEST} lists {name:?}, which is not a file of the folder")));
+        }
+        let file = dir.join(name);
+        let got = match describe(&file) {
+            Ok(got) => got,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(broken(format!("{name} is missing"))),
+            Err(e) => return Err(RunError::io(&file, e)),
+        };
+        if got.bytes != want.bytes {
+            return Err(broken(format!(
+                "{name} has {} bytes where its manifest says {} (cut short or changed)",
+                got.bytes, want.bytes
+            )));
+        }
+        if got.sha256 != want.sha256 {
+            return Err(broken(format!(
+                "{name} has changed since it was written (its SHA-256 differs from the one {MANIFEST} records)"
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Replaces the checkpoint folder `dir` with `snapshot` and the recording's
 /// `history`, in one step.
 pub fn save(dir: &Path, snapshot: &Snapshot<'_>, history: &RecordHistory) -> Result<(), RunError> {
@@ -51,12 +153,15 @@ pub fn save(dir: &Path, snapshot: &Snapshot<'_>, history: &RecordHistory) -> Res
         snapshot.replay.save(tmp)?;
         let state = StateRef { envs: &snapshot.envs, driver: snapshot.state, recording: history };
         let path = tmp.join("state.json");
-        std::fs::write(&path, serde_json::to_vec(&state)?).map_err(|e| RunError::io(&path, e))
+        std::fs::write(&path, serde_json::to_vec(&state)?).map_err(|e| RunError::io(&path, e))?;
+        write_manifest(tmp)
     })
 }
 
-/// Loads a checkpoint written by [`save`], its learner onto `device`.
+/// Loads a checkpoint written by [`save`], its learner onto `device`, once its
+/// files are checked against its manifest ([`verify`]).
 pub fn load(dir: &Path, device: tch::Device) -> Result<(Resume, RecordHistory), RunError> {
+    verify(dir)?;
     let sac = Sac::load(dir, device)?;
     let replay = ReplayBuffer::load(dir)?;
     let path = dir.join("state.json");
@@ -68,10 +173,4 @@ pub fn load(dir: &Path, device: tch::Device) -> Result<(Resume, RecordHistory), 
         ))
     })?;
     Ok((Resume { sac, replay, envs: state.envs, state: state.driver }, state.recording))
-}
-
-/// Whether `dir` holds a checkpoint that [`load`] can continue (older checkpoints
-/// held only the learner).
-pub fn is_resumable(dir: &Path) -> bool {
-    dir.join("state.json").is_file()
 }

@@ -1,0 +1,232 @@
+//! Fault injection: what a run finds in its folder when something outside it
+//! went wrong — a checkpoint file deleted, cut short or changed, a finished run
+//! missing a file, temporary files left by a kill — is either completed exactly
+//! or refused with an error naming the file, never continued as a different run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use experiments::error::RunError;
+use experiments::output::record::Viewer;
+use experiments::run::{Finished, Progress, Report, RunOptions, finished, run_to_dir};
+use experiments::train::RunConfig;
+
+mod common;
+use common::tiny;
+
+/// Stops the run it reports on once `after` updates are done.
+struct StopAfter<'a> {
+    stop: &'a AtomicBool,
+    after: u64,
+}
+
+impl Report for StopAfter<'_> {
+    fn line(&self, _: &str) {}
+    fn progress(&self, p: &Progress) {
+        if p.updates >= self.after {
+            self.stop.store(true, Ordering::SeqCst);
+        }
+    }
+}
+
+fn options<'a>(stop: &'a AtomicBool, report: &'a dyn Report, resume: bool) -> RunOptions<'a> {
+    RunOptions {
+        device: tch::Device::Cpu,
+        agent_threads: 1,
+        viewer: Viewer::None,
+        name: "faults".into(),
+        stop,
+        report,
+        resume,
+    }
+}
+
+/// Copies the folder `from` to `to`, recursively.
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let p = entry.unwrap().path();
+        let target = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &target);
+        } else {
+            std::fs::copy(&p, &target).unwrap();
+        }
+    }
+}
+
+/// Every file of a folder with its bytes, by name.
+fn contents(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut files: Vec<_> = common::walk(dir)
+        .into_iter()
+        .filter(|p| p.is_file())
+        .map(|p| (p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap()))
+        .collect();
+    files.sort();
+    files
+}
+
+/// What is done to one file of a checkpoint.
+#[derive(Debug, Clone, Copy)]
+enum Damage {
+    Deleted,
+    CutShort,
+    /// One byte changed, the size kept.
+    Changed,
+}
+
+fn damage(file: &Path, how: Damage) {
+    match how {
+        Damage::Deleted => std::fs::remove_file(file).unwrap(),
+        Damage::CutShort => {
+            let bytes = std::fs::read(file).unwrap();
+            std::fs::write(file, &bytes[..bytes.len() / 2]).unwrap();
+        }
+        Damage::Changed => {
+            let mut bytes = std::fs::read(file).unwrap();
+            let k = bytes.len() / 2;
+            bytes[k] = if bytes[k] == b'0' { b'1' } else { b'0' };
+            std::fs::write(file, &bytes).unwrap();
+        }
+    }
+}
+
+/// Damages each file of the checkpoint `name` of the run in `original` in each
+/// way, one at a time in a copy, and resumes the copy: each must be refused
+/// before any work, naming the file, with the copy left as it was.
+fn every_damage_is_refused(run: &RunConfig, original: &Path, name: &str) {
+    let checkpoint = original.join("checkpoints").join(name);
+    let mut files: Vec<String> = std::fs::read_dir(&checkpoint)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    // The networks, the optimisers, the learner's counters, the replay buffer, the
+    // driver's state and the manifest itself.
+    assert_eq!(files.len(), 12, "{files:?}");
+    let tmp = tempfile::tempdir().unwrap();
+    let (stop, quiet) = (AtomicBool::new(false), |_: &str| {});
+    for file in &files {
+        for how in [Damage::Deleted, Damage::CutShort, Damage::Changed] {
+            let copy = tmp.path().join(format!("{file}-{how:?}"));
+            copy_dir(original, &copy);
+            damage(&copy.join("checkpoints").join(name).join(file), how);
+            let before = contents(&copy);
+            let err = run_to_dir(run, &copy, &options(&stop, &quiet, true))
+                .err()
+                .unwrap_or_else(|| panic!("{name}/{file} {how:?}: the run went on"));
+            let text = err.to_string();
+            assert!(matches!(err, RunError::Checkpoint { .. }), "{name}/{file} {how:?}: {text}");
+            // A changed byte of the manifest may be one of a hash's digits, which
+            // makes that file differ from what the manifest records.
+            let named = text.contains(file.as_str()) || (file == "manifest.json" && text.contains("manifest.json"));
+            assert!(named && text.contains(name), "{name}/{file} {how:?}: {text}");
+            assert_eq!(contents(&copy), before, "{name}/{file} {how:?}: the refused resume changed the folder");
+        }
+    }
+}
+
+#[test]
+fn a_checkpoint_file_deleted_cut_short_or_changed_is_refused_naming_it() {
+    let run = tiny("vector_field", false);
+    let tmp = tempfile::tempdir().unwrap();
+    // Stopped part-way: continued from checkpoints/latest.
+    let stopped = tmp.path().join("stopped");
+    let stop = AtomicBool::new(false);
+    let report = StopAfter { stop: &stop, after: 20 };
+    assert!(run_to_dir(&run, &stopped, &options(&stop, &report, false)).unwrap().stopped);
+    every_damage_is_refused(&run, &stopped, "latest");
+    // Finished: completed from checkpoints/final.
+    let done = tmp.path().join("done");
+    let (stop, quiet) = (AtomicBool::new(false), |_: &str| {});
+    assert!(!run_to_dir(&run, &done, &options(&stop, &quiet, false)).unwrap().stopped);
+    assert_eq!(finished(&done).unwrap(), Finished::Whole);
+    every_damage_is_refused(&run, &done, "final");
+    // And the undamaged ones continue.
+    assert!(!run_to_dir(&run, &stopped, &options(&stop, &quiet, true)).unwrap().stopped);
+}
+
+/// The files of a run that must match, with the summary's wall time left out.
+fn results(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut files = contents(dir);
+    for (name, bytes) in &mut files {
+        if name == Path::new("summary.json") {
+            let mut summary: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+            summary.as_object_mut().unwrap().remove("wall_time_s");
+            *bytes = serde_json::to_vec(&summary).unwrap();
+        }
+    }
+    // The recording holds wall-clock times, and the figures are drawn from the same
+    // numbers as the CSV files; both are checked to exist.
+    files.retain(|(name, _)| name.extension().is_none_or(|e| e != "rrd" && e != "png"));
+    files
+}
+
+/// A finished run that lost a file it owns is not called finished by
+/// `--resume`: every file is made again from its final checkpoint, equal to
+/// what the run wrote; what a killed process left under a temporary name in a
+/// whole finished run is removed, and the run is kept.
+#[test]
+fn a_finished_run_missing_a_file_is_completed_and_a_whole_one_loses_its_temporaries() {
+    let mut run = tiny("vector_field", false);
+    // The seed comes from the command line.
+    run.train.seed = 0;
+    let tmp = tempfile::tempdir().unwrap();
+    let configs = tmp.path().join("configs");
+    std::fs::create_dir_all(configs.join("default/tiny")).unwrap();
+    std::fs::write(configs.join("default/tiny/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
+    let out = tmp.path().join("runs");
+    let reproduce = |resume: bool| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"));
+        cmd.args(["tiny", "--design", "vector-field", "--first-seed", "3", "--configs"])
+            .arg(&configs)
+            .arg("--out")
+            .arg(&out);
+        if resume {
+            cmd.arg("--resume");
+        }
+        let out = cmd.stdout(Stdio::null()).stderr(Stdio::piped()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "{err}");
+        err
+    };
+    reproduce(false);
+    let dir = out.join("tiny/vector-field/seed-3");
+    let reference = results(&dir);
+    for lost in [
+        "recording.rrd",
+        "figures/training.png",
+        "figures/visitation.png",
+        "eval/trajectories.csv",
+        "train_metrics.csv",
+    ] {
+        std::fs::remove_file(dir.join(lost)).unwrap();
+        assert_eq!(finished(&dir).unwrap(), Finished::Missing(vec![lost.to_string()]));
+        let err = reproduce(true);
+        assert!(err.contains(&format!("finished, but {lost} missing")), "{err}");
+        assert!(dir.join(lost).is_file(), "{lost} was not made again\n{err}");
+        assert_eq!(results(&dir), reference, "{lost} made again differs");
+    }
+    // Temporary names, as the atomic writer and the checkpoint writer make them.
+    std::fs::write(dir.join(".summary.a1b2c3.json"), "{").unwrap();
+    std::fs::create_dir(dir.join("checkpoints/.latest.x1y2z3")).unwrap();
+    let err = reproduce(true);
+    assert!(err.contains("kept"), "{err}");
+    assert!(!dir.join(".summary.a1b2c3.json").exists() && !dir.join("checkpoints/.latest.x1y2z3").exists());
+    assert_eq!(results(&dir), reference);
+}
+
+/// A finished run whose final checkpoint is damaged can be neither kept as
+/// whole nor completed: `--resume` says so before any work, naming the file.
+#[test]
+fn a_finished_run_with_a_damaged_final_checkpoint_is_refused_before_any_work() {
+    let run = tiny("vector_field", false);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("seed-3");
+    let (stop, quiet) = (AtomicBool::new(false), |_: &str| {});
+    run_to_dir(&run, &dir, &options(&stop, &quiet, false)).unwrap();
+    damage(&dir.join("checkpoints/final/critic.adam.safetensors"), Damage::CutShort);
+    let err = finished(&dir).unwrap_err().to_string();
+    assert!(err.contains("critic.adam.safetensors") && err.contains("cut short"), "{err}");
+}
