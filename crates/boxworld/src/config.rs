@@ -206,13 +206,19 @@ impl Default for MonitorConfig {
     }
 }
 
+/// The longest episode a config may ask for: over a thousand times the paper's 60
+/// steps, so that a typo is an error naming the field rather than an evaluation
+/// that fills the memory (each evaluation keeps every step of every episode).
+pub const MAX_HORIZON: u32 = 1 << 16;
+
 /// The box world of the paper's appendix with the numbers of `docs/design.md`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BoxWorldConfig {
     /// Pure exploration or goal-directed.
     pub task: TaskConfig,
-    /// Episode length `H` (steps); reaching it is reported as `truncated`.
+    /// Episode length `H` (steps, at most [`MAX_HORIZON`]); reaching it is
+    /// reported as `truncated`.
     pub horizon: u32,
     /// Lower corner of the start region.
     pub start_lo: [f32; 2],
@@ -278,8 +284,12 @@ impl BoxWorldConfig {
 
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), BoxWorldError> {
-        if self.horizon == 0 {
-            return Err(BoxWorldError::field("horizon", "at least 1 step", self.horizon));
+        if !(1..=MAX_HORIZON).contains(&self.horizon) {
+            return Err(BoxWorldError::field(
+                "horizon",
+                format!("at least 1 and at most {MAX_HORIZON} steps"),
+                self.horizon,
+            ));
         }
         for axis in 0..2 {
             let (lo, hi) = (self.start_lo[axis], self.start_hi[axis]);

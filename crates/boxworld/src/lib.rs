@@ -12,7 +12,7 @@ mod rng;
 
 pub use batch::{Batch, BatchState, ENV_CHUNK, EpisodeStats};
 pub use behaviour::{Rect, RegionWalk};
-pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MonitorConfig, TaskConfig, TimeEmbedding};
+pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MAX_HORIZON, MonitorConfig, TaskConfig, TimeEmbedding};
 pub use dataset::{DatasetError, Transitions};
 pub use drift::Drift;
 pub use error::BoxWorldError;

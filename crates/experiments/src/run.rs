@@ -453,22 +453,8 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
         }
         Some(trained) => {
             if trained.stopped {
-                let note = SummaryFile::Interrupted(metrics::Interrupted {
-                    interrupted: true,
-                    updates: trained.sac.updates(),
-                    env_steps: trained.env_steps as u64,
-                    wall_time_s: start.elapsed().as_secs_f64(),
-                });
-                write_atomic(&dir.summary(), note.to_json())?;
-                finish(recorder, opts.report)?;
-                let curve = trained.curve;
-                return Ok(Outcome {
-                    scene,
-                    curve,
-                    evaluations: Vec::new(),
-                    stopped: true,
-                    wall_time: start.elapsed(),
-                });
+                let (updates, env_steps) = (trained.sac.updates(), trained.env_steps);
+                return interrupted(dir, recorder, opts, start, scene, trained.curve, updates, env_steps);
             }
             // The end-of-training checkpoint becomes the final one, in one rename.
             let (latest, final_) = (dir.checkpoint("latest"), dir.checkpoint("final"));
@@ -497,7 +483,18 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
                 (EvalPolicy::Deterministic, Dynamics::Simulator) if last_eval.is_some() => {
                     last_eval.take().expect("checked")
                 }
-                _ => experiment.evaluate(&mut sac, dynamics, policy)?,
+                _ => {
+                    let stop = || opts.stop.load(Ordering::SeqCst);
+                    match experiment.evaluate_until(&mut sac, dynamics, policy, &stop)? {
+                        Some(evaluation) => evaluation,
+                        // Training is over and its checkpoint is final: `--resume`
+                        // makes the final evaluations again.
+                        None => {
+                            let (updates, env_steps) = (sac.updates(), trained.env_steps);
+                            return interrupted(dir, recorder, opts, start, scene, curve, updates, env_steps);
+                        }
+                    }
+                }
             };
             for (ep, (traj, steps)) in evaluation.states.iter().zip(&evaluation.steps).enumerate() {
                 for (k, (w, st)) in traj.windows(2).zip(steps).enumerate() {
@@ -549,6 +546,30 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
     finish(recorder, opts.report)?;
     write_atomic(&dir.summary(), SummaryFile::Finished(Box::new(summary)).to_json())?;
     Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
+}
+
+/// A run stopped before its end: `summary.json` says so (with how far it got),
+/// the recording is finished, and `--resume` continues from the checkpoint.
+#[allow(clippy::too_many_arguments)]
+fn interrupted(
+    dir: &RunDir,
+    recorder: Recorder,
+    opts: &RunOptions<'_>,
+    start: Instant,
+    scene: Scene,
+    curve: Vec<EvalPoint>,
+    updates: u64,
+    env_steps: usize,
+) -> Result<Outcome, RunError> {
+    let note = SummaryFile::Interrupted(metrics::Interrupted {
+        interrupted: true,
+        updates,
+        env_steps: env_steps as u64,
+        wall_time_s: start.elapsed().as_secs_f64(),
+    });
+    write_atomic(&dir.summary(), note.to_json())?;
+    finish(recorder, opts.report)?;
+    Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time: start.elapsed() })
 }
 
 /// Finishes the recording, showing a viewer's warning if there is one.

@@ -230,3 +230,52 @@ fn a_finished_run_with_a_damaged_final_checkpoint_is_refused_before_any_work() {
     let err = finished(&dir).unwrap_err().to_string();
     assert!(err.contains("critic.adam.safetensors") && err.contains("cut short"), "{err}");
 }
+
+/// Stops the run once training has ended: during its final evaluation.
+struct StopAtEnd<'a>(&'a AtomicBool);
+
+impl Report for StopAtEnd<'_> {
+    fn line(&self, _: &str) {}
+    fn progress(&self, p: &Progress) {
+        if p.finished {
+            self.0.store(true, Ordering::SeqCst);
+        }
+    }
+}
+
+/// An evaluation asks for the stop flag at every step: a stop that comes just
+/// before a periodic evaluation or the final one gives it up (the run stops
+/// with nothing of it written), and `--resume` makes it first, ending with the
+/// uninterrupted run's files.
+#[test]
+fn a_stop_gives_up_an_evaluation_and_the_resumed_run_makes_it_again() {
+    let run = tiny("vector_field", false);
+    let tmp = tempfile::tempdir().unwrap();
+    let reference = tmp.path().join("reference");
+    let (never, quiet) = (AtomicBool::new(false), |_: &str| {});
+    run_to_dir(&run, &reference, &options(&never, &quiet, false)).unwrap();
+
+    // The first periodic evaluation falls at update 30: the stop comes with the
+    // step that reaches it.
+    let dir = tmp.path().join("periodic");
+    let stop = AtomicBool::new(false);
+    let report = StopAfter { stop: &stop, after: 30 };
+    let outcome = run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap();
+    assert!(outcome.stopped);
+    assert!(outcome.curve.is_empty(), "the evaluation at update 30 was made: {:?}", outcome.curve.len());
+    let note: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((note["interrupted"].as_bool(), note["updates"].as_u64()), (Some(true), Some(30)));
+    assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
+    assert_eq!(results(&dir), results(&reference));
+
+    // The final evaluation.
+    let dir = tmp.path().join("final");
+    let stop = AtomicBool::new(false);
+    let report = StopAtEnd(&stop);
+    let outcome = run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap();
+    assert!(outcome.stopped && outcome.evaluations.is_empty());
+    assert_eq!(finished(&dir).unwrap(), Finished::No);
+    assert!(!dir.join("eval/trajectories.csv").exists());
+    assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
+    assert_eq!(results(&dir), results(&reference));
+}

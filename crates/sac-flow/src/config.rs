@@ -196,6 +196,80 @@ impl SacConfig {
     }
 }
 
+/// What one agent of a learner needs in memory, in bytes, estimated from its
+/// config before anything is built: the estimate a caller checks against the
+/// memory it has, so that a config too big for the machine is refused with the
+/// fields that drive it rather than failing inside libtorch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MemoryEstimate {
+    /// The actor's and the critics' parameters with their gradients and Adam
+    /// moments, and the target critics (`critic_hidden`, `actor.*`).
+    pub networks: f64,
+    /// The replay buffer at its fullest, with room for its storage to grow
+    /// (`replay_capacity`, or fewer transitions when a run takes fewer).
+    pub replay: f64,
+    /// One update's minibatch and activations, kept for the backward pass
+    /// (`batch_size` times the widths).
+    pub update: f64,
+}
+
+impl MemoryEstimate {
+    /// All of it.
+    pub fn total(&self) -> f64 {
+        self.networks + self.replay + self.update
+    }
+}
+
+impl SacConfig {
+    /// The parameters of the actor and of one twin critic (both Q-networks), for
+    /// observations of `obs_dim` and actions of `act_dim` numbers (the layers of
+    /// [`crate::GaussianActor`], [`crate::FlowActor`] and [`crate::TwinQ`]).
+    pub fn parameter_counts(&self, obs_dim: usize, act_dim: usize) -> (f64, f64) {
+        let linear = |i: usize, o: usize| (i as f64 + 1.0) * o as f64;
+        let (od, ad, hc) = (obs_dim, act_dim, self.critic_hidden);
+        let actor = match self.actor {
+            ActorConfig::Gaussian { hidden: h } => linear(od, h) + linear(h, h) + 2.0 * linear(h, ad),
+            ActorConfig::Flow(FlowConfig { blocks, hidden: h, embed: e, .. }) => {
+                let encoder = linear(od, h) + linear(h, h) + linear(h, e) + 4.0 * h as f64;
+                // Each block: its two conditioners (scale and shift: the embedding and
+                // the first half of the action in, the second half out, two layer
+                // norms) and the LU factors of its linear map.
+                let c = ad.div_ceil(2);
+                let conditioner = linear(c + e, h) + linear(h, h) + linear(h, ad - c) + 4.0 * h as f64;
+                let block = 2.0 * conditioner + (2 * ad * ad + ad) as f64;
+                encoder + blocks as f64 * block
+            }
+        };
+        let critic = 2.0 * (linear(od + ad, hc) + linear(hc, hc) + linear(hc, 1));
+        (actor, critic)
+    }
+
+    /// What one agent of this config needs, for observations of `obs_dim` and
+    /// actions of `act_dim` numbers, with a replay buffer that will hold at most
+    /// `transitions` (the run's environment steps, when below `replay_capacity`).
+    pub fn memory(&self, obs_dim: usize, act_dim: usize, transitions: usize) -> MemoryEstimate {
+        const F32: f64 = 4.0;
+        let (actor, critic) = self.parameter_counts(obs_dim, act_dim);
+        // Trained: value, gradient and two moments; the target critic: value only.
+        let networks = F32 * (4.0 * actor + 5.0 * critic);
+        let width = (2 * obs_dim + act_dim + 3) as f64;
+        // Storage that grows by doubling may hold twice what it needs.
+        let replay = 2.0 * F32 * width * self.replay_capacity.min(transitions.max(1)) as f64;
+        let actor_layers = match self.actor {
+            ActorConfig::Gaussian { hidden } => 2.0 * hidden as f64,
+            ActorConfig::Flow(FlowConfig { blocks, hidden, embed, .. }) => {
+                (2 * hidden + embed) as f64 + blocks as f64 * (4 * hidden + 4 * act_dim) as f64
+            }
+        };
+        // Both Q-networks' two hidden layers, evaluated for the critic's loss, its
+        // target and the actor's loss; the actor for two actions; each activation
+        // kept with its gradient.
+        let per_sample = 2.0 * (3.0 * 2.0 * 2.0 * self.critic_hidden as f64 + 2.0 * actor_layers) + 2.0 * width;
+        let update = F32 * self.batch_size as f64 * per_sample;
+        MemoryEstimate { networks, replay, update }
+    }
+}
+
 /// Upper bounds on the learner's sizes, far above any sensible run, so that a
 /// typo fails with an error naming the field instead of an allocation abort.
 pub mod limits {

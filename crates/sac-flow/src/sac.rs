@@ -236,6 +236,15 @@ impl Sac {
         })
     }
 
+    /// Each agent's trained parameters: the actor's and the twin critic's
+    /// (what [`SacConfig::parameter_counts`] estimates).
+    pub fn parameter_counts(&self) -> (usize, usize) {
+        let count = |vs: &nn::VarStore| -> usize {
+            vs.trainable_variables().iter().map(|t| t.numel()).sum::<usize>() / self.agents()
+        };
+        (count(&self.actor_vs), count(&self.critic_vs))
+    }
+
     /// The number of agents `S`.
     pub fn agents(&self) -> usize {
         self.seeds.len()

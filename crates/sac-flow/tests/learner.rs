@@ -397,3 +397,21 @@ fn sac_learns_a_one_step_task_with_the_flow_actor() {
     let err = one_step_task(small_flow(), 1500);
     assert!(err < 0.01, "mean distance to the optimum {err}");
 }
+
+/// The memory estimate counts exactly the parameters the learner builds.
+#[test]
+fn the_memory_estimate_counts_the_parameters_the_learner_builds() {
+    let _guard = lock();
+    for actor in [
+        ActorConfig::Gaussian { hidden: 48 },
+        ActorConfig::Flow(FlowConfig { blocks: 3, hidden: 40, embed: 24, ..FlowConfig::default() }),
+    ] {
+        let config = SacConfig { actor, critic_hidden: 56, ..SacConfig::default() };
+        let sac = Sac::new(config.clone(), 5, 2, Device::Cpu).unwrap();
+        let (actor, critic) = sac.parameter_counts();
+        let (est_actor, est_critic) = config.parameter_counts(5, 2);
+        assert_eq!((est_actor, est_critic), (actor as f64, critic as f64), "{config:?}");
+        let m = config.memory(5, 2, 1000);
+        assert!(m.networks >= 4.0 * 4.0 * (actor + critic) as f64 && m.replay > 0.0 && m.update > 0.0, "{m:?}");
+    }
+}

@@ -308,7 +308,7 @@ fn main() -> Result<()> {
             let d = &plan[*i].3;
             if outcome.stopped {
                 eprintln!(
-                    "interrupted: {} holds the checkpoint (checkpoints/latest), train_metrics.csv and recording.rrd so far; \
+                    "interrupted: {} holds its checkpoint, train_metrics.csv and recording.rrd so far; \
                      the same command with --resume continues it",
                     target.display()
                 );

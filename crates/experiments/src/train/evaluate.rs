@@ -14,13 +14,16 @@ use crate::metrics::{EpisodeMetrics, Metrics, Summary, summarize};
 /// Runs `eval_episodes` episodes of each agent's frozen policy on `dynamics`,
 /// agent `k` of `learners` (their agents in order) in experiment `k`'s
 /// evaluation (the same starts every time), each learner acting in one call per
-/// step.
+/// step. `stop` is asked before every step: when it says so, the evaluation is
+/// given up and `None` returned (an evaluation depends on nothing but the
+/// learner, so it can be run again from the start).
 pub fn evaluate_all(
     experiments: &[&Experiment],
     learners: &mut [Sac],
     dynamics: Dynamics,
     policy: EvalPolicy,
-) -> Result<Vec<Evaluation>, RunError> {
+    stop: &dyn Fn() -> bool,
+) -> Result<Option<Vec<Evaluation>>, RunError> {
     let agents: usize = learners.iter().map(Sac::agents).sum();
     if experiments.len() != agents {
         return Err(RunError::Batch(format!("{} evaluations for learners of {agents} agents", experiments.len())));
@@ -29,6 +32,9 @@ pub fn evaluate_all(
     let horizon = experiments.iter().map(|e| e.config().env.horizon).max().unwrap_or(0);
     let mut obs: Vec<f32> = Vec::new();
     for _ in 0..horizon {
+        if stop() {
+            return Ok(None);
+        }
         obs.clear();
         runs.iter().for_each(|r| obs.extend_from_slice(&r.obs));
         let actions = Sac::act_each(learners, &obs, policy == EvalPolicy::Deterministic)?;
@@ -39,7 +45,7 @@ pub fn evaluate_all(
             at += len;
         }
     }
-    Ok(runs.into_iter().zip(experiments).map(|(r, e)| r.finish(e.metrics())).collect())
+    Ok(Some(runs.into_iter().zip(experiments).map(|(r, e)| r.finish(e.metrics())).collect()))
 }
 
 /// One experiment's evaluation in progress.

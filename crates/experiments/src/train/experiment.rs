@@ -87,6 +87,19 @@ impl Experiment {
     /// `dynamics`, from the evaluation's own random stream (the same starts every
     /// time).
     pub fn evaluate(&self, sac: &mut Sac, dynamics: Dynamics, policy: EvalPolicy) -> Result<Evaluation, RunError> {
-        Ok(evaluate_all(&[self], std::slice::from_mut(sac), dynamics, policy)?.pop().expect("one evaluation"))
+        Ok(self.evaluate_until(sac, dynamics, policy, &|| false)?.expect("never stopped"))
+    }
+
+    /// [`Experiment::evaluate`], given up (`None`) as soon as `stop` says so; it
+    /// is asked before every step.
+    pub fn evaluate_until(
+        &self,
+        sac: &mut Sac,
+        dynamics: Dynamics,
+        policy: EvalPolicy,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Option<Evaluation>, RunError> {
+        let evaluations = evaluate_all(&[self], std::slice::from_mut(sac), dynamics, policy, stop)?;
+        Ok(evaluations.map(|mut e| e.pop().expect("one evaluation")))
     }
 }

@@ -305,10 +305,38 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
     // The batch step and the counters are the same for every run; `states[0]`
     // holds them for all.
     loop {
+        // The periodic evaluation, when the updates reach it. It comes first, so
+        // that one given up by a stop is the first thing a resumed run does (it
+        // depends on nothing but the learner, so it gives the same numbers).
+        let mut given_up = false;
+        if t.eval_every_updates > 0 && team.updates() >= states[0].next_eval {
+            let stop = || observers.iter().any(|o| o.stop());
+            match evaluate_all(&experiments, team.groups_mut(), Dynamics::Simulator, EvalPolicy::Deterministic, &stop)?
+            {
+                None => given_up = true,
+                Some(evaluations) => {
+                    for (((evaluation, state), observer), latest) in
+                        evaluations.into_iter().zip(&mut states).zip(&mut observers).zip(&mut latest)
+                    {
+                        state.next_eval += t.eval_every_updates as u64;
+                        let point = EvalPoint {
+                            updates: team.updates(),
+                            env_steps: state.env_steps,
+                            summary: evaluation.summary,
+                        };
+                        observer.eval(&point, &evaluation.states)?;
+                        state.curve.push(point);
+                        *latest = Some((team.updates(), evaluation));
+                    }
+                }
+            }
+        }
         // A checkpoint on the cadence, when stopped and at the end, taken between
-        // two batch steps.
+        // two batch steps. A run stopped during its last evaluation is stopped, not
+        // done: that evaluation is still to make.
         let step = states[0].step;
-        let (done, stopped) = (step >= steps, step < steps && observers.iter().any(|o| o.stop()));
+        let stopped = given_up || (step < steps && observers.iter().any(|o| o.stop()));
+        let done = step >= steps && !stopped;
         let due = every_checkpoint > 0 && team.updates() >= states[0].next_checkpoint;
         if due {
             let next = (team.updates() / every_checkpoint + 1) * every_checkpoint;
@@ -386,20 +414,6 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
         }
         for (observer, state) in observers.iter_mut().zip(&states) {
             observer.step(state.env_steps, team.updates());
-        }
-        if t.eval_every_updates > 0 && team.updates() >= states[0].next_eval {
-            let evaluations =
-                evaluate_all(&experiments, team.groups_mut(), Dynamics::Simulator, EvalPolicy::Deterministic)?;
-            for (((evaluation, state), observer), latest) in
-                evaluations.into_iter().zip(&mut states).zip(&mut observers).zip(&mut latest)
-            {
-                state.next_eval += t.eval_every_updates as u64;
-                let point =
-                    EvalPoint { updates: team.updates(), env_steps: state.env_steps, summary: evaluation.summary };
-                observer.eval(&point, &evaluation.states)?;
-                state.curve.push(point);
-                *latest = Some((team.updates(), evaluation));
-            }
         }
     }
 }
