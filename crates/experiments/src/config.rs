@@ -133,10 +133,15 @@ fn rotation_of(shaping: &Shaping) -> SkewMatrix {
 /// Upper bounds on sizes, far above any sensible run, so that a typo fails with a
 /// clear error instead of an allocation abort: environments or evaluation
 /// episodes in one batch, the learner's batch, the replay buffer, network widths,
-/// flow blocks and grid resolutions.
+/// flow blocks and grid resolutions. Each maximum, with the other fields at their
+/// defaults, is a run that fits in 16 GB; what a combination of large values
+/// needs is estimated before any work (`train::memory`) and refused when it
+/// exceeds what the machine has.
 pub mod limits {
-    /// Environments stepped together (`train.n_envs`, `train.eval_episodes`).
+    /// Environments stepped together in training (`train.n_envs`).
     pub const ENVS: usize = 1 << 20;
+    /// Evaluation episodes (`train.eval_episodes`): each keeps every step.
+    pub const EVAL_EPISODES: usize = 1 << 16;
     /// Gradient updates per batch step.
     pub const UPDATES_PER_STEP: usize = 1 << 12;
     /// The learner's sizes, checked by the learner's own config.
@@ -158,6 +163,15 @@ pub(crate) fn read_json(path: &std::path::Path) -> Result<serde_json::Value, Run
     let text = std::fs::read_to_string(path).map_err(|e| RunError::io(path, e))?;
     metrics::files::parse_json(&text)
         .map_err(|e| RunError::ConfigFile { path: path.into(), problem: format!("not valid JSON: {e}") })
+}
+
+/// `value` read as a `T`, or what is wrong with it, led by the path of the field
+/// at fault (`train.n_envs: invalid type: string "8", expected usize`).
+pub(crate) fn from_json<T: serde::de::DeserializeOwned>(value: serde_json::Value) -> Result<T, String> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        if path == "." { e.into_inner().to_string() } else { format!("{path}: {}", e.into_inner()) }
+    })
 }
 
 fn at_least(field: &str, x: usize, lo: usize, hi: usize) -> Result<(), ConfigError> {
@@ -186,7 +200,7 @@ impl RunConfig {
     /// (`configs/<profile>/<scenario>/`): [`RunConfig::profile_json`], read.
     pub fn from_profile(dir: &std::path::Path, design: &str) -> Result<Self, RunError> {
         let (value, source) = Self::profile_json(dir, design)?;
-        serde_json::from_value(value).map_err(|e| RunError::ConfigFile {
+        from_json(value).map_err(|e| RunError::ConfigFile {
             path: dir.join(format!("{design}.json")),
             problem: format!("{source} is not a valid run config: {e}"),
         })
@@ -352,7 +366,7 @@ impl RunConfig {
         at_least("train.n_envs", t.n_envs, 1, limits::ENVS)?;
         at_least("train.env_steps", t.env_steps, 1, usize::MAX / 2)?;
         at_least("train.updates_per_step", t.updates_per_step, 1, limits::UPDATES_PER_STEP)?;
-        at_least("train.eval_episodes", t.eval_episodes, 1, limits::ENVS)?;
+        at_least("train.eval_episodes", t.eval_episodes, 1, limits::EVAL_EPISODES)?;
         if t.warmup_steps >= t.env_steps {
             return Err(ConfigError::new(
                 "train.warmup_steps",

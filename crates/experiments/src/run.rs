@@ -353,6 +353,9 @@ struct Prepared<'a> {
 /// in separate batches, one per point.
 pub fn run_batch(runs: Vec<BatchRun<'_>>) -> Result<Vec<Outcome>, RunError> {
     let start = Instant::now();
+    // Trained together, they must fit together.
+    let configs: Vec<&RunConfig> = runs.iter().map(|r| r.experiment.config()).collect();
+    crate::train::memory::check(&configs)?;
     let mut prepared = Vec::with_capacity(runs.len());
     for r in runs {
         prepared.push(prepare(r.experiment, r.dir, r.opts, start)?);

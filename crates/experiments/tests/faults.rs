@@ -279,3 +279,140 @@ fn a_stop_gives_up_an_evaluation_and_the_resumed_run_makes_it_again() {
     assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
     assert_eq!(results(&dir), results(&reference));
 }
+
+/// A folder where writes fail once `bytes` are used: a `tmpfs` of that size
+/// where this process may mount one (as root), else `RLIMIT_FSIZE` on the
+/// child (each file at most `bytes`, `SIGXFSZ` ignored so that the write fails
+/// with `EFBIG` instead of killing it).
+struct SmallDisk {
+    dir: tempfile::TempDir,
+    mounted: bool,
+}
+
+impl SmallDisk {
+    fn new() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let mounted = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+            .arg(dir.path())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        Self { dir, mounted }
+    }
+
+    /// Empties the folder and makes it hold `bytes`.
+    fn resize(&self, bytes: u64) {
+        for entry in std::fs::read_dir(self.dir.path()).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) }.unwrap();
+        }
+        self.grow(bytes);
+    }
+
+    /// Makes the folder hold `bytes`, keeping what is in it.
+    fn grow(&self, bytes: u64) {
+        if self.mounted {
+            let status = Command::new("mount")
+                .args(["-o", &format!("remount,size={bytes}"), "tmpfs"])
+                .arg(self.dir.path())
+                .status()
+                .unwrap();
+            assert!(status.success());
+        }
+    }
+
+    /// `cmd` with the limit applied (`RLIMIT_FSIZE` when there is no tmpfs).
+    fn limit(&self, cmd: &mut Command, bytes: u64) {
+        if !self.mounted {
+            use std::os::unix::process::CommandExt;
+            // SAFETY: between fork and exec only async-signal-safe calls are made.
+            unsafe {
+                cmd.pre_exec(move || {
+                    libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                    let limit = libc::rlimit { rlim_cur: bytes, rlim_max: libc::RLIM_INFINITY };
+                    if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
+        }
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        if self.mounted {
+            let _ = Command::new("umount").arg(self.dir.path()).status();
+        }
+    }
+}
+
+/// The disk fills at each point of a run in turn (at a fraction of what the
+/// whole run writes): the run either finishes whole, or fails within the time
+/// limit naming a path and the operating system's error, never leaving a run
+/// that calls itself finished; given room, `--resume` then ends with the
+/// uninterrupted run's files.
+#[test]
+fn a_full_disk_at_any_point_is_an_error_naming_the_file_and_resume_completes_the_run() {
+    let mut run = tiny("vector_field", false);
+    run.train.seed = 0;
+    run.train.checkpoint_every_updates = 20;
+    let tmp = tempfile::tempdir().unwrap();
+    let configs = tmp.path().join("configs");
+    std::fs::create_dir_all(configs.join("default/tiny")).unwrap();
+    std::fs::write(configs.join("default/tiny/vector-field.json"), serde_json::to_string(&run).unwrap()).unwrap();
+    let disk = SmallDisk::new();
+    let reproduce = |out: &Path, resume: bool, limit: Option<u64>| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_frontier-reproduce"));
+        cmd.args(["tiny", "--design", "vector-field", "--configs"]).arg(&configs).arg("--out").arg(out);
+        if resume {
+            cmd.arg("--resume");
+        }
+        if let Some(bytes) = limit {
+            disk.limit(&mut cmd, bytes);
+        }
+        let mut child = cmd.env("RUST_BACKTRACE", "0").stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        let started = std::time::Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if started.elapsed() > std::time::Duration::from_secs(120) {
+                child.kill().ok();
+                child.wait().ok();
+                panic!("the run hung with {limit:?} bytes of disk");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let out = child.wait_with_output().unwrap();
+        (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let reference = tmp.path().join("reference");
+    let (ok, err) = reproduce(&reference, false, None);
+    assert!(ok, "{err}");
+    let seed = |out: &Path| out.join("tiny/vector-field/seed-0");
+    let whole: u64 = common::walk(&seed(&reference)).iter().filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len())).sum();
+    // With RLIMIT_FSIZE the limit is per file: the largest file's size stands for the whole.
+    let largest = common::walk(&seed(&reference)).iter().filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len())).max().unwrap();
+    let full = if disk.mounted { whole } else { largest };
+    let mut failures = 0;
+    for eighth in 1..=8 {
+        let bytes = full * eighth / 8 + 4096;
+        disk.resize(bytes);
+        let out = disk.dir.path().join("out");
+        let (ok, err) = reproduce(&out, false, Some(bytes));
+        if ok {
+            assert_eq!(finished(&seed(&out)).unwrap(), Finished::Whole, "{bytes} bytes: {err}");
+            continue;
+        }
+        failures += 1;
+        let named = err.contains(&seed(&out).display().to_string());
+        let os = err.contains("No space left on device") || err.contains("File too large") || err.contains("is the disk full");
+        assert!(named && os, "{bytes} bytes: the error names no path or no cause:\n{err}");
+        assert_eq!(finished(&seed(&out)).unwrap_or(Finished::No), Finished::No, "{bytes} bytes: looks finished\n{err}");
+        disk.grow(4 * whole);
+        let (ok, err) = reproduce(&out, true, Some(4 * whole));
+        assert!(ok, "{bytes} bytes, then room: the resume failed\n{err}");
+        assert_eq!(results(&seed(&out)), results(&seed(&reference)), "{bytes} bytes, then room: the files differ");
+    }
+    assert!(failures >= 4, "only {failures} of 8 sizes ran out of room");
+}

@@ -274,11 +274,11 @@ impl SacConfig {
 /// typo fails with an error naming the field instead of an allocation abort.
 pub mod limits {
     /// Transitions in one gradient update (`batch_size`).
-    pub const BATCH: usize = 1 << 20;
+    pub const BATCH: usize = 1 << 16;
     /// Transitions the replay buffer holds (`replay_capacity`).
     pub const REPLAY: usize = 1 << 28;
     /// Units of a hidden layer (`critic_hidden`, `actor.hidden`, `actor.embed`).
-    pub const WIDTH: usize = 1 << 14;
+    pub const WIDTH: usize = 1 << 11;
     /// Blocks of the flow actor (`actor.blocks`).
     pub const BLOCKS: usize = 1 << 10;
 }

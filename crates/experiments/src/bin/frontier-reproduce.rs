@@ -191,6 +191,16 @@ fn main() -> Result<()> {
             plan.push((seed, *design, run, d));
         }
     }
+    // Each batch must fit in memory: checked for all of them before any work.
+    for design in &designs {
+        let mut runs: Vec<&RunConfig> = plan.iter().filter(|p| p.1 == *design).map(|p| p.2.config()).collect();
+        if args.separate_seeds {
+            runs.truncate(1);
+        }
+        experiments::train::memory::check(&runs)
+            .map_err(|e| anyhow!(experiments::error::RunError::Config(e)))
+            .with_context(|| format!("{}/{design}", args.scenario))?;
+    }
     let viewer = match (&args.connect, args.spawn) {
         (Some(url), _) => Viewer::Connect(url.clone()),
         (None, true) => Viewer::Spawn,

@@ -111,7 +111,7 @@ impl LoopConfig {
     pub fn from_profile(dir: &Path, design: &str) -> Result<Self, RunError> {
         let path = dir.join(LOOP_FILE);
         let value = read_json(&path)?;
-        let mut config: LoopConfig = serde_json::from_value(value)
+        let mut config: LoopConfig = crate::config::from_json(value)
             .map_err(|e| RunError::ConfigFile { path: path.clone(), problem: format!("not a loop config: {e}") })?;
         let overlay = read_json(&dir.join(format!("{design}.json")))?;
         merge(&mut config.policy, overlay);
@@ -174,8 +174,8 @@ impl LoopConfig {
         // Any built-in oracle stands in for the learned one in the run config: it is
         // replaced before anything is built.
         value["oracle"] = serde_json::to_value(oracle::OracleConfig::default()).expect("a config serialises");
-        let mut run: RunConfig = serde_json::from_value(value)
-            .map_err(|e| ConfigError::new("policy", "a run config without `oracle`", e.to_string()))?;
+        let mut run: RunConfig = crate::config::from_json(value)
+            .map_err(|e| ConfigError::new("policy", "a run config without `oracle`", e))?;
         run.shaping = run.shaping.with_u_mid(self.u_mid);
         run.env.monitor.u_mid = self.u_mid;
         run.env.dynamics = Dynamics::Simulator;

@@ -59,7 +59,11 @@ fn register_font() {
 /// half-drawn figure.
 fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
     register_font();
-    crate::output::rundir::write_with(path, draw)
+    crate::output::rundir::write_with(path, draw).map_err(|e| match e {
+        // The drawing backend's errors do not say which file.
+        RunError::Figure(problem) => RunError::Figure(format!("{}: {problem}", path.display())),
+        other => other,
+    })
 }
 
 fn err(e: impl std::fmt::Display) -> RunError {

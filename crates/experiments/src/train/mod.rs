@@ -28,6 +28,7 @@ pub struct EvalPoint {
 pub mod checkpoint;
 mod evaluate;
 mod experiment;
+pub mod memory;
 
 pub use evaluate::{EvalPolicy, Evaluation, Stepped, evaluate_all};
 pub use experiment::{Experiment, World};

@@ -331,7 +331,10 @@ impl Recorder {
         let mut warning = None;
         if let Err(e) = self.rec.flush_blocking() {
             if !self.streaming {
-                return Err(RunError::Record(format!("the recording could not be flushed to its file: {e}")));
+                let path = self.file.as_ref().map_or_else(|| "the recording".into(), |(_, p)| p.display().to_string());
+                return Err(RunError::Record(format!(
+                    "{path}: the recording could not be written to its file ({e}; is the disk full?)"
+                )));
             }
             warning = Some(format!("the Rerun viewer may have missed part of the recording ({e})"));
         }
