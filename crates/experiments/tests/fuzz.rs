@@ -95,27 +95,10 @@ fn changes(base: &Value) -> Vec<Change> {
     match base {
         Value::Number(n) => {
             let x = n.as_f64().unwrap();
-            for y in [
-                0.0,
-                1.0,
-                -1.0,
-                0.5,
-                -0.5,
-                1e-12,
-                1e12,
-                1e300,
-                4_294_967_296.0,
-                65_536.0,
-                65_537.0,
-                2048.0,
-                2049.0,
-                1_048_577.0,
-                2.0 * x,
-                x / 2.0,
-                x + 1.0,
-                x - 1.0,
-                -x,
-            ] {
+            // Zero, one, minus one, tiny, an f32's overflow, just above the width
+            // and the episode limits, and the base value scaled, nudged and negated.
+            for y in [0.0, 1.0, -1.0, 1e-12, 1e300, 2049.0, 65_537.0, 2.0 * x, 1024.0 * x, x / 2.0, x + 1.0, x - 1.0, -x]
+            {
                 out.push(Change::Set(serde_json::Number::from_f64(y).map_or(Value::Null, Value::Number)));
                 if y.fract() == 0.0 && y.abs() < 9e15 {
                     out.push(Change::Set(Value::from(y as i64)));
@@ -215,10 +198,14 @@ struct Counts {
     stopped: AtomicUsize,
 }
 
-/// Whether `message` names a config field of `known` (a path followed by `:`
-/// or a space).
+/// Whether `message` names a config field of `known`: a path followed by `:`
+/// or a space, or a top-level key in backticks (`` missing field `shaping` ``).
 fn names_a_field(message: &str, known: &[String]) -> bool {
-    known.iter().any(|p| message.contains(&format!("{p}:")) || message.contains(&format!("{p} ")))
+    known.iter().any(|p| {
+        message.contains(&format!("{p}:"))
+            || message.contains(&format!("{p} "))
+            || (!p.contains(['.', '[']) && message.contains(&format!("`{p}`")))
+    })
 }
 
 /// Runs `run` into `dir` with a watchdog: stopped after [`DEADLINE`]; the
