@@ -390,9 +390,14 @@ fn a_full_disk_at_any_point_is_an_error_naming_the_file_and_resume_completes_the
     let (ok, err) = reproduce(&reference, false, None);
     assert!(ok, "{err}");
     let seed = |out: &Path| out.join("tiny/vector-field/seed-0");
-    let whole: u64 = common::walk(&seed(&reference)).iter().filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len())).sum();
+    let whole: u64 =
+        common::walk(&seed(&reference)).iter().filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len())).sum();
     // With RLIMIT_FSIZE the limit is per file: the largest file's size stands for the whole.
-    let largest = common::walk(&seed(&reference)).iter().filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len())).max().unwrap();
+    let largest = common::walk(&seed(&reference))
+        .iter()
+        .filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len()))
+        .max()
+        .unwrap();
     let full = if disk.mounted { whole } else { largest };
     let mut failures = 0;
     for eighth in 1..=8 {
@@ -406,7 +411,9 @@ fn a_full_disk_at_any_point_is_an_error_naming_the_file_and_resume_completes_the
         }
         failures += 1;
         let named = err.contains(&seed(&out).display().to_string());
-        let os = err.contains("No space left on device") || err.contains("File too large") || err.contains("is the disk full");
+        let os = err.contains("No space left on device")
+            || err.contains("File too large")
+            || err.contains("is the disk full");
         assert!(named && os, "{bytes} bytes: the error names no path or no cause:\n{err}");
         assert_eq!(finished(&seed(&out)).unwrap_or(Finished::No), Finished::No, "{bytes} bytes: looks finished\n{err}");
         disk.grow(4 * whole);

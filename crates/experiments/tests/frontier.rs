@@ -180,4 +180,19 @@ fn a_tiny_loop_writes_every_round() {
     let err = frontier::same_config(dir.path(), &other).unwrap_err().to_string();
     assert!(err.contains("deploy_episodes: 4 in the run, 5 now"), "{err}");
     frontier::same_config(dir.path(), &c).unwrap();
+
+    // A dataset a finished round wrote, damaged, is an error naming it, not a
+    // loop refitted on other data; so is a round's record cut short.
+    let d1 = dir.path().join("data/D_1.csv");
+    let original = std::fs::read(&d1).unwrap();
+    let lines: Vec<&[u8]> = original.split_inclusive(|&b| b == b'\n').collect();
+    std::fs::write(&d1, lines[..lines.len() - 3].concat()).unwrap();
+    let err = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut Lines(Vec::new()), true).unwrap_err();
+    assert!(err.to_string().contains("D_1.csv") && err.to_string().contains("cut short"), "{err}");
+    std::fs::write(&d1, &original).unwrap();
+    let record = dir.path().join("data/round-0.json");
+    let text = std::fs::read(&record).unwrap();
+    std::fs::write(&record, &text[..text.len() / 2]).unwrap();
+    let err = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut Lines(Vec::new()), true).unwrap_err();
+    assert!(err.to_string().contains("round-0.json"), "{err}");
 }

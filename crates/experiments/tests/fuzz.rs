@@ -97,7 +97,8 @@ fn changes(base: &Value) -> Vec<Change> {
             let x = n.as_f64().unwrap();
             // Zero, one, minus one, tiny, an f32's overflow, just above the width
             // and the episode limits, and the base value scaled, nudged and negated.
-            for y in [0.0, 1.0, -1.0, 1e-12, 1e300, 2049.0, 65_537.0, 2.0 * x, 1024.0 * x, x / 2.0, x + 1.0, x - 1.0, -x]
+            for y in
+                [0.0, 1.0, -1.0, 1e-12, 1e300, 2049.0, 65_537.0, 2.0 * x, 1024.0 * x, x / 2.0, x + 1.0, x - 1.0, -x]
             {
                 out.push(Change::Set(serde_json::Number::from_f64(y).map_or(Value::Null, Value::Number)));
                 if y.fract() == 0.0 && y.abs() < 9e15 {

@@ -37,6 +37,7 @@ use shaping::Shaping;
 
 use crate::error::RunError;
 use crate::output::rundir::write_atomic;
+use crate::train::checkpoint::{FileEntry, describe};
 use crate::train::{self, Experiment, World};
 
 mod config;
@@ -134,6 +135,11 @@ pub fn first_dataset(config: &LoopConfig, world: &Drift, seed: u64) -> Result<Tr
 struct RoundRecord {
     metrics: RoundMetrics,
     paths: Vec<Vec<[f32; 2]>>,
+    /// The size and hash of the datasets the round read and wrote (`D_k.csv`,
+    /// and `D_{k+1}.csv` but for the last round), checked when a resumed loop reads
+    /// them back (absent in records of older loops).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    datasets: std::collections::BTreeMap<String, FileEntry>,
 }
 
 /// Runs the loop of one design and seed into `dir` (`rounds.csv`,
@@ -163,6 +169,8 @@ pub fn run_loop(
     std::fs::create_dir_all(dir.join("data")).map_err(|e| RunError::io(dir, e))?;
     write_atomic(&saved, &config_json)?;
     let world = Drift::sample(config.grid_cells, |s| config.world.drift(s))?;
+    // Every round trains a policy of the same size: round 0's must fit in memory.
+    crate::train::memory::check(&[&config.run_config(seed, 0)?])?;
     let limit = config.run_config(seed, 0)?.env.action_limit;
     let mut rounds: Vec<Round> = Vec::new();
     let record = |k: usize| dir.join(format!("data/round-{k}.json"));
@@ -171,7 +179,15 @@ pub fn run_loop(
         while rounds.len() <= config.rounds && record(rounds.len()).is_file() {
             let k = rounds.len();
             let text = std::fs::read_to_string(record(k)).map_err(|e| RunError::io(record(k), e))?;
-            let r: RoundRecord = serde_json::from_str(&text)?;
+            let broken = |problem: String| RunError::Resume { dir: dir.to_path_buf(), problem };
+            let r: RoundRecord = metrics::files::parse_json(&text)
+                .and_then(serde_json::from_value)
+                .map_err(|e| broken(format!("{} is not a finished round's record ({e})", record(k).display())))?;
+            // The datasets are what the rounds are fitted on again: each must be
+            // the file the round wrote.
+            for (name, entry) in &r.datasets {
+                entry.check(&dir.join("data").join(name)).map_err(broken)?;
+            }
             let model = fit(config, &Transitions::load(&dataset(k))?, limit)?;
             let paths = r.paths.iter().map(|p| p.iter().map(|&v| Vec2::from_array(v)).collect()).collect();
             observer.line(&format!("round {k}: finished before, kept (known area {:.3})", r.metrics.known_area));
@@ -233,8 +249,16 @@ pub fn run_loop(
             data.save(&dataset(k + 1))?;
             paths = deployed.paths;
         }
-        let saved =
-            RoundRecord { metrics, paths: paths.iter().map(|p| p.iter().map(|v| v.to_array()).collect()).collect() };
+        let mut datasets = std::collections::BTreeMap::new();
+        for j in [k, k + 1].into_iter().filter(|&j| dataset(j).is_file() && j <= config.rounds) {
+            let name = format!("D_{j}.csv");
+            datasets.insert(name, describe(&dataset(j)).map_err(|e| RunError::io(dataset(j), e))?);
+        }
+        let saved = RoundRecord {
+            metrics,
+            paths: paths.iter().map(|p| p.iter().map(|v| v.to_array()).collect()).collect(),
+            datasets,
+        };
         write_atomic(&record(k), serde_json::to_string(&saved)?)?;
         rounds.push(Round { metrics, model, paths });
         write_rounds(dir, &rounds)?;

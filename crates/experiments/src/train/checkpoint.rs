@@ -60,15 +60,34 @@ struct Manifest {
 }
 
 /// One file's size and SHA-256 (lower-case hex).
-#[derive(Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct FileEntry {
+pub(crate) struct FileEntry {
     bytes: u64,
     sha256: String,
 }
 
+impl FileEntry {
+    /// Checks that the file at `path` is still the one this entry describes;
+    /// the error says how it differs, naming it.
+    pub(crate) fn check(&self, path: &Path) -> Result<(), String> {
+        let name = path.display();
+        let got = describe(path).map_err(|e| format!("{name}: {e}"))?;
+        if got.bytes != self.bytes {
+            return Err(format!(
+                "{name} has {} bytes where {} were written (cut short or changed)",
+                got.bytes, self.bytes
+            ));
+        }
+        if got.sha256 != self.sha256 {
+            return Err(format!("{name} has changed since it was written (its SHA-256 differs)"));
+        }
+        Ok(())
+    }
+}
+
 /// The size and hash of the file at `path`.
-fn describe(path: &Path) -> std::io::Result<FileEntry> {
+pub(crate) fn describe(path: &Path) -> std::io::Result<FileEntry> {
     use sha2::Digest;
     let mut file = std::fs::File::open(path)?;
     let mut hasher = sha2::Sha256::new();

@@ -49,7 +49,11 @@ pub fn parts(runs: &[&RunConfig]) -> Vec<Part> {
         let (t, env) = (&run.train, &run.env);
         let od = env.obs_dim();
         let learner = run.learner.memory(od, 2, t.env_steps);
-        add("the networks with their gradients and Adam moments", "learner.critic_hidden, learner.actor", learner.networks);
+        add(
+            "the networks with their gradients and Adam moments",
+            "learner.critic_hidden, learner.actor",
+            learner.networks,
+        );
         add("one update's minibatch and activations", "learner.batch_size, learner.critic_hidden", learner.update);
         add("the replay buffer", "learner.replay_capacity, train.env_steps", learner.replay);
         // Per environment: its observation, final observation and action, its
@@ -63,7 +67,11 @@ pub fn parts(runs: &[&RunConfig]) -> Vec<Part> {
         // four final evaluations) is made in memory.
         let steps = t.eval_episodes as f64 * (f64::from(env.horizon) + 1.0);
         let copies = 2.0 * agents + 3.0;
-        add("the evaluations and eval/trajectories.csv", "train.eval_episodes, env.horizon", steps * (20.0 * copies + 4.0 * 110.0) / agents);
+        add(
+            "the evaluations and eval/trajectories.csv",
+            "train.eval_episodes, env.horizon",
+            steps * (20.0 * copies + 4.0 * 110.0) / agents,
+        );
         // Every evaluation's visitation density (a 64² grid of f32) is kept for the
         // recording and written into each checkpoint's state.json as text (up
         // to 12 characters a number).
@@ -79,7 +87,11 @@ pub fn parts(runs: &[&RunConfig]) -> Vec<Part> {
         // colour per cell) and arrows. Shared by a batch.
         let m = &run.metrics;
         let grid = (m.grid_resolution as f64 + 1.0).powi(2) * 24.0 + m.coverage_points as f64 * 32.0;
-        add("the metrics' grid and level-set points", "metrics.grid_resolution, metrics.coverage_points", grid / agents);
+        add(
+            "the metrics' grid and level-set points",
+            "metrics.grid_resolution, metrics.coverage_points",
+            grid / agents,
+        );
         let r = &run.record;
         let maps = (r.heat_resolution as f64).powi(2) * 24.0 + (r.arrows_per_axis as f64).powi(2) * 64.0;
         add("the recording's maps", "record.heat_resolution, record.arrows_per_axis", maps / agents);
@@ -133,8 +145,11 @@ pub fn check_against(runs: &[&RunConfig], free: f64, what: &str) -> Result<(), C
         return Ok(());
     }
     parts.sort_by(|a, b| b.bytes.total_cmp(&a.bytes));
-    let list: Vec<String> =
-        parts.iter().filter(|p| p.bytes >= 0.01 * need).map(|p| format!("{} {} ({})", p.what, size(p.bytes), p.fields)).collect();
+    let list: Vec<String> = parts
+        .iter()
+        .filter(|p| p.bytes >= 0.01 * need)
+        .map(|p| format!("{} {} ({})", p.what, size(p.bytes), p.fields))
+        .collect();
     let seeds = if runs.len() > 1 { format!(" ({} seeds trained as one batch)", runs.len()) } else { String::new() };
     Err(ConfigError {
         field: parts[0].fields.split(", ").next().unwrap_or("learner").to_string(),
