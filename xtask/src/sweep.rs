@@ -699,7 +699,14 @@ mod tests {
         // from its checkpoint, to the same numbers; the others are skipped.
         fs::remove_file(s.run_dir(&s.tasks[1]).join("summary.json")).unwrap();
         assert_eq!(s.state(&s.tasks[1]), State::Started);
+        let written = |t: &Task| fs::metadata(s.run_dir(t).join("summary.json")).and_then(|m| m.modified()).ok();
+        let before: Vec<_> = s.tasks.iter().map(written).collect();
         s.run_local(2, &binary).unwrap();
         assert_eq!(finished_summary(&s.run_dir(&s.tasks[1])).simulator, summaries[1].simulator);
+        for (k, (t, before)) in s.tasks.iter().zip(before).enumerate() {
+            if k != 1 {
+                assert_eq!(written(t), before, "task {k} was finished but ran again");
+            }
+        }
     }
 }

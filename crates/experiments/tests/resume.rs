@@ -156,11 +156,16 @@ fn a_run_killed_anywhere_and_resumed_writes_the_uninterrupted_runs_files() {
     assert!(!s.dir().join("summary.json").exists(), "the kill fell after the run's last word");
     let err = s.finish(true);
     assert_eq!(results(&s.dir()), expected, "the resumed run differs from the uninterrupted one\n{err}");
-    // Nothing is left under a temporary name, and the recording is whole.
+    // Nothing is left under a temporary name, and the recording is whole: it
+    // decodes to its end and logs to every entity the uninterrupted run's does.
     let leftovers: Vec<_> =
         walk(&s.dir()).into_iter().filter(|p| p.file_name().unwrap().to_string_lossy().starts_with('.')).collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
-    assert!(s.dir().join("recording.rrd").is_file() && s.dir().join("checkpoints/final/state.json").is_file());
+    assert_eq!(
+        common::recorded_entities(&s.dir().join("recording.rrd")),
+        common::recorded_entities(&reference.dir().join("recording.rrd"))
+    );
+    assert!(s.dir().join("checkpoints/final/state.json").is_file());
     assert!(!s.dir().join("checkpoints/latest").exists());
     // A finished run is kept as it is.
     let summary = std::fs::read(s.dir().join("summary.json")).unwrap();
@@ -248,29 +253,46 @@ fn a_batch_of_seeds_killed_and_resumed_writes_each_seeds_own_files() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 
     let s = Setup::new(&run);
-    let mut kills = 0;
-    for threshold in [60, 200, 330, 480] {
+    let (mut kills, mut between) = (0, 0);
+    // Four kills at later and later points, then more starts until one kill has
+    // fallen between the two seeds' checkpoint writes (at most six).
+    for (attempt, threshold) in [60, 200, 330, 480, 0, 0, 0, 0, 0, 0].into_iter().enumerate() {
+        if attempt >= 4 && between > 0 {
+            break;
+        }
+        let latest = |k| updates_in(&seed_dir(&s, k).join("checkpoints/latest"));
+        // The seeds stand together (one batch) until a kill falls between their writes.
+        let together = latest(0) == latest(1);
         let mut child = seeds(&s, &["--resume"]).spawn().unwrap();
         let started = Instant::now();
         loop {
             // Killed once seed 1's checkpoint passes the threshold, or the moment
             // seed 0's has and seed 1's has not (between the two writes).
-            let latest = |k| updates_in(&seed_dir(&s, k).join("checkpoints/latest"));
             let (a, b) = (latest(0), latest(1));
-            if b.is_some_and(|u| u >= threshold) || (a.is_some_and(|u| u >= threshold) && a != b) {
+            let apart = a.is_some_and(|u| u >= threshold) && a != b;
+            if (threshold > 0 && b.is_some_and(|u| u >= threshold)) || apart {
                 child.kill().unwrap();
                 child.wait().unwrap();
                 kills += 1;
+                // Whether the kill fell between the two writes of one batch.
+                if together && latest(0) != latest(1) {
+                    between += 1;
+                }
                 break;
             }
             if child.try_wait().unwrap().is_some() {
                 break;
             }
-            assert!(started.elapsed() < Duration::from_secs(300), "the condition never held");
+            if started.elapsed() >= Duration::from_secs(300) {
+                child.kill().ok();
+                child.wait().ok();
+                panic!("the condition never held");
+            }
             std::thread::sleep(Duration::from_micros(200));
         }
     }
     assert!(kills >= 2, "only {kills} kills landed");
+    assert!(between >= 1, "no kill fell between the two seeds' checkpoint writes ({kills} kills)");
     let out = seeds(&s, &["--resume"]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");

@@ -173,7 +173,9 @@ fn assumption_1_is_checked_on_the_level_set() {
     assert!(matches!(check_regularity(&u, 0.9999, 1.0, &grid), Err(OracleError::NotRegular { .. })));
     // Above the peak the level set is empty.
     assert!(matches!(check_regularity(&u, 1.5, 1.0, &grid), Err(OracleError::EmptyLevelSet { .. })));
-    assert!(matches!(check_regularity(&u, 0.5, -1.0, &grid), Err(OracleError::InvalidField { .. })));
+    assert!(
+        matches!(check_regularity(&u, 0.5, -1.0, &grid), Err(OracleError::InvalidField { field, .. }) if field == "g0")
+    );
     let bad_grid = LevelSetGrid { lo: [0.0, 1.0], hi: [1.0, 1.0], resolution: 10 };
     assert!(
         matches!(check_regularity(&u, 0.5, 1.0, &bad_grid), Err(OracleError::InvalidField { field, .. }) if field == "hi[1]")

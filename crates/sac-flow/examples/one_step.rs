@@ -6,6 +6,8 @@
 //! (every transition is terminal, so the critic learns `r` itself). Then it makes
 //! 64 updates. A random policy's actions are about 0.08 from the best; the printout
 //! shows the deterministic policy's mean distance on held-out states as it learns.
+//! The example fails (exit status 1) when either actor ends farther than 0.02 from
+//! the best action: `cargo xtask test` runs it as a check that SAC learns.
 //!
 //! ```sh
 //! cargo xtask example one_step                                  # in a checkout: sets libtorch up first
@@ -27,8 +29,13 @@ fn best(s: &[f32]) -> [f32; 2] {
     [0.08 * s[0], -0.08 * s[1]]
 }
 
+/// The largest final mean distance to the best action that counts as learned: a
+/// quarter of a random policy's.
+const LEARNED: f32 = 0.02;
+
 fn main() -> Result<(), sac_flow::SacError> {
     tch::set_num_threads(1);
+    let mut failed = Vec::new();
     for (name, actor) in [
         ("tanh-Gaussian", ActorConfig::Gaussian { hidden: 64 }),
         ("flow, 2 blocks", ActorConfig::Flow(FlowConfig { blocks: 2, hidden: 64, embed: 16, ..FlowConfig::default() })),
@@ -53,6 +60,7 @@ fn main() -> Result<(), sac_flow::SacError> {
         let held_out: Vec<f32> = (0..2 * 256).map(|_| rng.random_range(-0.9..0.9)).collect();
         println!("{name}:");
         let start = Instant::now();
+        let mut last = f32::INFINITY;
         for round in 1..=ROUNDS {
             let obs: Vec<f32> = (0..2 * BATCH).map(|_| rng.random_range(-1.0..1.0)).collect();
             let actions = sac.act(&obs, false)?;
@@ -66,6 +74,7 @@ fn main() -> Result<(), sac_flow::SacError> {
             if round % 8 == 0 || round == 1 {
                 let acts = sac.act(&held_out, true)?;
                 let err = held_out.chunks(2).zip(acts.chunks(2)).map(|(s, a)| distance(a, s)).sum::<f32>() / 256.0;
+                last = err;
                 let st = stats.expect("at least one update per round");
                 println!(
                     "  {:>5} updates: distance to the best action {err:.4}, α {:.4}, critic loss {:.4}",
@@ -76,6 +85,13 @@ fn main() -> Result<(), sac_flow::SacError> {
             }
         }
         println!("  {:.1} updates/s", sac.updates() as f64 / start.elapsed().as_secs_f64());
+        if !(last <= LEARNED) {
+            failed.push(format!("{name}: final distance {last:.4} > {LEARNED}"));
+        }
+    }
+    if !failed.is_empty() {
+        eprintln!("SAC did not learn the one-step task: {}", failed.join("; "));
+        std::process::exit(1);
     }
     Ok(())
 }

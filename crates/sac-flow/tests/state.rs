@@ -42,7 +42,12 @@ fn filled_replay(seed: u64) -> ReplayBuffer {
 }
 
 fn trained(actor: ActorConfig, updates: usize) -> Sac {
-    let mut sac = Sac::new(config(actor), 3, 2, Device::Cpu).unwrap();
+    trained_with(config(actor), updates)
+}
+
+/// A learner of `config` after `updates` updates on the same replay buffer.
+fn trained_with(config: SacConfig, updates: usize) -> Sac {
+    let mut sac = Sac::new(config, 3, 2, Device::Cpu).unwrap();
     let mut replay = filled_replay(1);
     for _ in 0..updates {
         let b = replay.sample(64, Device::Cpu).unwrap();
@@ -70,10 +75,10 @@ fn the_same_seed_gives_the_same_parameters() {
         let a = parameters(&trained(actor.clone(), 25));
         let b = parameters(&trained(actor.clone(), 25));
         assert!(a == b, "two runs with one seed differ");
+        // Another seed, trained the same way, ends elsewhere.
         let mut other = config(actor);
         other.seed = 1;
-        let c = Sac::new(other, 3, 2, Device::Cpu).unwrap();
-        assert!(parameters(&c) != a);
+        assert!(parameters(&trained_with(other, 25)) != a, "another seed gives the same parameters");
     }
 }
 
@@ -233,7 +238,12 @@ fn bad_input_is_an_error() {
     let err = replay.push_batch(&[0.0; 3], &[0.0; 2], &[0.0], &[0.0; 2], &[false], &[false]).unwrap_err();
     assert!(matches!(err, SacError::BufferLength { argument: "obs", expected: 2, got: 3 }), "{err}");
     assert!(replay.is_empty(), "nothing is stored from a rejected batch");
-    assert!(matches!(ReplayBuffer::new(0, 2, 2, 0), Err(SacError::InvalidField { .. })));
+    for (field, (capacity, obs_dim, act_dim)) in
+        [("capacity", (0, 2, 2)), ("obs_dim", (4, 0, 2)), ("act_dim", (4, 2, 0))]
+    {
+        let err = ReplayBuffer::new(capacity, obs_dim, act_dim, 0).err();
+        assert!(matches!(&err, Some(SacError::InvalidField { field: f, .. }) if f == field), "{field}: {err:?}");
+    }
 
     let mut sac = Sac::new(config(ActorConfig::Gaussian { hidden: 16 }), 2, 2, Device::Cpu).unwrap();
     assert!(matches!(sac.act(&[0.0, f32::INFINITY], true), Err(SacError::NonFinite { argument: "obs", index: 1, .. })));
@@ -296,7 +306,8 @@ fn config_defaults_are_table_1_and_every_field_is_json() {
     let unclipped: SacConfig = serde_json::from_str(r#"{"max_grad_norm": null, "temperature_loss": "alpha"}"#).unwrap();
     assert_eq!((unclipped.max_grad_norm, unclipped.temperature_loss), (None, TemperatureLoss::Alpha));
     unclipped.validate().unwrap();
-    assert!(serde_json::from_str::<SacConfig>(r#"{"max_grad_norm": -1.0}"#).unwrap().validate().is_err());
+    let err = serde_json::from_str::<SacConfig>(r#"{"max_grad_norm": -1.0}"#).unwrap().validate().err();
+    assert!(matches!(&err, Some(SacError::InvalidField { field, .. }) if field == "max_grad_norm"), "{err:?}");
     for bad in [r#"{"taus": 1}"#, r#"{"actor": {"kind": "flow", "layers": 3}}"#, r#"{"actor": {"kind": "diffusion"}}"#]
     {
         assert!(serde_json::from_str::<SacConfig>(bad).is_err(), "{bad}");

@@ -50,3 +50,22 @@ pub fn tiny(shaping: &str, goal: bool) -> RunConfig {
     run.record.log_every_updates = 20;
     run
 }
+
+/// The entity paths the recording at `path` logs to, each once, sorted (the
+/// blueprint's views and containers, whose names are random, left out): it must
+/// decode to its end.
+pub fn recorded_entities(path: &Path) -> Vec<String> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    use rerun::external::re_log_types::LogMsg;
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut entities = Vec::new();
+    for msg in DecoderApp::decode_eager(file).unwrap() {
+        if let LogMsg::ArrowMsg(_, arrow) = msg.unwrap_or_else(|e| panic!("{}: {e}", path.display())) {
+            entities.push(rerun::log::Chunk::from_arrow_msg(&arrow).unwrap().entity_path().to_string());
+        }
+    }
+    entities.retain(|e| !e.starts_with("/view/") && !e.starts_with("/container/"));
+    entities.sort();
+    entities.dedup();
+    entities
+}
