@@ -70,3 +70,17 @@ pub(crate) fn check_finite(argument: &'static str, values: &[f32]) -> Result<(),
         None => Ok(()),
     }
 }
+
+/// Runs `f`, returning a panic inside libtorch's bindings as [`SacError::Torch`]:
+/// tch's methods without the `f_` prefix unwrap libtorch's errors (an allocation
+/// that fails, for one), and a config must never make the learner panic.
+pub(crate) fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T, SacError>) -> Result<T, SacError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+        let message = payload
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| payload.downcast_ref::<&str>().map(|s| (*s).to_string()))
+            .unwrap_or_else(|| "a panic without a message".into());
+        Err(SacError::Torch(tch::TchError::Torch(format!("{what}: {message}"))))
+    })
+}

@@ -162,7 +162,20 @@ impl Sac {
     /// place of `config.seed`). Agent `k` draws exactly what `Sac::new` with its
     /// seed draws: the same initial parameters and, on the same minibatches, the
     /// same noise.
+    ///
+    /// A failure inside libtorch (memory it cannot allocate, for one) is an error,
+    /// not a panic.
     pub fn batch(
+        config: SacConfig,
+        seeds: &[u64],
+        obs_dim: usize,
+        act_dim: usize,
+        device: Device,
+    ) -> Result<Self, SacError> {
+        crate::error::guarded("building the learner", || Self::build(config, seeds, obs_dim, act_dim, device))
+    }
+
+    fn build(
         config: SacConfig,
         seeds: &[u64],
         obs_dim: usize,
