@@ -391,11 +391,12 @@ fn a_full_disk_at_any_point_is_an_error_naming_the_file_and_resume_completes_the
     assert!(ok, "{err}");
     let seed = |out: &Path| out.join("tiny/vector-field/seed-0");
     let whole: u64 =
-        common::walk(&seed(&reference)).iter().filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len())).sum();
+        common::walk(&seed(&reference)).iter().filter(|&p| p.is_file()).map(|p| p.metadata().unwrap().len()).sum();
     // With RLIMIT_FSIZE the limit is per file: the largest file's size stands for the whole.
     let largest = common::walk(&seed(&reference))
         .iter()
-        .filter_map(|p| p.is_file().then(|| p.metadata().unwrap().len()))
+        .filter(|&p| p.is_file())
+        .map(|p| p.metadata().unwrap().len())
         .max()
         .unwrap();
     let full = if disk.mounted { whole } else { largest };

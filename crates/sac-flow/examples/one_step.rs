@@ -85,7 +85,7 @@ fn main() -> Result<(), sac_flow::SacError> {
             }
         }
         println!("  {:.1} updates/s", sac.updates() as f64 / start.elapsed().as_secs_f64());
-        if !(last <= LEARNED) {
+        if last.is_nan() || last > LEARNED {
             failed.push(format!("{name}: final distance {last:.4} > {LEARNED}"));
         }
     }

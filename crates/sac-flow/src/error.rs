@@ -71,10 +71,12 @@ pub(crate) fn check_finite(argument: &'static str, values: &[f32]) -> Result<(),
     }
 }
 
-/// Runs `f`, returning a panic inside libtorch's bindings as [`SacError::Torch`]:
-/// tch's methods without the `f_` prefix unwrap libtorch's errors (an allocation
-/// that fails, for one), and a config must never make the learner panic.
-pub(crate) fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T, SacError>) -> Result<T, SacError> {
+/// Runs `f`, returning a panic inside libtorch's bindings as [`SacError::Torch`]
+/// (with `what` was being done): tch's methods without the `f_` prefix unwrap
+/// libtorch's errors (an allocation that fails, for one), and a config must
+/// never make the learner panic. The learner that panicked should not be used
+/// again.
+pub fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T, SacError>) -> Result<T, SacError> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
         let message = payload
             .downcast_ref::<String>()

@@ -172,7 +172,7 @@ impl Sac {
         act_dim: usize,
         device: Device,
     ) -> Result<Self, SacError> {
-        crate::error::guarded("building the learner", || Self::build(config, seeds, obs_dim, act_dim, device))
+        crate::guarded("building the learner", || Self::build(config, seeds, obs_dim, act_dim, device))
     }
 
     fn build(

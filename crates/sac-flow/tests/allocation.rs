@@ -27,7 +27,7 @@ fn a_learner_too_big_for_the_memory_left_is_an_error() {
     let built = sac_flow::Sac::new(config, 2, 2, tch::Device::Cpu);
     // SAFETY: as above.
     unsafe { assert_eq!(libc::setrlimit(libc::RLIMIT_AS, &raw const old), 0) };
-    let err = built.err().expect("a learner of about 240 MB was built with 64 MB left");
+    let Err(err) = built else { panic!("a learner of about 240 MB was built with 64 MB left") };
     assert!(matches!(err, SacError::Torch(_)), "{err}");
     assert!(err.to_string().contains("building the learner"), "{err}");
 }

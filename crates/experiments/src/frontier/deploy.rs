@@ -54,7 +54,7 @@ pub fn deploy(
     let mut obs = batch.obs().to_vec();
     for _ in 0..env.horizon {
         let before = batch.positions().to_vec();
-        let actions = sac.act(&obs, true)?;
+        let actions = sac_flow::guarded("acting", || sac.act(&obs, true))?;
         batch.step(&actions)?;
         let od = batch.obs_dim();
         for k in 0..episodes {

@@ -37,7 +37,8 @@ pub fn evaluate_all(
         }
         obs.clear();
         runs.iter().for_each(|r| obs.extend_from_slice(&r.obs));
-        let actions = Sac::act_each(learners, &obs, policy == EvalPolicy::Deterministic)?;
+        let actions =
+            sac_flow::guarded("acting", || Sac::act_each(learners, &obs, policy == EvalPolicy::Deterministic))?;
         let mut at = 0;
         for r in &mut runs {
             let len = r.obs.len() / r.batch.obs_dim() * 2;

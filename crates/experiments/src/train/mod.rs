@@ -368,7 +368,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
         }
         let learning = states[0].env_steps >= t.warmup_steps;
         let actions: Vec<f32> = if learning {
-            team.act(&obs, false)?
+            sac_flow::guarded("acting", || team.act(&obs, false))?
         } else {
             states
                 .iter_mut()
@@ -403,7 +403,8 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
                 .map(|_| replays.iter_mut().map(|r| r.sample(learner.batch_size, device)).collect())
                 .collect::<Result<Vec<Vec<_>>, _>>()?;
             let every = run.record.log_every_updates as u64;
-            for (after, stats) in (first + 1..).zip(team.update_many(&parts, scales.as_deref())) {
+            let updated = sac_flow::guarded("updating", || Ok(team.update_many(&parts, scales.as_deref())))?;
+            for (after, stats) in (first + 1..).zip(updated) {
                 for ((s, state), observer) in stats.iter().zip(&mut states).zip(&mut observers) {
                     check_finite(after, s)?;
                     state.stats.add(s);
