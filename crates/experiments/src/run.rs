@@ -283,12 +283,6 @@ pub fn finished(dir: &Path) -> Result<Finished, RunError> {
     Ok(if missing.is_empty() { Finished::Whole } else { Finished::Missing(missing) })
 }
 
-/// Removes what a killed process left under temporary names in the run `dir`
-/// (a run that `--resume` keeps as it is).
-pub fn remove_temporaries(dir: &Path) -> Result<(), RunError> {
-    RunDir::at(dir).remove_temporaries()
-}
-
 /// Where a run in `dir` continues from: its final checkpoint when training had
 /// ended, else its latest one, else nowhere (a fresh start). A continued run
 /// must have been made with `run`'s config; the differing fields are named.

@@ -15,6 +15,7 @@ use experiments::cli::{Common, designs, partial_dir, replace_run};
 use experiments::config::SCENARIO_FILE;
 use experiments::output::figures::{self, Panel};
 use experiments::output::record::{self, Viewer};
+use experiments::output::rundir::RunDir;
 use experiments::run::{self, BatchRun, Finished, Outcome, Progress, Report, RunOptions, run_batch};
 use experiments::train::{Experiment, RunConfig};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -253,7 +254,8 @@ fn main() -> Result<()> {
                 } else {
                     match run::finished(d).map_err(|e| anyhow!(e))? {
                         Finished::Whole => {
-                            run::remove_temporaries(d).map_err(|e| anyhow!(e))?;
+                            // What a killed process left under temporary names goes.
+                            RunDir::at(d).remove_temporaries().map_err(|e| anyhow!(e))?;
                             eprintln!("== {name}: finished in {}, kept", d.display());
                             continue;
                         }

@@ -185,8 +185,11 @@ pub fn run_loop(
                 .map_err(|e| broken(format!("{} is not a finished round's record ({e})", record(k).display())))?;
             // The datasets are what the rounds are fitted on again: each must be
             // the file the round wrote.
+            let record_name = format!("data/round-{k}.json");
             for (name, entry) in &r.datasets {
-                entry.check(&dir.join("data").join(name)).map_err(broken)?;
+                if let Some(problem) = entry.differs(&dir.join("data").join(name), name, &record_name)? {
+                    return Err(broken(problem));
+                }
             }
             let model = fit(config, &Transitions::load(&dataset(k))?, limit)?;
             let paths = r.paths.iter().map(|p| p.iter().map(|&v| Vec2::from_array(v)).collect()).collect();

@@ -68,21 +68,22 @@ pub(crate) struct FileEntry {
 }
 
 impl FileEntry {
-    /// Checks that the file at `path` is still the one this entry describes;
-    /// the error says how it differs, naming it.
-    pub(crate) fn check(&self, path: &Path) -> Result<(), String> {
-        let name = path.display();
-        let got = describe(path).map_err(|e| format!("{name}: {e}"))?;
-        if got.bytes != self.bytes {
-            return Err(format!(
-                "{name} has {} bytes where {} were written (cut short or changed)",
-                got.bytes, self.bytes
-            ));
-        }
-        if got.sha256 != self.sha256 {
-            return Err(format!("{name} has changed since it was written (its SHA-256 differs)"));
-        }
-        Ok(())
+    /// How the file at `path` (called `name`) differs from this entry, which
+    /// `record` holds: `None` when it is the file that was written. An I/O error
+    /// other than a missing file is an error.
+    pub(crate) fn differs(&self, path: &Path, name: &str, record: &str) -> Result<Option<String>, RunError> {
+        let got = match describe(path) {
+            Ok(got) => got,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Some(format!("{name} is missing"))),
+            Err(e) => return Err(RunError::io(path, e)),
+        };
+        Ok(if got.bytes != self.bytes {
+            Some(format!("{name} has {} bytes where {record} says {} (cut short or changed)", got.bytes, self.bytes))
+        } else if got.sha256 != self.sha256 {
+            Some(format!("{name} has changed since it was written (its SHA-256 differs from the one {record} records)"))
+        } else {
+            None
+        })
     }
 }
 
@@ -143,22 +144,8 @@ pub fn verify(dir: &Path) -> Result<(), RunError> {
         if Path::new(name).file_name().is_none_or(|n| n != name.as_str()) || name == MANIFEST {
             return Err(broken(format!("{MANIFEST} lists {name:?}, which is not a file of the folder")));
         }
-        let file = dir.join(name);
-        let got = match describe(&file) {
-            Ok(got) => got,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(broken(format!("{name} is missing"))),
-            Err(e) => return Err(RunError::io(&file, e)),
-        };
-        if got.bytes != want.bytes {
-            return Err(broken(format!(
-                "{name} has {} bytes where its manifest says {} (cut short or changed)",
-                got.bytes, want.bytes
-            )));
-        }
-        if got.sha256 != want.sha256 {
-            return Err(broken(format!(
-                "{name} has changed since it was written (its SHA-256 differs from the one {MANIFEST} records)"
-            )));
+        if let Some(problem) = want.differs(&dir.join(name), name, MANIFEST)? {
+            return Err(broken(problem));
         }
     }
     Ok(())
