@@ -5,8 +5,9 @@
 //! Every task is one `frontier-reproduce` run (one design, one seed, one thread)
 //! into `<out>/<overlay>/<scenario>/<design>/seed-<k>/`, the layout `cargo xtask
 //! results <out>` tabulates (each overlay is a set). A task whose run directory
-//! holds a finished `summary.json` is skipped; an unfinished one is resumed from
-//! its latest checkpoint. So a sweep can be started again after any failure, and a
+//! holds a finished `summary.json` and every other file a finished run owns is
+//! skipped; any other is resumed (from its latest checkpoint, or, for a finished
+//! run that lost a file, from its final one, which makes the file again). So a sweep can be started again after any failure, and a
 //! Slurm array task that is requeued does no work twice.
 
 use std::collections::VecDeque;
@@ -96,9 +97,9 @@ pub struct Task {
 /// Where a task stands, from its run directory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum State {
-    /// A finished `summary.json`: skipped.
+    /// A finished `summary.json` and every file a finished run owns: skipped.
     Done,
-    /// A run directory without one: resumed.
+    /// Any other run directory: resumed.
     Started,
     /// Nothing yet.
     New,
@@ -194,9 +195,17 @@ impl Sweep {
     /// Where `task` stands.
     pub fn state(&self, task: &Task) -> State {
         let dir = self.run_dir(task);
-        // Done when its summary reads as a finished run's (the types the run wrote it with).
+        // Done when its summary reads as a finished run's (the types the run wrote
+        // it with) and every file a finished run owns is in place; a finished run
+        // that lost one is resumed, which makes it again from the final checkpoint.
+        let whole = || {
+            metrics::files::FINISHED_RUN_FILES
+                .iter()
+                .chain([&metrics::files::FINAL_CHECKPOINT_MANIFEST])
+                .all(|f| dir.join(f).is_file())
+        };
         match metrics::SummaryFile::read(&dir.join("summary.json")) {
-            Ok(summary) if summary.finished().is_some() => State::Done,
+            Ok(summary) if summary.finished().is_some() && whole() => State::Done,
             _ if dir.exists() => State::Started,
             _ => State::New,
         }
@@ -699,12 +708,20 @@ mod tests {
         // from its checkpoint, to the same numbers; the others are skipped.
         fs::remove_file(s.run_dir(&s.tasks[1]).join("summary.json")).unwrap();
         assert_eq!(s.state(&s.tasks[1]), State::Started);
+        // A finished task that lost a file it owns is not done: it is resumed,
+        // which makes the file again.
+        let recording = s.run_dir(&s.tasks[2]).join("recording.rrd");
+        fs::remove_file(&recording).unwrap();
+        assert_eq!(s.state(&s.tasks[2]), State::Started);
         let written = |t: &Task| fs::metadata(s.run_dir(t).join("summary.json")).and_then(|m| m.modified()).ok();
         let before: Vec<_> = s.tasks.iter().map(written).collect();
         s.run_local(2, &binary).unwrap();
         assert_eq!(finished_summary(&s.run_dir(&s.tasks[1])).simulator, summaries[1].simulator);
+        assert!(recording.is_file(), "the lost recording of task 2 was not made again");
+        assert_eq!(s.state(&s.tasks[2]), State::Done);
+        assert_eq!(finished_summary(&s.run_dir(&s.tasks[2])).simulator, summaries[2].simulator);
         for (k, (t, before)) in s.tasks.iter().zip(before).enumerate() {
-            if k != 1 {
+            if k != 1 && k != 2 {
                 assert_eq!(written(t), before, "task {k} was finished but ran again");
             }
         }

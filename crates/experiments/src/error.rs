@@ -113,6 +113,19 @@ pub enum RunError {
         /// Why not.
         problem: String,
     },
+    /// A frontier loop stopped (`Ctrl-C`) during a round: the finished rounds
+    /// are kept, the round in progress is not.
+    #[error(
+        "{}: stopped during round {round}; {}, and --resume continues from round {round}",
+        dir.display(),
+        if *round == 0 { "no round had finished".to_string() } else { format!("rounds 0 to {} are kept", round - 1) }
+    )]
+    LoopStopped {
+        /// The loop's directory.
+        dir: PathBuf,
+        /// The round that was given up.
+        round: usize,
+    },
     /// A checkpoint folder that is not whole: a file missing, cut short or changed.
     #[error("checkpoint {}: {problem}; it cannot be continued (--force starts the run over)", dir.display())]
     Checkpoint {

@@ -6,6 +6,7 @@
 use std::path::Path;
 
 use boxworld::{Batch, BoxWorldConfig, Drift, Rect, RegionWalk, TimeEmbedding, Transitions};
+use experiments::error::RunError;
 use experiments::frontier::{self, LoopConfig, LoopObserver, Swirl, WorldConfig};
 use glam::Vec2;
 use oracle::{Oracle, OracleConfig};
@@ -195,4 +196,55 @@ fn a_tiny_loop_writes_every_round() {
     std::fs::write(&record, &text[..text.len() / 2]).unwrap();
     let err = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut Lines(Vec::new()), true).unwrap_err();
     assert!(err.to_string().contains("round-0.json"), "{err}");
+}
+
+/// Stops the loop once its round-0 policy has taken `at` environment steps.
+struct StopAt {
+    at: usize,
+    reached: bool,
+}
+
+impl LoopObserver for StopAt {
+    fn train_step(&mut self, env_steps: usize, _total: usize) {
+        self.reached |= env_steps >= self.at;
+    }
+
+    fn stop(&self) -> bool {
+        self.reached
+    }
+}
+
+#[test]
+fn a_loop_stopped_in_training_or_deployment_gives_the_round_up_and_resumes_to_the_same_rounds() {
+    // As the binaries do first: one floating-point mode for every run of this
+    // thread, and for the threads it starts (without it, the reference's first
+    // dataset would be made before its learner set flush-to-zero, and the others'
+    // after).
+    sac_flow::flush_denormals();
+    tch::set_num_threads(1);
+    let mut c = shipped("vector-field");
+    c.rounds = 1;
+    c.deploy_episodes = 4;
+    c.dataset.steps = 60;
+    c.policy["train"] = serde_json::json!({"n_envs": 4, "env_steps": 400, "warmup_steps": 200, "updates_per_step": 1, "eval_every_updates": 0, "eval_episodes": 4, "checkpoint_every_updates": 0});
+    c.policy["learner"] =
+        serde_json::json!({"actor": {"kind": "gaussian", "hidden": 16}, "critic_hidden": 16, "batch_size": 32});
+    let reference = tempfile::tempdir().unwrap();
+    let rounds = frontier::run_loop(&c, 5, tch::Device::Cpu, reference.path(), &mut Lines(Vec::new()), false).unwrap();
+    // 200 steps: inside round 0's training; 400: its last step, so the stop falls
+    // in the deployment that follows.
+    for at in [200, 400] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut stop = StopAt { at, reached: false };
+        let err = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut stop, false).unwrap_err();
+        assert!(matches!(err, RunError::LoopStopped { round: 0, .. }), "stopped at {at}: {err}");
+        assert!(err.to_string().contains("--resume continues from round 0"), "{err}");
+        assert!(!dir.path().join("data/round-0.json").exists(), "stopped at {at}: the given-up round looks finished");
+        let resumed = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut Lines(Vec::new()), true).unwrap();
+        assert_eq!(resumed.len(), rounds.len());
+        for (a, b) in rounds.iter().zip(&resumed) {
+            assert_eq!(a.metrics, b.metrics, "stopped at {at}");
+            assert_eq!(a.paths, b.paths, "stopped at {at}");
+        }
+    }
 }

@@ -21,6 +21,24 @@ use std::fs::File;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
+/// The files a finished run owns besides `summary.json` (written after all of
+/// them, so that it is the last word) and its final checkpoint (which the
+/// checkpoint's own manifest checks), relative to the run's folder: a run whose
+/// `summary.json` says it finished is whole only when every one is in place.
+pub const FINISHED_RUN_FILES: [&str; 6] = [
+    "config.json",
+    "train_metrics.csv",
+    "eval/trajectories.csv",
+    "recording.rrd",
+    "figures/visitation.png",
+    "figures/training.png",
+];
+
+/// The manifest of a finished run's final checkpoint, relative to the run's
+/// folder: written last of the checkpoint's files, so a checkpoint without it
+/// is not whole.
+pub const FINAL_CHECKPOINT_MANIFEST: &str = "checkpoints/final/manifest.json";
+
 /// A file or folder that could not be read or written.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {source}", path.display())]

@@ -3,11 +3,13 @@
 //! folder per loop (`rounds.csv`, `summary.json`, the datasets, a figure and a
 //! Rerun recording) and a figure and a recording of the three designs per seed. `cargo xtask reproduce frontier-loop` runs it with libtorch set up.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
 use experiments::cli::{Common, designs, partial_dir, replace_run};
+use experiments::error::RunError;
 use experiments::frontier::{self, LoopConfig, LoopObserver, Round};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -37,9 +39,32 @@ impl LoopObserver for Terminal {
         self.bar.set_length(total as u64);
         self.bar.set_position(env_steps as u64);
     }
+
+    fn stop(&self) -> bool {
+        STOP.load(Ordering::SeqCst)
+    }
+}
+
+/// Set by `Ctrl-C` or SIGTERM: the loop gives its round in progress up.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// A loop's result, with a stop told apart from a failure: a stopped loop exits
+/// with status 130 after saying what was kept.
+fn finish(result: Result<Vec<Round>, RunError>, dir: &std::path::Path) -> Result<Vec<Round>> {
+    match result {
+        Err(e @ RunError::LoopStopped { .. }) => {
+            eprintln!("interrupted: {e}");
+            std::process::exit(130);
+        }
+        r => r.map_err(|e| anyhow!(e)).with_context(|| format!("loop {}", dir.display())),
+    }
 }
 
 fn main() -> Result<()> {
+    // Flush-to-zero before any thread starts (rayon's pool, libtorch's), so that
+    // every thread doing arithmetic inherits one floating-point mode and no
+    // number depends on which computation happened to run first.
+    sac_flow::flush_denormals();
     let args = Args::parse();
     let (seeds, device) = args.common.check("--task", &args.task)?;
     let dir = args.common.configs.join(&args.common.profile).join("frontier-loop").join(&args.task);
@@ -76,6 +101,17 @@ fn main() -> Result<()> {
             plan.push((seed, *design, config.clone(), target));
         }
     }
+    ctrlc::set_handler(|| {
+        if STOP.swap(true, Ordering::SeqCst) {
+            eprintln!("\nsecond Ctrl-C: exiting now; the finished rounds stay, and --resume continues after them");
+            // `_exit`, not `exit`: the main thread may be inside libtorch, whose
+            // static destructors must not run under it.
+            // SAFETY: `_exit` ends the process at once; nothing runs after it.
+            unsafe { libc::_exit(130) }
+        }
+        eprintln!("\nCtrl-C (or SIGTERM): giving the round in progress up; the finished rounds stay (Ctrl-C again to exit at once)");
+    })
+    .context("cannot install the Ctrl-C handler")?;
     let start = Instant::now();
     for &seed in &seeds {
         let mut done: Vec<(&str, Vec<Round>)> = Vec::new();
@@ -94,9 +130,7 @@ fn main() -> Result<()> {
             if args.common.resume && target.join("summary.json").is_file() && !partial.exists() {
                 eprintln!("   finished in {}, kept", target.display());
                 // Read back (every round is finished) for the seed's figure.
-                let rounds = frontier::run_loop(config, seed, device, target, &mut terminal, true)
-                    .map_err(|e| anyhow!(e))
-                    .with_context(|| format!("loop {}", target.display()))?;
+                let rounds = finish(frontier::run_loop(config, seed, device, target, &mut terminal, true), target)?;
                 done.push((design, rounds));
                 continue;
             }
@@ -104,9 +138,10 @@ fn main() -> Result<()> {
                 std::fs::remove_dir_all(&partial).with_context(|| format!("cannot remove {}", partial.display()))?;
             }
             let t0 = Instant::now();
-            let rounds = frontier::run_loop(config, seed, device, &partial, &mut terminal, args.common.resume)
-                .map_err(|e| anyhow!(e))
-                .with_context(|| format!("loop {}", partial.display()))?;
+            let rounds = finish(
+                frontier::run_loop(config, seed, device, &partial, &mut terminal, args.common.resume),
+                &partial,
+            )?;
             terminal.bar.finish_and_clear();
             experiments::output::figures::frontier_rounds(
                 &partial.join("rounds.png"),

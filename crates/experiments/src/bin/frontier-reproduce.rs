@@ -129,6 +129,10 @@ fn comparison<'a>(args: &Args, seed: u64, outcomes: impl Iterator<Item = (&'a st
 }
 
 fn main() -> Result<()> {
+    // Flush-to-zero before any thread starts (rayon's pool, libtorch's), so that
+    // every thread doing arithmetic inherits one floating-point mode and no
+    // number depends on which computation happened to run first.
+    sac_flow::flush_denormals();
     let args = Args::parse();
     let (seeds, device) = args.common.check("scenario", &args.scenario)?;
     let agent_threads = match args.agent_threads {

@@ -34,7 +34,8 @@ pub struct Deployment {
 }
 
 /// Runs `episodes` episodes of the frozen policy `sac` on the real world from the
-/// deployment's random stream, one episode per environment.
+/// deployment's random stream, one episode per environment; `None` when `stop`
+/// (asked before every step) gave it up.
 pub fn deploy(
     sac: &mut Sac,
     env: &BoxWorldConfig,
@@ -42,7 +43,8 @@ pub fn deploy(
     world: &Drift,
     episodes: usize,
     seed: u64,
-) -> Result<Deployment, RunError> {
+    stop: &dyn Fn() -> bool,
+) -> Result<Option<Deployment>, RunError> {
     let env = BoxWorldConfig { dynamics: Dynamics::Simulator, ..env.clone() };
     let limit = env.action_limit;
     let mut batch = Batch::new(env.clone(), AnyOracle::Grid(model.u.clone()), Shaping::None, episodes, seed)?;
@@ -53,6 +55,9 @@ pub fn deploy(
     let mut ended = vec![false; episodes];
     let mut obs = batch.obs().to_vec();
     for _ in 0..env.horizon {
+        if stop() {
+            return Ok(None);
+        }
         let before = batch.positions().to_vec();
         let actions = sac_flow::guarded("acting", || sac.act(&obs, true))?;
         batch.step(&actions)?;
@@ -79,7 +84,7 @@ pub fn deploy(
         }
         obs.copy_from_slice(batch.obs());
     }
-    Ok(Deployment { data, unsafe_steps, successes, paths })
+    Ok(Some(Deployment { data, unsafe_steps, successes, paths }))
 }
 
 /// Fraction of held-out real transitions where the bound holds: starts on a grid

@@ -100,6 +100,11 @@ pub trait LoopObserver {
     fn line(&mut self, _line: &str) {}
     /// Training progress of the current round's policy.
     fn train_step(&mut self, _env_steps: usize, _total: usize) {}
+    /// Checked between the steps of a round's training, deployment and between
+    /// rounds: `true` gives the round in progress up ([`RunError::LoopStopped`]).
+    fn stop(&self) -> bool {
+        false
+    }
 }
 
 struct TrainProgress<'a, O: LoopObserver> {
@@ -110,6 +115,10 @@ struct TrainProgress<'a, O: LoopObserver> {
 impl<O: LoopObserver> train::Observer for TrainProgress<'_, O> {
     fn step(&mut self, env_steps: usize, _updates: u64) {
         self.observer.train_step(env_steps, self.total);
+    }
+
+    fn stop(&self) -> bool {
+        self.observer.stop()
     }
 }
 
@@ -201,7 +210,11 @@ pub fn run_loop(
         0 => first_dataset(config, &world, seed)?,
         k => Transitions::load(&dataset(k))?,
     };
+    let stopped = |round: usize| RunError::LoopStopped { dir: dir.to_path_buf(), round };
     for k in rounds.len()..=config.rounds {
+        if observer.stop() {
+            return Err(stopped(k));
+        }
         data.save(&dataset(k))?;
         let run = config.run_config(seed, k)?;
         let model = fit(config, &data, limit)?;
@@ -225,14 +238,21 @@ pub fn run_loop(
             )?;
             let mut progress = TrainProgress { observer, total: run.train.env_steps };
             let mut trained = train::train(&experiment, device, &mut progress, None)?;
-            let deployed = deploy(
+            if trained.stopped {
+                return Err(stopped(k));
+            }
+            let Some(deployed) = deploy(
                 &mut trained.sac,
                 &run.env,
                 &model,
                 &world,
                 config.deploy_episodes,
                 stream_seed(seed, "deploy", k as u64),
-            )?;
+                &|| observer.stop(),
+            )?
+            else {
+                return Err(stopped(k));
+            };
             let before = cells(data.states(), config.area_cells);
             let after = cells(deployed.data.states(), config.area_cells);
             let steps = deployed.data.len();

@@ -105,16 +105,10 @@ impl RunDir {
     }
 
     /// The files a finished run owns besides `summary.json` (which is written
-    /// after all of them) and its final checkpoint (which its manifest checks).
-    pub fn finished_files(&self) -> [PathBuf; 6] {
-        [
-            self.config(),
-            self.train_metrics(),
-            self.trajectories(),
-            self.recording(),
-            self.figure("visitation.png"),
-            self.figure("training.png"),
-        ]
+    /// after all of them) and its final checkpoint (which its manifest checks):
+    /// [`metrics::files::FINISHED_RUN_FILES`] under this folder.
+    pub fn finished_files(&self) -> Vec<PathBuf> {
+        metrics::files::FINISHED_RUN_FILES.iter().map(|f| self.root.join(f)).collect()
     }
 }
 
