@@ -73,21 +73,21 @@ section_error!(OracleError => "oracle", ShapingError => "shaping", BoxWorldError
 pub enum RunError {
     /// The configuration cannot run.
     #[error("invalid run config: {0}")]
-    Config(#[from] ConfigError),
+    Config(ConfigError),
     /// A file or folder could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file or folder.
         path: PathBuf,
-        /// The operating system's error.
-        source: std::io::Error,
+        /// The operating system's error (part of the message, not a `source()`).
+        error: std::io::Error,
     },
     /// Runs that cannot be trained as one batch.
     #[error("cannot train these runs as one batch: {0}")]
     Batch(String),
     /// The learner's losses stopped being finite numbers.
     #[error(
-        "training diverged at update {updates}: the {quantity} is {value}. Lower the reward's scale (shaping.k_align, shaping.k_rot) or the learning rates"
+        "training diverged at update {updates}: the {quantity} is {value}. Lower the reward's scale (shaping.k_align, shaping.k_rot) or the learning rates (learner.critic_lr, learner.actor_lr, learner.alpha_lr)"
     )]
     Diverged {
         /// Updates done when it was noticed.
@@ -160,12 +160,26 @@ pub enum RunError {
     Figure(String),
     /// A JSON file.
     #[error("JSON: {0}")]
-    Json(#[from] serde_json::Error),
+    Json(serde_json::Error),
+}
+
+// The causes below are part of the message, not a `source()` as well, so that a
+// report of the whole chain (anyhow's `Caused by:`) does not say each one twice.
+impl From<ConfigError> for RunError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e)
+    }
+}
+
+impl From<serde_json::Error> for RunError {
+    fn from(e: serde_json::Error) -> Self {
+        Self::Json(e)
+    }
 }
 
 impl From<metrics::files::FileError> for RunError {
     fn from(e: metrics::files::FileError) -> Self {
-        Self::Io { path: e.path, source: e.source }
+        Self::Io { path: e.path, error: e.source }
     }
 }
 
@@ -178,6 +192,6 @@ impl From<rerun::RecordingStreamError> for RunError {
 impl RunError {
     /// An I/O error on `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Self::Io { path: path.into(), source }
+        Self::Io { path: path.into(), error: source }
     }
 }

@@ -239,7 +239,11 @@ pub fn same_config(dir: &Path, run: &RunConfig) -> Result<(), RunError> {
     let refuse = |problem: String| RunError::Resume { dir: dir.to_path_buf(), problem };
     let path = RunDir::at(dir).config();
     let text = std::fs::read_to_string(&path)
-        .map_err(|e| refuse(format!("its config.json cannot be read ({e}), so the run cannot be checked")))?;
+        .map_err(|e| {
+            refuse(format!(
+                "its config.json cannot be read ({e}), so the run cannot be checked against this config: restore the file, or pass --force to start the run over"
+            ))
+        })?;
     let differences = saved_config_differences(&text, run)?.map_err(refuse)?;
     if !differences.is_empty() {
         return Err(refuse(format!(

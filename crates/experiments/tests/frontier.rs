@@ -112,6 +112,12 @@ fn the_shipped_loops_parse_and_bad_ones_are_refused_by_name() {
 
 struct Lines(Vec<String>);
 
+/// Held by the tests that train: two learners trained at once in one process
+/// (the test harness's threads) differed from run to run in the last digits of
+/// their deployed paths, 1 time in 2, while one at a time they are bit for bit
+/// the same. The binaries train one learner per process.
+static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 impl LoopObserver for Lines {
     fn line(&mut self, line: &str) {
         self.0.push(line.to_string());
@@ -120,6 +126,7 @@ impl LoopObserver for Lines {
 
 #[test]
 fn a_tiny_loop_writes_every_round() {
+    let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
     tch::set_num_threads(1);
     let mut c = shipped("vector-field");
     c.rounds = 1;
@@ -169,6 +176,15 @@ fn a_tiny_loop_writes_every_round() {
         assert_eq!(a.metrics, b.metrics);
         assert_eq!(a.paths, b.paths);
         assert_eq!(a.model.bound_scale, b.model.bound_scale);
+    }
+    assert_eq!(std::fs::read_to_string(dir.path().join("rounds.csv")).unwrap(), csv);
+    // A finished loop, resumed, is read back as it is (`--resume` keeps it, and
+    // reads it for the seed's figure).
+    let kept = frontier::run_loop(&c, 5, tch::Device::Cpu, dir.path(), &mut Lines(Vec::new()), true).unwrap();
+    assert_eq!(kept.len(), 2);
+    for (a, b) in rounds.iter().zip(&kept) {
+        assert_eq!(a.metrics, b.metrics);
+        assert_eq!(a.paths, b.paths);
     }
     assert_eq!(std::fs::read_to_string(dir.path().join("rounds.csv")).unwrap(), csv);
     // … but not with another config.
@@ -221,6 +237,7 @@ fn a_loop_stopped_in_training_or_deployment_gives_the_round_up_and_resumes_to_th
     // dataset would be made before its learner set flush-to-zero, and the others'
     // after).
     sac_flow::flush_denormals();
+    let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
     tch::set_num_threads(1);
     let mut c = shipped("vector-field");
     c.rounds = 1;

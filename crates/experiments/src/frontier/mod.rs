@@ -206,6 +206,12 @@ pub fn run_loop(
             rounds.push(Round { metrics: r.metrics, model, paths });
         }
     }
+    if rounds.len() > config.rounds {
+        // Every round had finished: the loop is read back, not continued (its
+        // last round deploys nothing, so there is no dataset after it).
+        write_rounds(dir, &rounds)?;
+        return Ok(rounds);
+    }
     let mut data = match rounds.len() {
         0 => first_dataset(config, &world, seed)?,
         k => Transitions::load(&dataset(k))?,
