@@ -206,6 +206,7 @@ fn read_json(path: &Path) -> Result<serde_json::Value> {
     metrics::files::parse_json(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }
 
+mod aggregate;
 mod bench;
 mod example;
 mod libtorch;

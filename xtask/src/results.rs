@@ -239,8 +239,34 @@ fn evaluation_table(out: &mut String, runs: &[&Run], policy: Policy) {
             let alpha = mean(mine.iter().map(|r| r.alpha));
             let _ = writeln!(out, "{}", row(format!("**mean of {}**", mine.len()), &m, alpha));
         }
+        if mine.len() >= MIN_SEEDS_FOR_INTERVAL {
+            let mut line = format!("| {design} | **IQM [95 % CI] of {}** |", mine.len());
+            for dynamics in Dynamics::ALL {
+                for c in cols {
+                    let scores: Vec<f64> = mine.iter().filter_map(|r| r.metric(policy, dynamics, c)).collect();
+                    let cell = match crate::aggregate::iqm_interval(&scores) {
+                        Ok(i) => format!(
+                            "{} [{}, {}]",
+                            fmt(Some(i.estimate), c.digits),
+                            fmt(Some(i.lo), c.digits),
+                            fmt(Some(i.hi), c.digits)
+                        ),
+                        Err(_) => "–".into(),
+                    };
+                    let _ = write!(line, " {cell} |");
+                }
+            }
+            if !sampled {
+                line.push_str(" |");
+            }
+            let _ = writeln!(out, "{line}");
+        }
     }
 }
+
+/// The fewest seeds of a design that get an interquartile mean with its
+/// bootstrap interval in the tables.
+const MIN_SEEDS_FOR_INTERVAL: usize = 3;
 
 /// The claims of one set and scenario, per seed, each marked met (✓) or missed
 /// (✗, the value in bold), and the seeds that meet every claim of the vector field.
@@ -523,6 +549,34 @@ mod tests {
         assert!(text.contains("| **the vector field meets every simulator claim** | ✓ | ✗ | **1 of 2** |"));
         assert!(text.contains("Sampled actions:"));
         assert!(block(&runs, "default", Scenario::PureExploration).is_err(), "no such runs");
+    }
+
+    #[test]
+    fn a_design_with_three_seeds_or_more_gets_its_iqm_and_interval() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path();
+        // In-band 0.1, 0.4, 0.5, 0.9: the IQM drops one from each end, (0.4 + 0.5) / 2.
+        for (seed, in_band) in [0.1, 0.4, 0.5, 0.9].into_iter().enumerate() {
+            write_run(
+                p,
+                &format!("default/goal-directed/vector-field/seed-{seed}"),
+                &summary(in_band, 1.0, 50.0, 0.02),
+            );
+        }
+        write_run(p, "default/goal-directed/state-intrinsic/seed-0", &summary(0.0, 1.0, 12.0, 0.0));
+        write_run(p, "default/goal-directed/state-intrinsic/seed-1", &summary(0.0, 1.0, 12.0, 0.0));
+        let (runs, _, _) = collect_all(p).unwrap();
+        let text = block(&runs, "default", Scenario::GoalDirected).unwrap();
+        let row = text.lines().find(|l| l.starts_with("| vector-field | **IQM [95 % CI] of 4** |")).expect(&text);
+        let cells: Vec<&str> = row.split(" | ").collect();
+        let (iqm, ci) = cells[2].split_once(" [").unwrap();
+        assert_eq!(iqm, "0.450", "{row}");
+        let (lo, hi) = ci.trim_end_matches(']').split_once(", ").unwrap();
+        let (lo, hi): (f64, f64) = (lo.parse().unwrap(), hi.parse().unwrap());
+        assert!((0.1..0.45).contains(&lo) && (0.45..=0.9).contains(&hi), "{row}");
+        // Equal scores: a zero-width interval.
+        assert!(cells[3].starts_with("1.00 [1.00, 1.00]"), "{row}");
+        assert!(!text.contains("| state-intrinsic | **IQM"), "two seeds get no interval");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! `cargo xtask test`: the whole suite, as CI runs it: formatting, every crate's
 //! tests and doc tests, each benchmark once, the examples, the packaging of each
-//! library, the sweep (locally and on Slurm), the recordings in the real viewer,
-//! clippy and rustdoc.
+//! library, the sweep (locally and on Slurm), the statistics against `rliable`,
+//! the recordings in the real viewer, clippy and rustdoc.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -47,6 +47,7 @@ pub fn main(args: &[String]) -> Result<()> {
     examples(&packages)?;
     package_libraries(&packages)?;
     sweep_tests()?;
+    statistics_tests()?;
     viewer_tests()?;
     // Lints and rustdoc, with every warning an error.
     let mut clippy = cargo_with_libtorch()?;
@@ -191,6 +192,16 @@ fn sweep_tests() -> Result<()> {
     cmd.args(["test", "--locked", "--package", "xtask", "--", "--ignored", filter])
         .env("FRONTIER_XTASK", std::env::current_exe()?)
         .env("FRONTIER_REPRODUCE", target_dir().join("debug").join("frontier-reproduce"));
+    run(cmd)
+}
+/// The interquartile mean and its bootstrap interval (`metrics::stats`) checked
+/// against the `rliable` package, in a pinned environment of the per-user cache
+/// (`xtask/src/aggregate.rs`).
+fn statistics_tests() -> Result<()> {
+    let venv = crate::python::ensure("rliable-1.2.0", &crate::aggregate::RLIABLE)?;
+    let mut cmd = cargo_with_libtorch()?;
+    cmd.args(["test", "--locked", "--package", "xtask", "--", "--ignored", "aggregate::tests::"])
+        .env("FRONTIER_RLIABLE_PYTHON", venv.python());
     run(cmd)
 }
 /// Debian's package of the software Vulkan renderer (llvmpipe) the viewer tests

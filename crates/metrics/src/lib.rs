@@ -4,6 +4,7 @@ mod claims;
 pub mod episode;
 pub mod files;
 mod scenario;
+pub mod stats;
 pub mod summary;
 pub mod table;
 

@@ -1,0 +1,80 @@
+//! Aggregates over seeds for `cargo xtask results`: the interquartile mean with
+//! its 95 % stratified bootstrap interval (`metrics::stats`), with the settings
+//! every table uses, and the check of that code against the `rliable` package
+//! that introduced the method (run by `cargo xtask test`).
+
+/// Bootstrap replicates per interval (`rliable`'s default).
+pub const REPS: usize = 50_000;
+/// The confidence level of every interval.
+pub const CONFIDENCE: f64 = 0.95;
+/// The random stream of the bootstrap: the same scores give the same interval.
+pub const SEED: u64 = 2021;
+
+/// The Python environment the check runs `rliable` in: versions that import
+/// together (`pandas` 3 breaks `arch` 7.2 at import; `arch` 8 changed the
+/// bootstrap's keyword arguments; older `arch` wheels fail against `numpy` 2).
+pub const RLIABLE: [&str; 5] = ["rliable==1.2.0", "arch==7.2.0", "pandas==2.3.3", "numpy==2.4.6", "scipy==1.17.1"];
+
+/// The IQM of one design's seeds with its interval.
+pub fn iqm_interval(scores: &[f64]) -> anyhow::Result<metrics::stats::Interval> {
+    Ok(metrics::stats::stratified_bootstrap(&[scores], metrics::stats::iqm, REPS, CONFIDENCE, SEED)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::process::Command;
+
+    use super::*;
+
+    /// `rliable`'s IQM and interval of `scores[task][run]` (it takes runs × tasks).
+    const RLIABLE_SCRIPT: &str = r#"
+import json, sys, warnings
+warnings.simplefilter("ignore")
+import numpy as np
+from rliable import library as rly, metrics
+scores = np.array(json.loads(sys.argv[1]))
+est, ci = rly.get_interval_estimates(
+    {"x": scores.T}, lambda s: np.array([metrics.aggregate_iqm(s)]),
+    reps=int(sys.argv[2]), confidence_interval_size=float(sys.argv[3]),
+    random_state=np.random.RandomState(0))
+print(json.dumps([float(est["x"][0]), float(ci["x"][0][0]), float(ci["x"][1][0])]))
+"#;
+
+    #[test]
+    #[ignore = "needs rliable in a Python environment: run by `cargo xtask test`"]
+    fn the_iqm_and_its_interval_agree_with_rliable_to_three_decimals() {
+        let python =
+            std::env::var("FRONTIER_RLIABLE_PYTHON").expect("FRONTIER_RLIABLE_PYTHON is set by `cargo xtask test`");
+        // Shapes and spreads like a results table: one scenario (a task) of ten
+        // seeds with one failed seed; two tasks of unequal spread; one of five.
+        let cases: [Vec<Vec<f64>>; 3] = [
+            vec![vec![0.91, 0.88, 0.95, 0.12, 0.90, 0.93, 0.89, 0.94, 0.83, 0.97]],
+            vec![
+                vec![0.91, 0.88, 0.95, 0.12, 0.90, 0.93, 0.89, 0.94, 0.83, 0.97],
+                vec![0.41, 0.52, 0.33, 0.47, 0.60, 0.38, 0.55, 0.44, 0.29, 0.50],
+            ],
+            vec![vec![0.021, 0.034, 0.027, 0.064, 0.018]],
+        ];
+        for scores in &cases {
+            let out = Command::new(&python)
+                .args(["-c", RLIABLE_SCRIPT, &serde_json::to_string(scores).unwrap(), &REPS.to_string()])
+                .arg(CONFIDENCE.to_string())
+                .output()
+                .expect("the rliable environment's python runs");
+            assert!(out.status.success(), "rliable: {}", String::from_utf8_lossy(&out.stderr));
+            let theirs: [f64; 3] = serde_json::from_slice(&out.stdout).unwrap();
+            let ours =
+                metrics::stats::stratified_bootstrap(scores, metrics::stats::iqm, REPS, CONFIDENCE, SEED).unwrap();
+            // The point estimate is the same computation. The interval's ends are
+            // Monte Carlo estimates from two random streams (rliable's is not
+            // seeded by its `random_state` under arch 7.2): with 50 000 replicates
+            // they agree to within one unit of the third decimal, the step of the
+            // bootstrap's lattice for ten seeds of two-decimal scores.
+            assert!((ours.estimate - theirs[0]).abs() < 1e-12, "IQM of {scores:?}: ours {ours:?}, rliable {theirs:?}");
+            for (name, a, b) in [("lower", ours.lo, theirs[1]), ("upper", ours.hi, theirs[2])] {
+                assert!((a - b).abs() <= 1e-3 + 1e-9, "{name} end for {scores:?}: ours {ours:?}, rliable {theirs:?}");
+            }
+            eprintln!("{scores:?}: ours {ours:?}, rliable {theirs:?}");
+        }
+    }
+}
