@@ -5,14 +5,20 @@ use tch::Device;
 use crate::SacError;
 
 /// `cpu`, `cuda` (the first CUDA device), `cuda:N` (device `N`) or `auto` (CUDA
-/// when present, else the CPU). A CUDA device libtorch cannot see is an error.
+/// when present, else the CPU). A CUDA device libtorch cannot see is an error,
+/// which says whether libtorch has a CUDA backend at all ([`load_cuda`]).
 pub fn parse_device(name: &str) -> Result<Device, SacError> {
     let cuda = |index: usize| {
+        load_cuda().map_err(|why| SacError::field("device", format!("a CUDA device ({why}; use `cpu`)"), name))?;
         let visible = if tch::Cuda::is_available() { tch::Cuda::device_count().max(0) as usize } else { 0 };
         if index < visible {
             Ok(Device::Cuda(index))
         } else if visible == 0 {
-            Err(SacError::field("device", "a CUDA device (none is visible to libtorch; use `cpu`)", name))
+            Err(SacError::field(
+                "device",
+                "a CUDA device (libtorch's CUDA backend is loaded but sees no GPU; use `cpu`)",
+                name,
+            ))
         } else {
             Err(SacError::field(
                 "device",
@@ -24,12 +30,58 @@ pub fn parse_device(name: &str) -> Result<Device, SacError> {
     match name {
         "cpu" => Ok(Device::Cpu),
         "cuda" => cuda(0),
-        "auto" => Ok(Device::cuda_if_available()),
+        "auto" => Ok(if load_cuda().is_ok() { Device::cuda_if_available() } else { Device::Cpu }),
         other => match other.strip_prefix("cuda:").map(str::parse::<usize>) {
             Some(Ok(index)) => cuda(index),
             _ => Err(SacError::field("device", "`cpu`, `cuda`, `cuda:N` or `auto`", other)),
         },
     }
+}
+
+/// Loads libtorch's CUDA backend, `libtorch_cuda.so` from the folder of the
+/// `libtorch_cpu.so` this process runs on, unless it is loaded already, and
+/// says why not when it cannot be (the folder, the file and the loader's
+/// message).
+///
+/// libtorch registers its CUDA devices only when that library is loaded, and a
+/// Rust binary does not load it by itself: it calls no symbol of it, so the
+/// linker leaves it out of the binary's dependencies (tch-rs issue #980). This
+/// loads it when a CUDA device is asked for, so the CPU default never needs it.
+pub fn load_cuda() -> Result<(), String> {
+    // Not `tch::utils::has_cuda()` first: libtorch looks its CUDA hooks up once,
+    // on the first question, and would keep the stub it found before the load.
+    let maps = std::fs::read_to_string("/proc/self/maps").map_err(|e| format!("cannot read /proc/self/maps ({e})"))?;
+    if maps.lines().any(|l| l.ends_with("/libtorch_cuda.so")) {
+        return Ok(());
+    }
+    let cpu = maps
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(5))
+        .find(|p| p.ends_with("/libtorch_cpu.so"))
+        .ok_or("this process has no libtorch_cpu.so loaded")?;
+    let dir = std::path::Path::new(cpu).parent().ok_or("libtorch_cpu.so has no folder")?;
+    let lib = dir.join("libtorch_cuda.so");
+    if !lib.is_file() {
+        return Err(format!("the libtorch in {} has no CUDA backend: there is no libtorch_cuda.so", dir.display()));
+    }
+    let path = std::ffi::CString::new(lib.as_os_str().as_encoded_bytes()).map_err(|e| e.to_string())?;
+    // SAFETY: `path` is a valid C string; `dlopen` runs the library's
+    // initialisers, which register libtorch's CUDA hooks, and the handle is
+    // kept for the life of the process (never closed).
+    let handle = unsafe { libc::dlopen(path.as_ptr(), libc::RTLD_NOW | libc::RTLD_GLOBAL) };
+    if handle.is_null() {
+        // SAFETY: `dlerror` returns the message of the failed `dlopen` above (a
+        // C string owned by the loader) or null.
+        let why = unsafe { libc::dlerror() };
+        let why = if why.is_null() {
+            "unknown error".to_string()
+        } else {
+            // SAFETY: a non-null `dlerror` result is a NUL-terminated string.
+            unsafe { std::ffi::CStr::from_ptr(why) }.to_string_lossy().into_owned()
+        };
+        return Err(format!("{} cannot be loaded: {why}", lib.display()));
+    }
+    Ok(())
 }
 
 /// Sets flush-to-zero and denormals-are-zero (MXCSR bits 15 and 6) on the calling

@@ -17,7 +17,7 @@ pub use adam::{Adam, clip_grad_norm};
 pub use batched::{Builder, LayerNorm, Linear};
 pub use config::{ActorConfig, FlowConfig, LinearInit, MemoryEstimate, SacConfig, TemperatureLoss, limits};
 pub use critic::{QNet, TwinQ, polyak};
-pub use device::{flush_denormals, keep_freed_memory, parse_device};
+pub use device::{flush_denormals, keep_freed_memory, load_cuda, parse_device};
 pub use error::{SacError, guarded};
 pub use flow::FlowActor;
 pub use gaussian::GaussianActor;
