@@ -38,6 +38,16 @@ enum Task {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Check Theorem 1 (claims 1–3) and Corollary 1 of the paper on finished
+    /// pure-exploration vector-field runs: long rollouts without resets of each
+    /// frozen policy and of a scripted controller that follows the level set.
+    /// The arguments go to `frontier-theory` (`cargo xtask theory --help`).
+    #[command(disable_help_flag = true)]
+    Theory {
+        /// `RUN… [--envs N] [--steps T] [--burn-in B] [--out FILE [--force]]`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Open the Rerun viewer (the `rerun` binary of PyPI's `rerun-sdk==0.36.3`,
     /// installed into the per-user cache the first time), for example on a run's
     /// `recording.rrd`. The arguments go to `rerun` (`rerun rrd verify F`, …).
@@ -145,6 +155,7 @@ fn main() -> Result<()> {
         Task::Setup => libtorch::cargo_env().map(drop),
         Task::Test { args } => test::main(&args),
         Task::Reproduce { args } => reproduce::main(&args),
+        Task::Theory { args } => reproduce::theory(&args),
         Task::Viewer { args } => viewer::main(&args),
         Task::Example { args } => example::main(&args[0], &args[1..]),
         Task::Sweep { file, workers, slurm, sbatch, task_id, plan, binary, out } => {

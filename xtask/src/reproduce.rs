@@ -31,3 +31,22 @@ pub fn main(args: &[String]) -> Result<()> {
     }
     run(cmd)
 }
+
+/// `cargo xtask theory`: `frontier-theory` built in release mode with libtorch
+/// set up, run from the user's folder (so the run folders are relative to it).
+pub fn theory(args: &[String]) -> Result<()> {
+    let mut cmd = cargo_with_libtorch()?;
+    cmd.current_dir(std::env::current_dir()?);
+    cmd.args([
+        "run",
+        "--release",
+        "--locked",
+        "--package",
+        "experiments",
+        "--bin",
+        "frontier-theory",
+        "--manifest-path",
+    ]);
+    cmd.arg(root().join("Cargo.toml")).arg("--").args(args);
+    run(cmd)
+}

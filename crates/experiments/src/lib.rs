@@ -39,4 +39,5 @@ pub mod frontier;
 pub use ::metrics;
 pub mod output;
 pub mod run;
+pub mod theory;
 pub mod train;
