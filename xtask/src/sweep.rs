@@ -60,8 +60,9 @@ pub struct SweepFile {
 pub struct Overlay {
     /// Its folder name under `out` (letters, digits, `.`, `_`, `-`).
     pub name: String,
-    /// Merged into the configs: `shaping` into each design's file, the other
-    /// sections (`oracle`, `env`, `learner`, `train`, `record`) into `scenario.json`.
+    /// Merged into the configs: `shaping` and `bonus` into each design's file,
+    /// the other sections (`oracle`, `env`, `learner`, `train`, `record`) into
+    /// `scenario.json`.
     #[serde(default = "empty_object")]
     pub set: Value,
 }
@@ -79,7 +80,10 @@ fn one_overlay() -> Vec<Overlay> {
 }
 
 /// The config sections an overlay may set.
-const SECTIONS: [&str; 6] = ["oracle", "shaping", "env", "learner", "train", "record"];
+const SECTIONS: [&str; 7] = ["oracle", "shaping", "bonus", "env", "learner", "train", "record"];
+
+/// The sections that belong to a design (its file), not to the scenario.
+const DESIGN_SECTIONS: [&str; 2] = ["shaping", "bonus"];
 
 /// One run of the grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -255,8 +259,8 @@ impl Sweep {
             write_json(&dst.join("scenario.json"), &scenario)?;
             for d in &f.designs {
                 let mut design = crate::read_json(&src.join(format!("{d}.json")))?;
-                if let Some(s) = &shaping {
-                    merge(&mut design, serde_json::json!({ "shaping": s }));
+                if let Some(d) = &shaping {
+                    merge(&mut design, d.clone());
                 }
                 write_json(&dst.join(format!("{d}.json")), &design)?;
             }
@@ -432,8 +436,15 @@ fn check_set(set: &Value, at: &str) -> Result<()> {
 fn split(common: &Value, overlay: &Value) -> (Value, Option<Value>) {
     let mut all = common.clone();
     merge(&mut all, overlay.clone());
-    let shaping = all.as_object_mut().and_then(|m| m.remove("shaping"));
-    (all, shaping)
+    let mut design = Map::new();
+    if let Some(m) = all.as_object_mut() {
+        for section in DESIGN_SECTIONS {
+            if let Some(v) = m.remove(section) {
+                design.insert(section.to_string(), v);
+            }
+        }
+    }
+    (all, (!design.is_empty()).then_some(Value::Object(design)))
 }
 
 fn write_json(path: &Path, value: &Value) -> Result<()> {

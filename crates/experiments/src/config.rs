@@ -94,6 +94,10 @@ pub struct RunConfig {
     pub oracle: OracleConfig,
     /// The shaping reward.
     pub shaping: ShapingConfig,
+    /// An exploration bonus that depends on what the run has visited (none when
+    /// absent; `config.json` then leaves it out).
+    #[serde(default, skip_serializing_if = "crate::train::bonus::BonusConfig::is_none")]
+    pub bonus: crate::train::bonus::BonusConfig,
     /// The environment.
     #[serde(default)]
     pub env: BoxWorldConfig,
@@ -352,6 +356,7 @@ impl RunConfig {
     /// The checks of every field that building the oracle, the reward and the
     /// metrics does not make, and that the shared settings agree.
     fn check_fields(&self) -> Result<(), ConfigError> {
+        self.bonus.validate()?;
         let m = &self.metrics;
         positive("metrics.band", m.band)?;
         non_negative("metrics.unsafe_margin", m.unsafe_margin)?;

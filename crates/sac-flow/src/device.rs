@@ -45,7 +45,8 @@ pub fn parse_device(name: &str) -> Result<Device, SacError> {
 ///
 /// libtorch registers its CUDA devices only when that library is loaded, and a
 /// Rust binary does not load it by itself: it calls no symbol of it, so the
-/// linker leaves it out of the binary's dependencies (tch-rs issue #980). This
+/// linker leaves it out of the binary's dependencies (as tch-rs documents in
+/// <https://github.com/LaurentMazare/tch-rs/issues/980>). This
 /// loads it when a CUDA device is asked for, so the CPU default never needs it.
 pub fn load_cuda() -> Result<(), String> {
     // Not `tch::utils::has_cuda()` first: libtorch looks its CUDA hooks up once,

@@ -25,6 +25,7 @@ pub struct EvalPoint {
     pub summary: Summary,
 }
 
+pub mod bonus;
 pub mod checkpoint;
 mod evaluate;
 mod experiment;
@@ -95,6 +96,10 @@ pub struct LoopState {
     pub curve: Vec<EvalPoint>,
     /// The stream of the warm-up's random actions.
     pub warmup: Xoshiro256PlusPlus,
+    /// The exploration bonus's memory (`bonus` of the config; empty, and left
+    /// out of a checkpoint, for none).
+    #[serde(default, skip_serializing_if = "bonus::BonusState::is_empty")]
+    pub bonus: bonus::BonusState,
 }
 
 /// A run at a checkpoint, borrowed: the learner (networks, optimisers,
@@ -285,6 +290,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
                     stats: StatsMean::default(),
                     curve: Vec::new(),
                     warmup: Xoshiro256PlusPlus::seed_from_u64(stream_seed(train_seed, "warmup", 0)),
+                    bonus: m.experiment.config().bonus.state(),
                 });
             }
         }
@@ -378,10 +384,13 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
         batch.step(&actions)?;
         for (k, replay) in replays.iter_mut().enumerate() {
             let (a, b) = (k * n, (k + 1) * n);
+            let mut rewards = batch.rewards()[a..b].to_vec();
+            let next = &batch.final_obs()[a * od..b * od];
+            experiments[k].config().bonus.add(&mut states[k].bonus, next, od, &mut rewards);
             replay.push_batch(
                 &obs[a * od..b * od],
                 &actions[2 * a..2 * b],
-                &batch.rewards()[a..b],
+                &rewards,
                 &batch.final_obs()[a * od..b * od],
                 &batch.terminated()[a..b],
                 &batch.truncated()[a..b],

@@ -1,0 +1,109 @@
+//! The count bonus in the driver: every training transition is counted once,
+//! the counts are part of the checkpoint, and a stopped run resumed ends where
+//! the uninterrupted one does.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use experiments::output::record::Viewer;
+use experiments::run::{Progress, Report, RunOptions, run_to_dir};
+use experiments::train::RunConfig;
+
+mod common;
+
+struct StopAfter<'a> {
+    stop: &'a AtomicBool,
+    after: u64,
+}
+
+impl Report for StopAfter<'_> {
+    fn line(&self, _: &str) {}
+    fn progress(&self, p: &Progress) {
+        if p.updates >= self.after {
+            self.stop.store(true, Ordering::SeqCst);
+        }
+    }
+}
+
+fn options<'a>(stop: &'a AtomicBool, report: &'a dyn Report, resume: bool) -> RunOptions<'a> {
+    RunOptions {
+        device: tch::Device::Cpu,
+        agent_threads: 1,
+        viewer: Viewer::None,
+        name: "bonus".into(),
+        stop,
+        report,
+        resume,
+    }
+}
+
+/// The run's CSV files and its summary without the wall time.
+fn results(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    for f in ["train_metrics.csv", "eval/trajectories.csv", "config.json"] {
+        out.push((PathBuf::from(f), std::fs::read(dir.join(f)).unwrap()));
+    }
+    let mut summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    summary.as_object_mut().unwrap().remove("wall_time_s");
+    out.push((PathBuf::from("summary.json"), serde_json::to_vec(&summary).unwrap()));
+    out
+}
+
+fn count_run() -> RunConfig {
+    let mut run = common::tiny("none", false);
+    run.bonus = serde_json::from_str(r#"{"kind": "count", "cells": 20, "scale": 0.5}"#).unwrap();
+    run
+}
+
+#[test]
+fn every_transition_is_counted_once_and_a_resumed_run_keeps_the_counts() {
+    let run = count_run();
+    let tmp = tempfile::tempdir().unwrap();
+    let (never, quiet) = (AtomicBool::new(false), |_: &str| {});
+    let reference = tmp.path().join("reference");
+    run_to_dir(&run, &reference, &options(&never, &quiet, false)).unwrap();
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(reference.join("checkpoints/final/state.json")).unwrap()).unwrap();
+    let visits = state["driver"]["bonus"]["visits"].as_array().expect("the counts are in the checkpoint");
+    assert_eq!(visits.len(), 20 * 20);
+    let counted: u64 = visits.iter().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(counted, 480, "every one of the run's 480 training transitions, once");
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(reference.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["bonus"]["kind"], "count");
+
+    let dir = tmp.path().join("stopped");
+    let stop = AtomicBool::new(false);
+    let report = StopAfter { stop: &stop, after: 30 };
+    assert!(run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap().stopped);
+    assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
+    assert_eq!(results(&dir), results(&reference));
+    assert_eq!(
+        std::fs::read(dir.join("checkpoints/final/state.json")).unwrap(),
+        std::fs::read(reference.join("checkpoints/final/state.json")).unwrap()
+    );
+
+    // The bonus is what the learner is trained on: without it the run differs.
+    let mut plain = run.clone();
+    plain.bonus = Default::default();
+    let without = tmp.path().join("without");
+    run_to_dir(&plain, &without, &options(&never, &quiet, false)).unwrap();
+    let critic = |d: &Path| std::fs::read(d.join("checkpoints/final/critic.safetensors")).unwrap();
+    assert_ne!(critic(&without), critic(&reference), "the critic learned the same values without the bonus");
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(without.join("config.json")).unwrap()).unwrap();
+    assert!(config.get("bonus").is_none(), "no bonus, no `bonus` in config.json");
+}
+
+#[test]
+fn a_bad_bonus_is_refused_naming_its_field() {
+    let mut run = count_run();
+    run.bonus = serde_json::from_str(r#"{"kind": "count", "cells": 1}"#).unwrap();
+    let e = experiments::train::Experiment::new(&run).unwrap_err().to_string();
+    assert!(e.contains("bonus.cells"), "{e}");
+    let e = serde_json::from_str::<experiments::train::bonus::BonusConfig>(r#"{"kind": "counts"}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("counts"), "{e}");
+}
