@@ -272,7 +272,7 @@ fn bad_input_is_an_error() {
     }
     if !tch::Cuda::is_available() {
         let err = parse_device("cuda:1").unwrap_err().to_string();
-        assert!(err.contains("none is visible"), "{err}");
+        assert!(err.contains("sees no GPU") || err.contains("no CUDA backend"), "{err}");
     }
     assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
 }
