@@ -33,6 +33,9 @@ warnings.simplefilter("ignore")
 import numpy as np
 from rliable import library as rly, metrics
 scores = np.array(json.loads(sys.argv[1]))
+# rliable's stratified bootstrap draws from NumPy's global stream (its
+# `random_state` reaches arch, not the draws): seeded here, its answer is fixed.
+np.random.seed(0)
 est, ci = rly.get_interval_estimates(
     {"x": scores.T}, lambda s: np.array([metrics.aggregate_iqm(s)]),
     reps=int(sys.argv[2]), confidence_interval_size=float(sys.argv[3]),
@@ -42,20 +45,27 @@ print(json.dumps([float(est["x"][0]), float(ci["x"][0][0]), float(ci["x"][1][0])
 
     #[test]
     #[ignore = "needs rliable in a Python environment: run by `cargo xtask test`"]
-    fn the_iqm_and_its_interval_agree_with_rliable_to_three_decimals() {
+    fn the_iqm_and_its_interval_agree_with_rliable_to_a_step_of_the_bootstrap_lattice() {
         let python =
             std::env::var("FRONTIER_RLIABLE_PYTHON").expect("FRONTIER_RLIABLE_PYTHON is set by `cargo xtask test`");
         // Shapes and spreads like a results table: one scenario (a task) of ten
         // seeds with one failed seed; two tasks of unequal spread; one of five.
-        let cases: [Vec<Vec<f64>>; 3] = [
-            vec![vec![0.91, 0.88, 0.95, 0.12, 0.90, 0.93, 0.89, 0.94, 0.83, 0.97]],
-            vec![
-                vec![0.91, 0.88, 0.95, 0.12, 0.90, 0.93, 0.89, 0.94, 0.83, 0.97],
-                vec![0.41, 0.52, 0.33, 0.47, 0.60, 0.38, 0.55, 0.44, 0.29, 0.50],
-            ],
-            vec![vec![0.021, 0.034, 0.027, 0.064, 0.018]],
+        // With each its lattice: a replicate's IQM is a mean of `m` kept scores
+        // that are multiples of the scores' last decimal, so it is a multiple
+        // of that decimal over `m` (ten scores keep six, twenty keep ten, five
+        // keep three).
+        let cases: [(Vec<Vec<f64>>, f64); 3] = [
+            (vec![vec![0.91, 0.88, 0.95, 0.12, 0.90, 0.93, 0.89, 0.94, 0.83, 0.97]], 0.01 / 6.0),
+            (
+                vec![
+                    vec![0.91, 0.88, 0.95, 0.12, 0.90, 0.93, 0.89, 0.94, 0.83, 0.97],
+                    vec![0.41, 0.52, 0.33, 0.47, 0.60, 0.38, 0.55, 0.44, 0.29, 0.50],
+                ],
+                0.01 / 10.0,
+            ),
+            (vec![vec![0.021, 0.034, 0.027, 0.064, 0.018]], 0.001 / 3.0),
         ];
-        for scores in &cases {
+        for (scores, lattice) in &cases {
             let out = Command::new(&python)
                 .args(["-c", RLIABLE_SCRIPT, &serde_json::to_string(scores).unwrap(), &REPS.to_string()])
                 .arg(CONFIDENCE.to_string())
@@ -66,13 +76,15 @@ print(json.dumps([float(est["x"][0]), float(ci["x"][0][0]), float(ci["x"][1][0])
             let ours =
                 metrics::stats::stratified_bootstrap(scores, metrics::stats::iqm, REPS, CONFIDENCE, SEED).unwrap();
             // The point estimate is the same computation. The interval's ends are
-            // Monte Carlo estimates from two random streams (rliable's is not
-            // seeded by its `random_state` under arch 7.2): with 50 000 replicates
-            // they agree to within one unit of the third decimal, the step of the
-            // bootstrap's lattice for ten seeds of two-decimal scores.
+            // quantiles of the replicates, estimated from two random streams: with
+            // 50 000 replicates each lands on the true quantile's lattice point or
+            // the next one, so they agree to within one step of the lattice.
             assert!((ours.estimate - theirs[0]).abs() < 1e-12, "IQM of {scores:?}: ours {ours:?}, rliable {theirs:?}");
             for (name, a, b) in [("lower", ours.lo, theirs[1]), ("upper", ours.hi, theirs[2])] {
-                assert!((a - b).abs() <= 1e-3 + 1e-9, "{name} end for {scores:?}: ours {ours:?}, rliable {theirs:?}");
+                assert!(
+                    (a - b).abs() <= lattice + 1e-9,
+                    "{name} end for {scores:?}: ours {ours:?}, rliable {theirs:?}, more than one lattice step {lattice} apart"
+                );
             }
             eprintln!("{scores:?}: ours {ours:?}, rliable {theirs:?}");
         }
