@@ -1,5 +1,5 @@
 //! A config fuzzer: one or two fields of a tiny run's config (every field the
-//! resolved config has, in either scenario) set to a value of a kind a user
+//! resolved config has, in either scenario, and the count baseline's bonus) set to a value of a kind a user
 //! could write — an edge, just outside a range, zero, negative, huge, a number
 //! that overflows an `f32` to infinity, another type, null, or the field left
 //! out. Whatever the value, the run either finishes with every file in place
@@ -29,13 +29,17 @@ const DEADLINE: Duration = Duration::from_secs(4);
 /// …and must have ended this long after the stop.
 const GRACE: Duration = Duration::from_secs(10);
 
-/// The base configs: the tiny runs of both scenarios, resolved (every field
-/// written out), with a little less to do.
+/// The base configs: the tiny runs of both scenarios, and the count-based
+/// baseline's (no shaping, a bonus), resolved (every field written out), with a
+/// little less to do.
 fn bases() -> Vec<Value> {
-    [false, true]
+    [("vector_field", false), ("vector_field", true), ("none", false)]
         .into_iter()
-        .map(|goal| {
-            let mut run = common::tiny("vector_field", goal);
+        .map(|(shaping, goal)| {
+            let mut run = common::tiny(shaping, goal);
+            if shaping == "none" {
+                run.bonus = serde_json::from_str(r#"{"kind": "count", "cells": 20, "scale": 0.5}"#).unwrap();
+            }
             run.train.env_steps = 320;
             run.train.warmup_steps = 160;
             run.train.eval_every_updates = 20;
