@@ -1,12 +1,13 @@
 //! A config fuzzer: one or two fields of a tiny run's config (every field the
-//! resolved config has, in either scenario, and the count baseline's bonus) set to a value of a kind a user
-//! could write — an edge, just outside a range, zero, negative, huge, a number
-//! that overflows an `f32` to infinity, another type, null, or the field left
-//! out. Whatever the value, the run either finishes with every file in place
-//! and at least one update, or is refused before any work with an error that
-//! names a field of the config: never a panic, an abort or a hang (a run still
-//! going after a few seconds is stopped with the stop flag, as `Ctrl-C` does,
-//! and must end within a second of it).
+//! resolved config has, in either scenario, and the count baseline's bonus)
+//! set to a value of a kind a user could write — an edge, just outside a
+//! range, zero, negative, huge, a number that overflows an `f32` to infinity,
+//! another type, null, or the field left out. Whatever the value, the run
+//! either finishes with every file in place and at least one update, or is
+//! refused before any work with an error that names a field of the config:
+//! never a panic, an abort or a hang (a run still going after a few seconds is
+//! stopped with the stop flag, as `Ctrl-C` does, and must end within a second
+//! of it).
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
