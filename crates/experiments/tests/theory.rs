@@ -47,3 +47,19 @@ fn only_pure_exploration_vector_field_runs_are_checked() {
     let e = theory::check(&baseline, &mut learner(&baseline), rollout).unwrap_err().to_string();
     assert!(e.contains("vector-field reward"), "{e}");
 }
+
+#[test]
+fn the_command_refuses_what_is_not_a_finished_run_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-theory")).arg(tmp.path()).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("not a finished run") && err.contains(&*tmp.path().to_string_lossy()), "{err}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-theory"))
+        .args(["--steps", "0"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--steps"));
+}

@@ -44,8 +44,9 @@ fn main() -> Result<()> {
         bail!("--out {}: exists; pass --force to replace it", out.display());
     }
     for dir in &args.runs {
-        if !dir.join("summary.json").is_file() {
-            bail!("{}: not a finished run (no summary.json)", dir.display());
+        let finished = metrics::SummaryFile::read(&dir.join("summary.json")).is_ok_and(|s| s.finished().is_some());
+        if !finished {
+            bail!("{}: not a finished run (its summary.json is missing or says interrupted)", dir.display());
         }
     }
     let rollout = RolloutConfig { envs: args.envs as usize, steps: args.steps, burn_in: args.burn_in };
