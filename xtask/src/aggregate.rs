@@ -3,13 +3,6 @@
 //! every table uses, and the check of that code against the `rliable` package
 //! that introduced the method (run by `cargo xtask test`).
 
-/// Bootstrap replicates per interval (`rliable`'s default).
-pub const REPS: usize = 50_000;
-/// The confidence level of every interval.
-pub const CONFIDENCE: f64 = 0.95;
-/// The random stream of the bootstrap: the same scores give the same interval.
-pub const SEED: u64 = 2021;
-
 /// The Python environment the check runs `rliable` in: versions that import
 /// together (`pandas` 3 breaks `arch` 7.2 at import; `arch` 8 changed the
 /// bootstrap's keyword arguments; older `arch` wheels fail against `numpy` 2).
@@ -17,14 +10,14 @@ pub const RLIABLE: [&str; 5] = ["rliable==1.2.0", "arch==7.2.0", "pandas==2.3.3"
 
 /// The IQM of one design's seeds with its interval.
 pub fn iqm_interval(scores: &[f64]) -> anyhow::Result<metrics::stats::Interval> {
-    Ok(metrics::stats::stratified_bootstrap(&[scores], metrics::stats::iqm, REPS, CONFIDENCE, SEED)?)
+    Ok(metrics::stats::iqm_interval(scores)?)
 }
 
 #[cfg(test)]
 mod tests {
     use std::process::Command;
 
-    use super::*;
+    use metrics::stats::{CONFIDENCE, REPS, SEED};
 
     /// `rliable`'s IQM and interval of `scores[task][run]` (it takes runs × tasks).
     const RLIABLE_SCRIPT: &str = r#"

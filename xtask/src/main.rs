@@ -4,7 +4,7 @@
 //! with the right arguments, so that every workflow in the README is one command.
 //! This file holds the command line, its dispatch and the helpers every command
 //! uses; each command is a module of its own (`reproduce`, `viewer`, `example`,
-//! `sweep`, `test`, `bench`, `results`), as in rust-analyzer's xtask.
+//! `sweep`, `compare`, `test`, `bench`, `results`), as in rust-analyzer's xtask.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -114,6 +114,32 @@ enum Task {
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
     },
+    /// Compare every design of a scenario with confidence intervals: runs the
+    /// grid (the `baselines` profile's designs on seeds 100–109, the vector
+    /// field's ablations on seeds 100–104) through `sweep`, here or on Slurm,
+    /// resuming what is done, then writes the table of interquartile means with
+    /// 95 % stratified bootstrap intervals and three figures (intervals,
+    /// learning curves, visitation maps) to `<out>/designs/` and `<out>/ablations/`.
+    Compare {
+        /// `pure-exploration` or `goal-directed`.
+        scenario: String,
+        /// Runs at a time on this machine (each on one thread).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+        workers: u16,
+        /// Submit the grid as Slurm job arrays instead of running it here.
+        #[arg(long, conflicts_with = "read_only")]
+        slurm: bool,
+        /// Extra `sbatch` arguments for `--slurm`, repeatable.
+        #[arg(long, requires = "slurm", allow_hyphen_values = true, value_name = "ARG")]
+        sbatch: Vec<String>,
+        /// Run nothing: compare the runs the grid holds (unfinished ones are named
+        /// and left out).
+        #[arg(long)]
+        read_only: bool,
+        /// Where the comparison goes (default `runs/compare/<scenario>`).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
     /// Run the whole test suite: `cargo fmt --check`, every crate's unit, property,
     /// integration and doc tests, each benchmark once in test mode, the recordings
     /// rendered in the Rerun viewer (skipped, with a message, without a Vulkan
@@ -160,6 +186,9 @@ fn main() -> Result<()> {
         Task::Example { args } => example::main(&args[0], &args[1..]),
         Task::Sweep { file, workers, slurm, sbatch, task_id, plan, binary, out } => {
             sweep::main(&file, out.as_deref(), usize::from(workers), slurm, &sbatch, task_id, plan, binary)
+        }
+        Task::Compare { scenario, workers, slurm, sbatch, read_only, out } => {
+            compare::main(&scenario, usize::from(workers), slurm, &sbatch, read_only, out.as_deref())
         }
         Task::Bench { suite, args } => bench::main(suite, &args),
         Task::Results { dir, write } => results::main(&dir, write.as_deref()),
@@ -219,6 +248,7 @@ fn read_json(path: &Path) -> Result<serde_json::Value> {
 
 mod aggregate;
 mod bench;
+mod compare;
 mod example;
 mod libtorch;
 mod loop_results;

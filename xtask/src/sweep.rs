@@ -192,6 +192,16 @@ impl Sweep {
         self.set_dir(task.overlay).join(&self.file.scenario).join(&task.design).join(format!("seed-{}", task.seed))
     }
 
+    /// The overlays' names, in order.
+    pub fn overlay_names(&self) -> Vec<String> {
+        self.file.overlays.iter().map(|o| o.name.clone()).collect()
+    }
+
+    /// The overlays' output folders (`<out>/<overlay>`), in order.
+    pub fn overlay_dirs(&self) -> Vec<PathBuf> {
+        (0..self.file.overlays.len()).map(|i| self.set_dir(i)).collect()
+    }
+
     fn set_dir(&self, overlay: usize) -> PathBuf {
         self.out.join(&self.file.overlays[overlay].name)
     }

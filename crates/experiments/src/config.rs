@@ -123,6 +123,8 @@ pub(crate) struct Built {
     pub shaping: Shaping,
     /// The metrics, with the oracle they own and its level set traced.
     pub metrics: Metrics<AnyOracle>,
+    /// The exploration bonus, with what it needs of the oracle.
+    pub bonus: crate::train::bonus::Bonus,
 }
 
 /// The matrix `W` the metrics measure speed along the level set with: the
@@ -269,7 +271,8 @@ impl RunConfig {
         let shaping = run.shaping.build(2).map_err(ConfigError::of)?;
         run.check_fields()?;
         let metrics = run.metrics_on(oracle, &rotation_of(&shaping))?;
-        Ok(Built { config: run, shaping, metrics })
+        let bonus = run.bonus.build(metrics.oracle())?;
+        Ok(Built { config: run, shaping, metrics, bonus })
     }
 
     /// [`RunConfig::resolved`] for a run whose oracle is learned later (the

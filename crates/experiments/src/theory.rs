@@ -280,17 +280,22 @@ pub fn check(run: &RunConfig, sac: &mut Sac, rollout: RolloutConfig) -> Result<T
     })
 }
 
-/// The config and the final learner of the finished run in `dir` (its
-/// `config.json` and `checkpoints/final/`, checked against its manifest).
-pub fn load_run(dir: &std::path::Path, device: tch::Device) -> Result<(RunConfig, Sac), RunError> {
-    let layout = crate::output::rundir::RunDir::at(dir);
-    let path = layout.config();
+/// The config of the run in `dir` (its `config.json`), with that file's path.
+pub fn load_config(dir: &std::path::Path) -> Result<(RunConfig, std::path::PathBuf), RunError> {
+    let path = crate::output::rundir::RunDir::at(dir).config();
     let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
     let value = metrics::files::parse_json(&text)
         .map_err(|e| RunError::ConfigFile { path: path.clone(), problem: format!("not valid JSON: {e}") })?;
     let run: RunConfig =
         crate::config::from_json(value).map_err(|problem| RunError::ConfigFile { path: path.clone(), problem })?;
-    let final_ = layout.checkpoint("final");
+    Ok((run, path))
+}
+
+/// The config and the final learner of the finished run in `dir` (its
+/// `config.json` and `checkpoints/final/`, checked against its manifest).
+pub fn load_run(dir: &std::path::Path, device: tch::Device) -> Result<(RunConfig, Sac), RunError> {
+    let (run, _) = load_config(dir)?;
+    let final_ = crate::output::rundir::RunDir::at(dir).checkpoint("final");
     if !final_.is_dir() {
         return Err(RunError::Checkpoint { dir: final_, problem: "missing: the run has not finished training".into() });
     }

@@ -1,6 +1,6 @@
-//! The count bonus in the driver: every training transition is counted once,
-//! the counts are part of the checkpoint, and a stopped run resumed ends where
-//! the uninterrupted one does.
+//! The bonuses in the driver: every training transition is counted once by the
+//! count bonus, every bonus's state is part of the checkpoint, and a stopped run
+//! resumed ends where the uninterrupted one does.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -50,6 +50,12 @@ fn results(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     out
 }
 
+/// The tests that train take turns: two learners trained at once in one
+/// process (the harness's threads) can differ in their last digits from one
+/// run to the next, as the frontier loop's tests found; the binaries train one
+/// batch per process.
+static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn count_run() -> RunConfig {
     let mut run = common::tiny("none", false);
     run.bonus = serde_json::from_str(r#"{"kind": "count", "cells": 20, "scale": 0.5}"#).unwrap();
@@ -58,6 +64,7 @@ fn count_run() -> RunConfig {
 
 #[test]
 fn every_transition_is_counted_once_and_a_resumed_run_keeps_the_counts() {
+    let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
     let run = count_run();
     let tmp = tempfile::tempdir().unwrap();
     let (never, quiet) = (AtomicBool::new(false), |_: &str| {});
@@ -97,6 +104,40 @@ fn every_transition_is_counted_once_and_a_resumed_run_keeps_the_counts() {
 }
 
 #[test]
+fn rnd_smm_and_apt_runs_stopped_and_resumed_end_where_the_uninterrupted_ones_do() {
+    let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
+    let kinds = [
+        (r#"{"kind": "rnd", "scale": 0.5, "hidden": 16, "features": 4, "lr": 1e-3}"#, "rnd"),
+        (r#"{"kind": "smm", "scale": 0.5, "cells": 20, "window": 200}"#, "smm"),
+        (r#"{"kind": "apt", "scale": 0.5, "k": 3, "particles": 64}"#, "apt"),
+    ];
+    let tmp = tempfile::tempdir().unwrap();
+    let never = AtomicBool::new(false);
+    let quiet = |_: &str| {};
+    for (bonus, kind) in kinds {
+        let mut run = common::tiny("none", false);
+        run.bonus = serde_json::from_str(bonus).unwrap();
+        let reference = tmp.path().join(format!("{kind}-reference"));
+        run_to_dir(&run, &reference, &options(&never, &quiet, false)).unwrap();
+        let state = std::fs::read(reference.join("checkpoints/final/state.json")).unwrap();
+        let state: serde_json::Value = serde_json::from_slice(&state).unwrap();
+        assert!(state["driver"]["bonus"][kind].is_object(), "{kind}: its state is in the checkpoint");
+
+        let dir = tmp.path().join(format!("{kind}-stopped"));
+        let stop = AtomicBool::new(false);
+        let report = StopAfter { stop: &stop, after: 30 };
+        assert!(run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap().stopped);
+        assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
+        assert_eq!(results(&dir), results(&reference), "{kind}");
+        assert_eq!(
+            std::fs::read(dir.join("checkpoints/final/state.json")).unwrap(),
+            std::fs::read(reference.join("checkpoints/final/state.json")).unwrap(),
+            "{kind}"
+        );
+    }
+}
+
+#[test]
 fn a_bad_bonus_is_refused_naming_its_field() {
     let mut run = count_run();
     run.bonus = serde_json::from_str(r#"{"kind": "count", "cells": 1}"#).unwrap();
@@ -106,4 +147,8 @@ fn a_bad_bonus_is_refused_naming_its_field() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("counts"), "{e}");
+    // SMM's band must be one the oracle reaches (the tiny run's bump peaks at 1).
+    run.bonus = serde_json::from_str(r#"{"kind": "smm", "u_mid": 3.0}"#).unwrap();
+    let e = experiments::train::Experiment::new(&run).unwrap_err().to_string();
+    assert!(e.contains("bonus.u_mid"), "{e}");
 }

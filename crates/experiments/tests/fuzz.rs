@@ -1,5 +1,5 @@
 //! A config fuzzer: one or two fields of a tiny run's config (every field the
-//! resolved config has, in either scenario, and the count baseline's bonus)
+//! resolved config has, in either scenario, and every baseline bonus's)
 //! set to a value of a kind a user could write — an edge, just outside a
 //! range, zero, negative, huge, a number that overflows an `f32` to infinity,
 //! another type, null, or the field left out. Whatever the value, the run
@@ -30,16 +30,23 @@ const DEADLINE: Duration = Duration::from_secs(4);
 /// …and must have ended this long after the stop.
 const GRACE: Duration = Duration::from_secs(10);
 
-/// The base configs: the tiny runs of both scenarios, and the count-based
-/// baseline's (no shaping, a bonus), resolved (every field written out), with a
-/// little less to do.
+/// The base configs: the tiny runs of both scenarios, and the bonus
+/// baselines' (no shaping, a bonus), resolved (every field written out), with
+/// a little less to do.
 fn bases() -> Vec<Value> {
-    [("vector_field", false), ("vector_field", true), ("none", false)]
+    let bonuses = [
+        r#"{"kind": "count", "cells": 20, "scale": 0.5}"#,
+        r#"{"kind": "rnd", "scale": 0.5, "hidden": 16, "features": 4}"#,
+        r#"{"kind": "smm", "scale": 0.5, "cells": 20, "window": 100}"#,
+        r#"{"kind": "apt", "scale": 0.5, "k": 3, "particles": 32}"#,
+    ];
+    [("vector_field", false, None), ("vector_field", true, None)]
         .into_iter()
-        .map(|(shaping, goal)| {
+        .chain(bonuses.into_iter().map(|b| ("none", false, Some(b))))
+        .map(|(shaping, goal, bonus)| {
             let mut run = common::tiny(shaping, goal);
-            if shaping == "none" {
-                run.bonus = serde_json::from_str(r#"{"kind": "count", "cells": 20, "scale": 0.5}"#).unwrap();
+            if let Some(bonus) = bonus {
+                run.bonus = serde_json::from_str(bonus).unwrap();
             }
             run.train.env_steps = 320;
             run.train.warmup_steps = 160;

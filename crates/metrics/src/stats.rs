@@ -24,6 +24,20 @@
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+/// Bootstrap replicates per reported interval (`rliable`'s default).
+pub const REPS: usize = 50_000;
+/// The confidence level of every reported interval.
+pub const CONFIDENCE: f64 = 0.95;
+/// The random stream of the reported intervals: the same scores give the same
+/// interval.
+pub const SEED: u64 = 2021;
+
+/// The IQM of one design's seeds with its reported interval ([`REPS`]
+/// replicates, [`CONFIDENCE`], stream [`SEED`]).
+pub fn iqm_interval(scores: &[f64]) -> Result<Interval, StatsError> {
+    stratified_bootstrap(&[scores], iqm, REPS, CONFIDENCE, SEED)
+}
+
 /// A point estimate with its confidence interval.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Interval {

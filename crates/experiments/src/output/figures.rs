@@ -41,9 +41,20 @@ const MAP: u32 = 600;
 const CURVE: (u32, u32) = (400, 340);
 /// Heat-map cells drawn per axis (the scene's grid is sub-sampled to this).
 const HEAT_CELLS: usize = 128;
-/// Colours of the designs in curves, in panel order.
-const SERIES: [RGBColor; 4] =
-    [RGBColor(214, 39, 40), RGBColor(31, 119, 180), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
+/// Colours of the designs in curves, in panel order (the first four of the
+/// `tab10` palette, then the rest of it).
+pub(crate) const SERIES: [RGBColor; 10] = [
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
 
 fn register_font() {
     static FONT: Once = Once::new();
@@ -57,7 +68,7 @@ fn register_font() {
 /// Draws into a temporary PNG next to `path` and moves it into place
 /// ([`crate::output::rundir::write_with`]), so that an interrupted run never leaves a
 /// half-drawn figure.
-fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
+pub(crate) fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<(), RunError>) -> Result<(), RunError> {
     register_font();
     crate::output::rundir::write_with(path, draw).map_err(|e| match e {
         // The drawing backend's errors do not say which file.
@@ -66,7 +77,7 @@ fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<(), RunError>) -> 
     })
 }
 
-fn err(e: impl std::fmt::Display) -> RunError {
+pub(crate) fn err(e: impl std::fmt::Display) -> RunError {
     RunError::Figure(e.to_string())
 }
 
@@ -203,6 +214,21 @@ pub fn visitation(path: &Path, scene: &Scene, maps: &[(&str, &[Vec<Vec2>])]) -> 
         let root = BitMapBackend::new(path, (MAP * maps.len().max(1) as u32, MAP)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         for (area, (title, states)) in root.split_evenly((1, maps.len().max(1))).iter().zip(maps) {
+            draw_map(area, title, scene, states)?;
+        }
+        root.present().map_err(err)
+    })
+}
+
+/// Maps of several runs, each over its own scene, `columns` to a row.
+pub fn map_grid(path: &Path, maps: &[(&str, &Scene, &[Vec<Vec2>])], columns: usize) -> Result<(), RunError> {
+    const SIDE: u32 = 420;
+    let columns = columns.clamp(1, maps.len().max(1));
+    let rows = maps.len().div_ceil(columns).max(1);
+    atomic_png(path, |path| {
+        let root = BitMapBackend::new(path, (SIDE * columns as u32, SIDE * rows as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        for (area, (title, scene, states)) in root.split_evenly((rows, columns)).iter().zip(maps) {
             draw_map(area, title, scene, states)?;
         }
         root.present().map_err(err)

@@ -5,9 +5,12 @@
 //! - [`scene`]: the static picture of a run (the `U` map, the level set, the band,
 //!   the field, the goal), shared by both drawings;
 //! - [`figures`]: the PNG figures (plotters);
+//! - [`compare`]: designs compared over seeds (interquartile means with
+//!   bootstrap intervals, a table and three figures);
 //! - [`record`]: the Rerun recording, with the layout it opens in and the viewer it
 //!   streams to.
 
+pub mod compare;
 pub mod figures;
 pub mod record;
 pub mod rundir;

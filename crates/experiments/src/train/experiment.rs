@@ -5,6 +5,7 @@ use oracle::AnyOracle;
 use sac_flow::Sac;
 use shaping::Shaping;
 
+use super::bonus::Bonus;
 use super::{EvalPolicy, Evaluation, evaluate_all};
 use crate::config::{Built, RunConfig};
 use crate::error::RunError;
@@ -12,12 +13,14 @@ use crate::metrics::Metrics;
 
 /// A run's configuration, resolved, and built once into what training and
 /// evaluation use: the oracle, the shaping reward and the metrics (with the
-/// oracle's level set traced, once for every evaluation).
+/// oracle's level set traced, once for every evaluation) and the exploration
+/// bonus.
 #[derive(Debug, Clone)]
 pub struct Experiment {
     pub(super) config: RunConfig,
     shaping: Shaping,
     metrics: Metrics<AnyOracle>,
+    bonus: Bonus,
     pub(super) world: World,
 }
 
@@ -36,15 +39,15 @@ impl Experiment {
     /// Resolves and checks `run` (as [`RunConfig::resolved`] does) and builds it,
     /// each part once.
     pub fn new(run: &RunConfig) -> Result<Self, RunError> {
-        let Built { config, shaping, metrics } = run.clone().build_on(None)?;
-        Ok(Self { config, shaping, metrics, world: World::default() })
+        let Built { config, shaping, metrics, bonus } = run.clone().build_on(None)?;
+        Ok(Self { config, shaping, metrics, bonus, world: World::default() })
     }
 
     /// The run of `run` on another oracle than its config's (a learned `U`, for
     /// example), in `world`; `run.oracle` is not used.
     pub fn with_world(run: &RunConfig, oracle: AnyOracle, world: World) -> Result<Self, RunError> {
-        let Built { config, shaping, metrics } = run.clone().build_on(Some(oracle))?;
-        Ok(Self { config, shaping, metrics, world })
+        let Built { config, shaping, metrics, bonus } = run.clone().build_on(Some(oracle))?;
+        Ok(Self { config, shaping, metrics, bonus, world })
     }
 
     /// The same run with another seed (`train.seed` and `learner.seed`): nothing
@@ -76,6 +79,11 @@ impl Experiment {
     /// The shaping reward of the run's design.
     pub fn shaping(&self) -> &Shaping {
         &self.shaping
+    }
+
+    /// The exploration bonus added to each training transition's reward.
+    pub fn bonus(&self) -> &Bonus {
+        &self.bonus
     }
 
     /// The metrics, with the level set traced.

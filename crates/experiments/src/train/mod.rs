@@ -192,7 +192,8 @@ pub fn total_updates(t: &TrainConfig) -> u64 {
 /// Every random stream is named and derived from `train.seed` and
 /// `learner.seed` with [`stream_seed`]: `envs` (the training environments),
 /// `replay` (minibatch sampling), `warmup` (the random actions before learning),
-/// `eval` (the evaluation environments), and the learner's own (see [`Sac::new`]).
+/// `bonus` (the exploration bonus's random networks, for RND), `eval` (the
+/// evaluation environments), and the learner's own (see [`Sac::new`]).
 /// A run continued from a checkpoint therefore takes exactly the steps, and
 /// writes exactly the numbers, of the uninterrupted run.
 pub fn train(
@@ -290,7 +291,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
                     stats: StatsMean::default(),
                     curve: Vec::new(),
                     warmup: Xoshiro256PlusPlus::seed_from_u64(stream_seed(train_seed, "warmup", 0)),
-                    bonus: m.experiment.config().bonus.state(),
+                    bonus: m.experiment.bonus().state(stream_seed(train_seed, "bonus", 0)),
                 });
             }
         }
@@ -386,7 +387,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
             let (a, b) = (k * n, (k + 1) * n);
             let mut rewards = batch.rewards()[a..b].to_vec();
             let next = &batch.final_obs()[a * od..b * od];
-            experiments[k].config().bonus.add(&mut states[k].bonus, next, od, &mut rewards);
+            experiments[k].bonus().add(&mut states[k].bonus, next, od, &mut rewards);
             replay.push_batch(
                 &obs[a * od..b * od],
                 &actions[2 * a..2 * b],

@@ -1,0 +1,117 @@
+//! The comparison of designs (`frontier-compare`) on hand-set seeds whose
+//! answers are known: the interquartile mean and its interval in the table, the
+//! gate of the headline comparison, unfinished runs named, and the three
+//! figures drawn at their sizes.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use experiments::output::compare::{self, Source};
+use experiments::output::record::Viewer;
+use experiments::run::{RunOptions, run_to_dir};
+use metrics::Scenario;
+use serde_json::Value;
+
+mod common;
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.path().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// A copy of the finished run `run` as `<runs>/pure-exploration/<design>/seed-<seed>`,
+/// its simulator coverage and unsafe rate set to the given values.
+fn seed_like(run: &Path, runs: &Path, design: &str, seed: u64, coverage: f64, unsafe_rate: f64) {
+    let dir = runs.join("pure-exploration").join(design).join(format!("seed-{seed}"));
+    copy_dir(run, &dir);
+    let path = dir.join("summary.json");
+    let mut summary: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    summary["simulator"]["coverage"] = coverage.into();
+    summary["simulator"]["unsafe_rate"] = unsafe_rate.into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&summary).unwrap()).unwrap();
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let info = decoder.read_info().unwrap();
+    (info.info().width, info.info().height)
+}
+
+#[test]
+fn the_comparison_gives_each_design_its_iqm_and_gates_the_headline() {
+    let tmp = tempfile::tempdir().unwrap();
+    let never = AtomicBool::new(false);
+    let quiet = |_: &str| {};
+    let options = RunOptions {
+        device: tch::Device::Cpu,
+        agent_threads: 1,
+        viewer: Viewer::None,
+        name: "compare".into(),
+        stop: &never,
+        report: &quiet,
+        resume: false,
+    };
+    let run = tmp.path().join("one");
+    run_to_dir(&common::tiny("vector_field", false), &run, &options).unwrap();
+    let runs = tmp.path().join("runs");
+    // The vector field: IQM of 0.1, 0.2, 0.3, 0.4 is the mean of 0.2 and 0.3.
+    for (seed, c) in [(0, 0.1), (1, 0.2), (2, 0.3), (3, 0.4)] {
+        seed_like(&run, &runs, "vector-field", seed, c, 0.01);
+    }
+    // A baseline with more coverage, but unsafe: it misses the gate.
+    for seed in 0..3 {
+        seed_like(&run, &runs, "state-intrinsic", seed, 0.9, 0.2);
+    }
+    // A safe baseline with less coverage, and one seed that never finished.
+    for (seed, c) in [(0, 0.02), (1, 0.04), (2, 0.06)] {
+        seed_like(&run, &runs, "count", seed, c, 0.0);
+    }
+    std::fs::create_dir_all(runs.join("pure-exploration/count/seed-7")).unwrap();
+
+    let designs =
+        compare::load(&[Source { label: String::new(), dir: runs.clone() }], Scenario::PureExploration).unwrap();
+    let names: Vec<&str> = designs.iter().map(|d| d.name.as_str()).collect();
+    assert_eq!(names, ["vector-field", "state-intrinsic", "count"], "the results tables' order");
+    let coverage = designs[0].interval(&metrics::table::COVERAGE).unwrap();
+    assert!((coverage.estimate - 0.25).abs() < 1e-12, "{coverage:?}");
+    assert!(coverage.lo >= 0.1 && coverage.hi <= 0.4 && coverage.lo < 0.25 && coverage.hi > 0.25, "{coverage:?}");
+    assert_eq!(designs[2].seeds.len(), 3);
+    assert_eq!(designs[2].unfinished.len(), 1);
+
+    let table = compare::table(&designs, Scenario::PureExploration);
+    assert!(table.contains("| vector-field | 4 (0–3) | 0.25 ["), "{table}");
+    assert!(table.contains("| count | 3 (0–2) | 0.04 ["), "{table}");
+    assert!(table.contains("Not finished, left out: count (1 run(s))"), "{table}");
+    assert!(table.contains("state-intrinsic 0.90 [0.90, 0.90]: misses the gate"), "{table}");
+    assert!(table.contains("count 0.04 [0.02, 0.06]: below it, intervals apart"), "{table}");
+
+    // A label goes before each design's name.
+    let labelled =
+        compare::load(&[Source { label: "u_mid-0.3".into(), dir: runs.clone() }], Scenario::PureExploration).unwrap();
+    assert_eq!(labelled[0].name, "u_mid-0.3/vector-field");
+
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    compare::intervals_figure(&out.join("intervals.png"), &designs, Scenario::PureExploration).unwrap();
+    compare::curves_figure(&out.join("curves.png"), &designs, Scenario::PureExploration).unwrap();
+    assert!(compare::visitation_figure(&out.join("visitation.png"), &designs).unwrap().is_empty());
+    let (w, h) = png_size(&out.join("intervals.png"));
+    assert_eq!(w, 4 * 380 + 170, "one panel per metric after the names");
+    assert!(h > 100);
+    assert_eq!(png_size(&out.join("curves.png")), (4 * 440, 380));
+    assert_eq!(png_size(&out.join("visitation.png")), (3 * 420, 420), "three designs in a row");
+    // A design whose first seed kept only its summary is left out, and named.
+    std::fs::remove_file(runs.join("pure-exploration/count/seed-0/eval/trajectories.csv")).unwrap();
+    let designs = compare::load(&[Source { label: String::new(), dir: runs }], Scenario::PureExploration).unwrap();
+    let left_out = compare::visitation_figure(&out.join("visitation.png"), &designs).unwrap();
+    assert_eq!(left_out, ["count"]);
+    assert_eq!(png_size(&out.join("visitation.png")), (2 * 420, 420));
+}

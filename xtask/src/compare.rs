@@ -1,0 +1,94 @@
+//! `cargo xtask compare <scenario>`: the comparison grid of a scenario — every
+//! design of the `baselines` profile on seeds 100–109
+//! (`configs/sweeps/compare-<scenario>.json`) and the vector field's ablations
+//! on seeds 100–104 (`configs/sweeps/ablations-<scenario>.json`), none of them
+//! seeds any setting was chosen on — run through `cargo xtask sweep` (here or
+//! on Slurm, resuming what is done), then compared by `frontier-compare`: the
+//! table of interquartile means with their 95 % bootstrap intervals and the
+//! figures, in `<out>/designs/` and `<out>/ablations/`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+
+use crate::sweep::Sweep;
+use crate::{cargo_with_libtorch, root, run, target_dir};
+
+/// The scenarios there is a grid for.
+const SCENARIOS: [&str; 2] = ["pure-exploration", "goal-directed"];
+
+/// The grid's sweep files of `scenario`: the designs, then the ablations.
+pub fn grid(scenario: &str) -> [PathBuf; 2] {
+    let sweeps = root().join("configs").join("sweeps");
+    [sweeps.join(format!("compare-{scenario}.json")), sweeps.join(format!("ablations-{scenario}.json"))]
+}
+
+/// Runs (unless `read_only`) and compares the grid of `scenario` into `out`.
+pub fn main(
+    scenario: &str,
+    workers: usize,
+    slurm: bool,
+    sbatch: &[String],
+    read_only: bool,
+    out: Option<&Path>,
+) -> Result<()> {
+    if !SCENARIOS.contains(&scenario) {
+        bail!("scenario: expected one of {}, got `{scenario}`", SCENARIOS.join(", "));
+    }
+    let out =
+        std::path::absolute(out.map_or_else(|| Path::new("runs").join("compare").join(scenario), Path::to_path_buf))?;
+    let files = grid(scenario);
+    // Both sweeps are checked before either runs.
+    let sweeps = files.iter().map(|f| Sweep::load(f, &root().join("configs"), None)).collect::<Result<Vec<_>>>()?;
+    if !read_only {
+        for file in &files {
+            crate::sweep::main(file, None, workers, slurm, sbatch, None, false, None)?;
+        }
+        if slurm {
+            println!(
+                "Submitted. Once the jobs have finished, `cargo xtask compare {scenario} --read-only` writes the comparison."
+            );
+            return Ok(());
+        }
+    }
+    let mut build = cargo_with_libtorch()?;
+    build.args(["build", "--release", "--locked", "--package", "experiments", "--bin", "frontier-compare"]);
+    run(build)?;
+    let binary = target_dir().join("release").join("frontier-compare");
+    let [designs, ablations] = [&sweeps[0], &sweeps[1]];
+    let mut cmd = std::process::Command::new(&binary);
+    cmd.arg(scenario).args(designs.overlay_dirs()).arg("--out").arg(out.join("designs"));
+    run(cmd)?;
+    let mut cmd = std::process::Command::new(&binary);
+    cmd.arg(scenario);
+    for (name, dir) in ablations.overlay_names().iter().zip(ablations.overlay_dirs()) {
+        cmd.arg(format!("{name}={}", dir.display()));
+    }
+    cmd.arg("--out").arg(out.join("ablations"));
+    run(cmd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unknown_scenario_is_refused_naming_the_argument() {
+        let out = tempfile::tempdir().unwrap();
+        let e = format!("{:#}", main("pure-exploraton", 1, false, &[], true, Some(out.path())).unwrap_err());
+        assert!(e.contains("scenario") && e.contains("pure-exploraton"), "{e}");
+    }
+
+    #[test]
+    fn every_scenario_has_its_grid_of_designs_and_ablations_on_unseen_seeds() {
+        for scenario in SCENARIOS {
+            for (file, seeds) in grid(scenario).iter().zip([100..110, 100..105]) {
+                let sweep = Sweep::load(file, &root().join("configs"), None).unwrap();
+                let mut used: Vec<u64> = sweep.tasks.iter().map(|t| t.seed).collect();
+                used.sort_unstable();
+                used.dedup();
+                assert_eq!(used, seeds.collect::<Vec<_>>(), "{}", file.display());
+            }
+        }
+    }
+}
