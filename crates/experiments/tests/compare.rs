@@ -75,21 +75,26 @@ fn the_comparison_gives_each_design_its_iqm_and_gates_the_headline() {
         seed_like(&run, &runs, "count", seed, c, 0.0);
     }
     std::fs::create_dir_all(runs.join("pure-exploration/count/seed-7")).unwrap();
+    // A design none of whose seeds has finished.
+    std::fs::create_dir_all(runs.join("pure-exploration/apt/seed-0")).unwrap();
 
     let designs =
         compare::load(&[Source { label: String::new(), dir: runs.clone() }], Scenario::PureExploration).unwrap();
     let names: Vec<&str> = designs.iter().map(|d| d.name.as_str()).collect();
-    assert_eq!(names, ["vector-field", "state-intrinsic", "count"], "the results tables' order");
+    assert_eq!(names, ["vector-field", "state-intrinsic", "apt", "count"], "the results tables' order");
     let coverage = designs[0].interval(&metrics::table::COVERAGE).unwrap();
     assert!((coverage.estimate - 0.25).abs() < 1e-12, "{coverage:?}");
     assert!(coverage.lo >= 0.1 && coverage.hi <= 0.4 && coverage.lo < 0.25 && coverage.hi > 0.25, "{coverage:?}");
-    assert_eq!(designs[2].seeds.len(), 3);
-    assert_eq!(designs[2].unfinished.len(), 1);
+    assert_eq!(designs[3].seeds.len(), 3);
+    assert_eq!(designs[3].unfinished.len(), 1);
 
     let table = compare::table(&designs, Scenario::PureExploration);
     assert!(table.contains("| vector-field | 4 (0–3) | 0.25 ["), "{table}");
     assert!(table.contains("| count | 3 (0–2) | 0.04 ["), "{table}");
     assert!(table.contains("Not finished, left out: count (1 run(s))"), "{table}");
+    assert!(!table.contains("| apt |"), "a design without a finished seed has no row: {table}");
+    assert!(table.contains("Not finished, left out: apt (1 run(s))"), "{table}");
+    assert!(table.contains("| mean \\|v_t\\| |"), "a `|` in a label is escaped: {table}");
     assert!(table.contains("state-intrinsic 0.90 [0.90, 0.90]: misses the gate"), "{table}");
     assert!(table.contains("count 0.04 [0.02, 0.06]: below it, intervals apart"), "{table}");
 
@@ -107,7 +112,7 @@ fn the_comparison_gives_each_design_its_iqm_and_gates_the_headline() {
     assert_eq!(w, 4 * 380 + 170, "one panel per metric after the names");
     assert!(h > 100);
     assert_eq!(png_size(&out.join("curves.png")), (4 * 440, 380));
-    assert_eq!(png_size(&out.join("visitation.png")), (3 * 420, 420), "three designs in a row");
+    assert_eq!(png_size(&out.join("visitation.png")), (3 * 420, 420), "three finished designs in a row");
     // A design whose first seed kept only its summary is left out, and named.
     std::fs::remove_file(runs.join("pure-exploration/count/seed-0/eval/trajectories.csv")).unwrap();
     let designs = compare::load(&[Source { label: String::new(), dir: runs }], Scenario::PureExploration).unwrap();

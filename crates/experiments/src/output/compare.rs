@@ -183,23 +183,28 @@ pub fn table(designs: &[DesignRuns], scenario: Scenario) -> String {
     let mut out = String::new();
     let _ = write!(out, "| design | seeds |");
     for m in metrics {
-        let _ = write!(out, " {} |", m.label);
+        // A `|` in a label (`mean |v_t|`) would end the cell.
+        let _ = write!(out, " {} |", m.label.replace('|', "\\|"));
     }
     let _ = write!(out, "\n|---|---|");
     for _ in metrics {
         let _ = write!(out, "---|");
     }
     out.push('\n');
-    for d in designs {
+    for d in designs.iter().filter(|d| !d.seeds.is_empty()) {
         let seeds: Vec<String> = d.seeds.iter().map(|s| s.seed.to_string()).collect();
         let _ = write!(out, "| {} | {} ({}) |", d.name, d.seeds.len(), compact(&seeds));
         for m in metrics {
-            let cell = match d.interval(m) {
+            let mut cell = match d.interval(m) {
                 Some(i) => {
                     format!("{} [{}, {}]", m.format(Some(i.estimate)), m.format(Some(i.lo)), m.format(Some(i.hi)))
                 }
                 None => "–".into(),
             };
+            let defined = d.values(m).len();
+            if defined > 0 && defined < d.seeds.len() {
+                let _ = write!(cell, " ({defined} of {})", d.seeds.len());
+            }
             let _ = write!(out, " {cell} |");
         }
         out.push('\n');
@@ -208,14 +213,28 @@ pub fn table(designs: &[DesignRuns], scenario: Scenario) -> String {
     let _ = writeln!(
         out,
         "Each cell: the interquartile mean over the seeds and its 95 % stratified bootstrap interval ({} \
-         replicates), deterministic policy on the simulator.",
-        stats::REPS
+         replicates), deterministic policy on the simulator; `(k of n)` where only k seeds have a value (no \
+         step in the band, say).",
+        thousands(stats::REPS)
     );
     for d in designs.iter().filter(|d| !d.unfinished.is_empty()) {
         let _ = writeln!(out, "Not finished, left out: {} ({} run(s)).", d.name, d.unfinished.len());
     }
     out.push('\n');
     out.push_str(&headline_sentence(designs, scenario));
+    out
+}
+
+/// `50 000` for 50000.
+fn thousands(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(c);
+    }
     out
 }
 
@@ -291,6 +310,7 @@ fn axis(metric: &Metric, top: f64) -> std::ops::Range<f64> {
 /// Each design's IQM (dot), interval (bar) and seeds (small grey dots), one
 /// panel per metric, the designs top to bottom.
 pub fn intervals_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario) -> Result<(), RunError> {
+    let designs: Vec<&DesignRuns> = designs.iter().filter(|d| !d.seeds.is_empty()).collect();
     let metrics = scenario.metrics();
     let rows = designs.len().max(1);
     let (w, h) = (380_u32, 70 + 34 * rows as u32);
@@ -355,6 +375,7 @@ pub fn intervals_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario)
 /// Each design's IQM over its seeds at every evaluation, with its 95 %
 /// stratified bootstrap band ([`CURVE_REPS`] replicates), one panel per metric.
 pub fn curves_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario) -> Result<(), RunError> {
+    let designs: Vec<&DesignRuns> = designs.iter().filter(|d| !d.seeds.is_empty()).collect();
     let metrics = scenario.metrics();
     figures::atomic_png(path, |path| {
         let root = BitMapBackend::new(path, (440 * metrics.len() as u32, 380)).into_drawing_area();
@@ -478,6 +499,14 @@ pub fn visitation_figure(path: &Path, designs: &[DesignRuns]) -> Result<Vec<Stri
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn large_counts_are_grouped_by_thousands() {
+        assert_eq!(thousands(50_000), "50 000");
+        assert_eq!(thousands(5_000), "5 000");
+        assert_eq!(thousands(999), "999");
+        assert_eq!(thousands(1_234_567), "1 234 567");
+    }
 
     #[test]
     fn seeds_are_written_as_ranges() {
