@@ -270,7 +270,9 @@ const MIN_SEEDS_FOR_INTERVAL: usize = 3;
 
 /// The claims of one set and scenario, per seed, each marked met (✓) or missed
 /// (✗, the value in bold), and the seeds that meet every claim of the vector field.
-fn claims_table(out: &mut String, runs: &[&Run]) {
+/// Writes the claims table of `runs` to `out`, and says whether it wrote one
+/// (none when no claim concerns these runs' designs, as for a baseline alone).
+fn claims_table(out: &mut String, runs: &[&Run]) -> bool {
     let scenario = runs[0].scenario;
     let seeds: BTreeSet<u64> = runs.iter().map(|r| r.seed).collect();
     let find = |design: &str, seed: u64| runs.iter().find(|r| r.design == design && r.seed == seed);
@@ -323,7 +325,11 @@ fn claims_table(out: &mut String, runs: &[&Run]) {
         let met = every.values().filter(|&&h| h).count();
         let _ = writeln!(body, "{line} **{met} of {}** |", every.len());
     }
+    if body.is_empty() {
+        return false;
+    }
     let _ = write!(out, "{header}\n|{}\n{body}", "---|".repeat(width));
+    true
 }
 
 /// How `config` differs from `base`, as `field = value (default value)` items;
@@ -399,8 +405,11 @@ pub fn block(runs: &[Run], set: &str, scenario: Scenario) -> Result<String> {
     evaluation_table(&mut out, &mine, Policy::Deterministic);
     let _ = writeln!(out, "\nSampled actions:\n");
     evaluation_table(&mut out, &mine, Policy::Sampled);
-    let _ = writeln!(out, "\nClaims (deterministic policy; a missed value is in bold):\n");
-    claims_table(&mut out, &mine);
+    let mut claims = String::new();
+    if claims_table(&mut claims, &mine) {
+        let _ = writeln!(out, "\nClaims (deterministic policy; a missed value is in bold):\n");
+        out.push_str(&claims);
+    }
     Ok(out)
 }
 
@@ -514,6 +523,22 @@ mod tests {
         assert_eq!(judged_digits(0.0504, 3, Some((0.05, false))), "0.0504");
         assert_eq!(judged_digits(0.0496, 3, Some((0.05, false))), "0.050", "met, and 0.050 reads as met");
         assert_eq!(judged_digits(0.2996, 3, None), "0.300", "no threshold, the usual digits");
+    }
+
+    #[test]
+    fn a_set_no_claim_concerns_has_no_claims_table() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path();
+        write_run(p, "bonus/goal-directed/count/seed-0", &summary(0.1, 1.0, 20.0, 0.0));
+        write_run(p, "bonus/goal-directed/count/seed-1", &summary(0.2, 1.0, 22.0, 0.0));
+        let (runs, _, _) = collect_all(p).unwrap();
+        let text = block(&runs, "bonus", Scenario::GoalDirected).unwrap();
+        assert!(text.contains("| count | **mean of 2** |"), "{text}");
+        assert!(!text.contains("Claims"), "no claim is about the count baseline: {text}");
+        // With the vector field beside it, there is one.
+        write_run(p, "bonus/goal-directed/vector-field/seed-0", &summary(0.4, 1.0, 50.0, 0.02));
+        let (runs, _, _) = collect_all(p).unwrap();
+        assert!(block(&runs, "bonus", Scenario::GoalDirected).unwrap().contains("Claims"));
     }
 
     #[test]
