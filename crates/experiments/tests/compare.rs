@@ -120,3 +120,30 @@ fn the_comparison_gives_each_design_its_iqm_and_gates_the_headline() {
     assert_eq!(left_out, ["count"]);
     assert_eq!(png_size(&out.join("visitation.png")), (2 * 420, 420));
 }
+
+#[test]
+fn bad_arguments_are_refused_naming_them_before_any_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(empty.join("pure-exploration")).unwrap();
+    let missing = tmp.path().join("missing");
+    let cases: [(Vec<String>, &str); 4] = [
+        (vec!["pure-exploration".into(), missing.display().to_string()], "is not a folder"),
+        (vec!["pure-exploration".into(), format!("a/b={}", empty.display())], "may not contain `/`"),
+        (vec!["pure-exploration".into(), empty.display().to_string()], "no finished pure-exploration run"),
+        (vec!["pure-exploraton".into(), empty.display().to_string()], "pure-exploraton"),
+    ];
+    for (args, expected) in cases {
+        let output = std::process::Command::new(env!("CARGO_BIN_EXE_frontier-compare"))
+            .args(&args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{args:?} was accepted");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        assert!(!out.exists(), "{args:?}: nothing is written before the arguments are checked");
+    }
+}
