@@ -84,7 +84,7 @@ mod tests {
         for scenario in SCENARIOS {
             for (file, seeds) in grid(scenario).iter().zip([100..110, 100..105]) {
                 let sweep = Sweep::load(file, &root().join("configs"), None).unwrap();
-                let mut used: Vec<u64> = sweep.tasks.iter().map(|t| t.seed).collect();
+                let mut used: Vec<u64> = sweep.tasks.iter().flat_map(|t| t.seed..t.seed + t.seeds).collect();
                 used.sort_unstable();
                 used.dedup();
                 assert_eq!(used, seeds.collect::<Vec<_>>(), "{}", file.display());

@@ -40,6 +40,11 @@ pub struct SweepFile {
     /// The first seed.
     #[serde(default)]
     pub first_seed: u64,
+    /// Seeds each task trains as one batch (`frontier-reproduce --seeds K`):
+    /// each seed gets the numbers it has alone, in less time than K tasks of
+    /// one seed. A design's last task holds what is left.
+    #[serde(default = "one_seed")]
+    pub seeds_per_task: u64,
     /// Applied to every task, before its overlay (for example a shorter `train`).
     #[serde(default = "empty_object")]
     pub set: Value,
@@ -67,6 +72,10 @@ pub struct Overlay {
     pub set: Value,
 }
 
+fn one_seed() -> u64 {
+    1
+}
+
 fn default_profile() -> String {
     "default".into()
 }
@@ -85,7 +94,7 @@ const SECTIONS: [&str; 7] = ["oracle", "shaping", "bonus", "env", "learner", "tr
 /// The sections that belong to a design (its file), not to the scenario.
 const DESIGN_SECTIONS: [&str; 2] = ["shaping", "bonus"];
 
-/// One run of the grid.
+/// One batch of runs of the grid: one design and overlay, consecutive seeds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Task {
     /// Its number: overlays outermost, then designs, then seeds.
@@ -94,16 +103,20 @@ pub struct Task {
     pub overlay: usize,
     /// The reward design.
     pub design: String,
-    /// The seed.
+    /// The first seed.
     pub seed: u64,
+    /// How many seeds, from `seed` on.
+    pub seeds: u64,
 }
 
-/// Where a task stands, from its run directory.
+/// Where a task stands, from its run directories.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum State {
-    /// A finished `summary.json` and every file a finished run owns: skipped.
+    /// Every run with a finished `summary.json` and every file a finished run
+    /// owns: skipped.
     Done,
-    /// Any other run directory: resumed.
+    /// Any other run directory: the task is run again, which resumes what was
+    /// started and keeps what is finished.
     Started,
     /// Nothing yet.
     New,
@@ -151,6 +164,9 @@ impl Sweep {
         if f.seeds == 0 {
             bail!("{name}: seeds: must be at least 1, got 0");
         }
+        if f.seeds_per_task == 0 {
+            bail!("{name}: seeds_per_task: must be at least 1, got 0");
+        }
         if f.designs.is_empty() {
             bail!("{name}: designs: must name at least one design (`vector-field`, `state-intrinsic`)");
         }
@@ -187,9 +203,18 @@ impl Sweep {
         Ok(())
     }
 
-    /// The run directory of `task`.
+    /// The run directory of `task`'s first seed.
     pub fn run_dir(&self, task: &Task) -> PathBuf {
-        self.set_dir(task.overlay).join(&self.file.scenario).join(&task.design).join(format!("seed-{}", task.seed))
+        self.seed_dir(task, task.seed)
+    }
+
+    /// The run directories of each of `task`'s seeds.
+    pub fn run_dirs(&self, task: &Task) -> Vec<PathBuf> {
+        (task.seed..task.seed + task.seeds).map(|seed| self.seed_dir(task, seed)).collect()
+    }
+
+    fn seed_dir(&self, task: &Task, seed: u64) -> PathBuf {
+        self.set_dir(task.overlay).join(&self.file.scenario).join(&task.design).join(format!("seed-{seed}"))
     }
 
     /// The overlays' names, in order.
@@ -206,25 +231,18 @@ impl Sweep {
         self.out.join(&self.file.overlays[overlay].name)
     }
 
-    /// Where `task` stands.
+    /// Where `task` stands: done when each of its runs is, new when none has a
+    /// directory, started otherwise.
     pub fn state(&self, task: &Task) -> State {
-        let dir = self.run_dir(task);
-        // Done when its summary reads as a finished run's (the types the run wrote
-        // it with) and every file a finished run owns is in place; a finished run
-        // that lost one is resumed, which makes it again from the final checkpoint.
-        let whole = || {
-            metrics::files::FINISHED_RUN_FILES
-                .iter()
-                .chain([&metrics::files::FINAL_CHECKPOINT_MANIFEST])
-                .all(|f| dir.join(f).is_file())
-        };
-        match metrics::SummaryFile::read(&dir.join("summary.json")) {
-            Ok(summary) if summary.finished().is_some() && whole() => State::Done,
-            _ if dir.exists() => State::Started,
-            _ => State::New,
+        let states: Vec<State> = self.run_dirs(task).iter().map(|d| run_state(d)).collect();
+        if states.iter().all(|s| *s == State::Done) {
+            State::Done
+        } else if states.iter().all(|s| *s == State::New) {
+            State::New
+        } else {
+            State::Started
         }
     }
-
     /// The log file of task `id`.
     pub fn log(&self, id: usize) -> PathBuf {
         self.out.join("logs").join(format!("task-{id}.log"))
@@ -252,7 +270,8 @@ impl Sweep {
             };
             let dir = self.run_dir(t);
             let rel = dir.strip_prefix(&self.out).unwrap_or(&dir);
-            println!("  task {:>3}  {:<8} {}", t.id, state, rel.display());
+            let more = if t.seeds > 1 { format!(" … seed-{}", t.seed + t.seeds - 1) } else { String::new() };
+            println!("  task {:>3}  {:<8} {}{more}", t.id, state, rel.display());
         }
     }
 
@@ -282,7 +301,8 @@ impl Sweep {
         self.set_dir(overlay).join("configs")
     }
 
-    /// The `frontier-reproduce` command of `task` (one thread, resuming).
+    /// The `frontier-reproduce` command of `task`: its seeds as one batch, on
+    /// one thread, resuming.
     pub fn command(&self, task: &Task, binary: &Path) -> Command {
         let f = &self.file;
         let mut cmd = Command::new(binary);
@@ -290,7 +310,8 @@ impl Sweep {
             .args(["--profile", &f.profile, "--design", &task.design])
             .arg("--configs")
             .arg(self.overlay_configs(task.overlay))
-            .args(["--first-seed", &task.seed.to_string(), "--seeds", "1", "--resume"])
+            .args(["--first-seed", &task.seed.to_string(), "--seeds", &task.seeds.to_string(), "--resume"])
+            .args(["--learner-threads", "1", "--agent-threads", "1"])
             .arg("--out")
             .arg(self.set_dir(task.overlay))
             .env("RAYON_NUM_THREADS", "1")
@@ -412,12 +433,34 @@ pub fn runs(program: &str) -> bool {
 }
 
 /// The task list: overlays outermost, then designs, then seeds.
+/// Where the run in `dir` stands.
+fn run_state(dir: &Path) -> State {
+    // Done when its summary reads as a finished run's (the types the run wrote
+    // it with) and every file a finished run owns is in place; a finished run
+    // that lost one is resumed, which makes it again from the final checkpoint.
+    let whole = || {
+        metrics::files::FINISHED_RUN_FILES
+            .iter()
+            .chain([&metrics::files::FINAL_CHECKPOINT_MANIFEST])
+            .all(|f| dir.join(f).is_file())
+    };
+    match metrics::SummaryFile::read(&dir.join("summary.json")) {
+        Ok(summary) if summary.finished().is_some() && whole() => State::Done,
+        _ if dir.exists() => State::Started,
+        _ => State::New,
+    }
+}
+
 fn expand(f: &SweepFile) -> Vec<Task> {
     let mut tasks = Vec::new();
     for overlay in 0..f.overlays.len() {
         for design in &f.designs {
-            for seed in f.first_seed..f.first_seed + f.seeds {
-                tasks.push(Task { id: tasks.len(), overlay, design: design.clone(), seed });
+            let end = f.first_seed + f.seeds;
+            // `seeds_per_task` 0 is refused once the file is checked.
+            let per_task = f.seeds_per_task.max(1);
+            for seed in (f.first_seed..end).step_by(per_task as usize) {
+                let seeds = per_task.min(end - seed);
+                tasks.push(Task { id: tasks.len(), overlay, design: design.clone(), seed, seeds });
             }
         }
     }
@@ -562,6 +605,44 @@ mod tests {
         assert_eq!(ids[2], (2, 0, "state-intrinsic", 5));
         assert_eq!(ids[7], (7, 1, "state-intrinsic", 6));
         assert!(s.run_dir(&s.tasks[7]).ends_with("b/pure-exploration/state-intrinsic/seed-6"));
+    }
+
+    #[test]
+    fn seeds_per_task_groups_consecutive_seeds_and_a_task_is_done_only_when_each_is() {
+        let s = sweep(
+            r#"{"scenario": "pure-exploration", "designs": ["vector-field", "state-intrinsic"], "seeds": 5, "first_seed": 100,
+                "seeds_per_task": 2}"#,
+        )
+        .unwrap();
+        let groups: Vec<(&str, u64, u64)> = s.tasks.iter().map(|t| (t.design.as_str(), t.seed, t.seeds)).collect();
+        assert_eq!(
+            groups,
+            [
+                ("vector-field", 100, 2),
+                ("vector-field", 102, 2),
+                ("vector-field", 104, 1),
+                ("state-intrinsic", 100, 2),
+                ("state-intrinsic", 102, 2),
+                ("state-intrinsic", 104, 1)
+            ]
+        );
+        let dirs = s.run_dirs(&s.tasks[1]);
+        assert!(dirs[0].ends_with("base/pure-exploration/vector-field/seed-102"));
+        assert!(dirs[1].ends_with("base/pure-exploration/vector-field/seed-103"));
+        let cmd = s.command(&s.tasks[1], Path::new("/bin/true"));
+        let args: Vec<String> = cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
+        let at = args.iter().position(|a| a == "--first-seed").unwrap();
+        assert_eq!(args[at + 1..at + 4], ["102", "--seeds", "2"]);
+        assert_eq!(s.state(&s.tasks[1]), State::New);
+        // One seed started, the other not yet: the task is started.
+        fs::create_dir_all(&dirs[1]).unwrap();
+        assert_eq!(s.state(&s.tasks[1]), State::Started);
+        let e = format!(
+            "{:#}",
+            sweep(r#"{"scenario": "pure-exploration", "designs": ["vector-field"], "seeds": 2, "seeds_per_task": 0}"#)
+                .unwrap_err()
+        );
+        assert!(e.contains("seeds_per_task"), "{e}");
     }
 
     #[test]
@@ -746,5 +827,36 @@ mod tests {
                 assert_eq!(written(t), before, "task {k} was finished but ran again");
             }
         }
+    }
+
+    #[test]
+    #[ignore = "needs the built binaries: run by `cargo xtask test`"]
+    fn a_local_sweep_of_batches_trains_each_task_s_seeds_together_and_keeps_what_is_finished() {
+        let (_, binary) = binaries();
+        let batched = TINY
+            .replace(r#""seeds": 1,"#, r#""seeds": 3, "seeds_per_task": 2,"#)
+            .replace(r#"["vector-field", "state-intrinsic"]"#, r#"["vector-field"]"#)
+            .replace(r#", {"name": "tau-0.05", "set": {"learner": {"tau": 0.05}}}"#, "");
+        let (_dir, _, s) = written(&batched, "runs");
+        let s = s.unwrap();
+        let seeds: Vec<(u64, u64)> = s.tasks.iter().map(|t| (t.seed, t.seeds)).collect();
+        assert_eq!(seeds, [(0, 2), (2, 1)], "seeds 0 and 1 in one task, 2 alone");
+        s.write_configs().unwrap();
+        s.run_local(2, &binary).unwrap();
+        let log = fs::read_to_string(s.log(0)).unwrap();
+        assert!(log.contains("2 seeds trained as one batch"), "{log}");
+        let dirs = s.run_dirs(&s.tasks[0]);
+        let summaries: Vec<metrics::RunSummary> = dirs.iter().map(|d| finished_summary(d)).collect();
+        // One seed of the batch lost its summary: the task is started, and running
+        // it again makes that seed whole and leaves the other as it was.
+        fs::remove_file(dirs[1].join("summary.json")).unwrap();
+        assert_eq!(s.state(&s.tasks[0]), State::Started);
+        assert_eq!(s.state(&s.tasks[1]), State::Done);
+        let written = |d: &Path| fs::metadata(d.join("summary.json")).and_then(|m| m.modified()).unwrap();
+        let kept = written(&dirs[0]);
+        s.run_local(2, &binary).unwrap();
+        assert_eq!(s.state(&s.tasks[0]), State::Done);
+        assert_eq!(finished_summary(&dirs[1]).simulator, summaries[1].simulator);
+        assert_eq!(written(&dirs[0]), kept, "the finished seed of the batch was run again");
     }
 }
