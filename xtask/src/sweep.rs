@@ -65,7 +65,7 @@ pub struct SweepFile {
 pub struct Overlay {
     /// Its folder name under `out` (letters, digits, `.`, `_`, `-`).
     pub name: String,
-    /// Merged into the configs: `shaping` and `bonus` into each design's file,
+    /// Merged into the configs: `shaping`, `bonus` and `constraint` into each design's file,
     /// the other sections (`oracle`, `env`, `learner`, `train`, `record`) into
     /// `scenario.json`.
     #[serde(default = "empty_object")]
@@ -89,10 +89,10 @@ fn one_overlay() -> Vec<Overlay> {
 }
 
 /// The config sections an overlay may set.
-const SECTIONS: [&str; 7] = ["oracle", "shaping", "bonus", "env", "learner", "train", "record"];
+const SECTIONS: [&str; 8] = ["oracle", "shaping", "bonus", "constraint", "env", "learner", "train", "record"];
 
 /// The sections that belong to a design (its file), not to the scenario.
-const DESIGN_SECTIONS: [&str; 2] = ["shaping", "bonus"];
+const DESIGN_SECTIONS: [&str; 3] = ["shaping", "bonus", "constraint"];
 
 /// One batch of runs of the grid: one design and overlay, consecutive seeds.
 #[derive(Debug, Clone, PartialEq)]

@@ -98,6 +98,10 @@ pub struct RunConfig {
     /// absent; `config.json` then leaves it out).
     #[serde(default, skip_serializing_if = "crate::train::bonus::BonusConfig::is_none")]
     pub bonus: crate::train::bonus::BonusConfig,
+    /// A safety constraint learned by Lagrangian relaxation (none when absent;
+    /// `config.json` then leaves it out).
+    #[serde(default, skip_serializing_if = "crate::train::constraint::ConstraintConfig::is_none")]
+    pub constraint: crate::train::constraint::ConstraintConfig,
     /// The environment.
     #[serde(default)]
     pub env: BoxWorldConfig,
@@ -360,6 +364,7 @@ impl RunConfig {
     /// metrics does not make, and that the shared settings agree.
     fn check_fields(&self) -> Result<(), ConfigError> {
         self.bonus.validate()?;
+        self.constraint.validate()?;
         let m = &self.metrics;
         positive("metrics.band", m.band)?;
         non_negative("metrics.unsafe_margin", m.unsafe_margin)?;

@@ -1,6 +1,7 @@
-//! The bonuses in the driver: every training transition is counted once by the
-//! count bonus, every bonus's state is part of the checkpoint, and a stopped run
-//! resumed ends where the uninterrupted one does.
+//! The bonuses and the constraint in the driver: every training transition is
+//! counted once by the count bonus, every bonus's state and the constraint's
+//! multiplier are part of the checkpoint, and a stopped run resumed ends where
+//! the uninterrupted one does.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -138,6 +139,46 @@ fn rnd_smm_and_apt_runs_stopped_and_resumed_end_where_the_uninterrupted_ones_do(
 }
 
 #[test]
+fn the_lagrangian_multiplier_is_checkpointed_and_trains_the_learner() {
+    let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = common::tiny("state_intrinsic", false);
+    // Every state costs (U > −1), the budget is 0 and the step large: the multiplier grows.
+    run.constraint =
+        serde_json::from_str(r#"{"kind": "lagrangian", "budget": 0.0, "u_mid": -1.0, "margin": 0.0, "lr": 1.0}"#)
+            .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (never, quiet) = (AtomicBool::new(false), |_: &str| {});
+    let reference = tmp.path().join("reference");
+    run_to_dir(&run, &reference, &options(&never, &quiet, false)).unwrap();
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(reference.join("checkpoints/final/state.json")).unwrap()).unwrap();
+    let lambda = state["driver"]["constraint"]["lambda"].as_f64().expect("the multiplier is in the checkpoint");
+    assert!(lambda > 100.0, "one per step of the 120 steps: λ = {lambda}");
+
+    let dir = tmp.path().join("stopped");
+    let stop = AtomicBool::new(false);
+    let report = StopAfter { stop: &stop, after: 30 };
+    assert!(run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap().stopped);
+    assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
+    assert_eq!(results(&dir), results(&reference));
+    assert_eq!(
+        std::fs::read(dir.join("checkpoints/final/state.json")).unwrap(),
+        std::fs::read(reference.join("checkpoints/final/state.json")).unwrap()
+    );
+
+    // The penalty is what the learner is trained on: without the constraint the critic differs.
+    let mut plain = run.clone();
+    plain.constraint = Default::default();
+    let without = tmp.path().join("without");
+    run_to_dir(&plain, &without, &options(&never, &quiet, false)).unwrap();
+    let critic = |d: &Path| std::fs::read(d.join("checkpoints/final/critic.safetensors")).unwrap();
+    assert_ne!(critic(&without), critic(&reference), "the critic learned the same values without the penalty");
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(without.join("config.json")).unwrap()).unwrap();
+    assert!(config.get("constraint").is_none(), "no constraint, no `constraint` in config.json");
+}
+
+#[test]
 fn a_bad_bonus_is_refused_naming_its_field() {
     let mut run = count_run();
     run.bonus = serde_json::from_str(r#"{"kind": "count", "cells": 1}"#).unwrap();
@@ -151,4 +192,8 @@ fn a_bad_bonus_is_refused_naming_its_field() {
     run.bonus = serde_json::from_str(r#"{"kind": "smm", "u_mid": 3.0}"#).unwrap();
     let e = experiments::train::Experiment::new(&run).unwrap_err().to_string();
     assert!(e.contains("bonus.u_mid"), "{e}");
+    run.bonus = Default::default();
+    run.constraint = serde_json::from_str(r#"{"kind": "lagrangian", "budget": 2.0}"#).unwrap();
+    let e = experiments::train::Experiment::new(&run).unwrap_err().to_string();
+    assert!(e.contains("constraint.budget"), "{e}");
 }

@@ -136,18 +136,29 @@ fn a_key_named_twice_is_refused_naming_key_file_and_line() {
 #[test]
 fn every_shipped_config_resolves() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-    for profile in ["default", "flow", "paper"] {
+    for profile in ["default", "flow", "paper", "baselines"] {
         for scenario in ["pure-exploration", "goal-directed"] {
             let dir = root.join(profile).join(scenario);
+            let mut designs: Vec<String> = std::fs::read_dir(&dir)
+                .unwrap()
+                .filter_map(|e| e.unwrap().file_name().into_string().ok())
+                .filter_map(|n| n.strip_suffix(".json").map(str::to_string))
+                .filter(|n| n != "scenario")
+                .collect();
+            designs.sort();
+            assert!(designs.len() >= 2, "{}: {designs:?}", dir.display());
             let mut shared = Vec::new();
-            for design in ["vector-field", "state-intrinsic"] {
+            for design in &designs {
                 let run = RunConfig::from_profile(&dir, design).unwrap_or_else(|e| panic!("{e}"));
                 let mut run = run.resolved().unwrap_or_else(|e| panic!("{}/{design}: {e}", dir.display()));
-                run.shaping = Default::default();
+                experiments::train::Experiment::new(&run).unwrap_or_else(|e| panic!("{}/{design}: {e}", dir.display()));
+                (run.shaping, run.bonus, run.constraint) = Default::default();
                 shared.push(run);
             }
-            // The two designs share everything but the shaping.
-            assert_eq!(shared[0], shared[1], "{}", dir.display());
+            // The designs share everything but the reward: shaping, bonus, constraint.
+            for (run, design) in shared.iter().zip(&designs) {
+                assert_eq!(run, &shared[0], "{}: {design} differs from {}", dir.display(), designs[0]);
+            }
             assert!(dir.join("scenario.json").is_file());
         }
     }

@@ -1,7 +1,7 @@
 //! A config fuzzer: one or two fields of a tiny run's config (every field the
-//! resolved config has, in either scenario, and every baseline bonus's)
-//! set to a value of a kind a user could write — an edge, just outside a
-//! range, zero, negative, huge, a number that overflows an `f32` to infinity,
+//! resolved config has, in either scenario, every baseline bonus's and the
+//! Lagrangian constraint's) set to a value of a kind a user could write — an
+//! edge, just outside a range, zero, negative, huge, a number that overflows an `f32` to infinity,
 //! another type, null, or the field left out. Whatever the value, the run
 //! either finishes with every file in place and at least one update, or is
 //! refused before any work with an error that names a field of the config:
@@ -30,9 +30,9 @@ const DEADLINE: Duration = Duration::from_secs(4);
 /// …and must have ended this long after the stop.
 const GRACE: Duration = Duration::from_secs(10);
 
-/// The base configs: the tiny runs of both scenarios, and the bonus
-/// baselines' (no shaping, a bonus), resolved (every field written out), with
-/// a little less to do.
+/// The base configs: the tiny runs of both scenarios, the bonus baselines'
+/// (no shaping, a bonus) and the Lagrangian baseline's (a constraint),
+/// resolved (every field written out), with a little less to do.
 fn bases() -> Vec<Value> {
     let bonuses = [
         r#"{"kind": "count", "cells": 20, "scale": 0.5}"#,
@@ -43,10 +43,14 @@ fn bases() -> Vec<Value> {
     [("vector_field", false, None), ("vector_field", true, None)]
         .into_iter()
         .chain(bonuses.into_iter().map(|b| ("none", false, Some(b))))
+        .chain([("state_intrinsic", false, None)])
         .map(|(shaping, goal, bonus)| {
             let mut run = common::tiny(shaping, goal);
             if let Some(bonus) = bonus {
                 run.bonus = serde_json::from_str(bonus).unwrap();
+            }
+            if shaping == "state_intrinsic" {
+                run.constraint = serde_json::from_str(r#"{"kind": "lagrangian"}"#).unwrap();
             }
             run.train.env_steps = 320;
             run.train.warmup_steps = 160;

@@ -27,6 +27,7 @@ pub struct EvalPoint {
 
 pub mod bonus;
 pub mod checkpoint;
+pub mod constraint;
 mod evaluate;
 mod experiment;
 pub mod memory;
@@ -100,6 +101,10 @@ pub struct LoopState {
     /// out of a checkpoint, for none).
     #[serde(default, skip_serializing_if = "bonus::BonusState::is_empty")]
     pub bonus: bonus::BonusState,
+    /// The constraint's multiplier (`constraint` of the config; left out of a
+    /// checkpoint for none).
+    #[serde(default, skip_serializing_if = "constraint::ConstraintState::is_empty")]
+    pub constraint: constraint::ConstraintState,
 }
 
 /// A run at a checkpoint, borrowed: the learner (networks, optimisers,
@@ -292,6 +297,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
                     curve: Vec::new(),
                     warmup: Xoshiro256PlusPlus::seed_from_u64(stream_seed(train_seed, "warmup", 0)),
                     bonus: m.experiment.bonus().state(stream_seed(train_seed, "bonus", 0)),
+                    constraint: m.experiment.config().constraint.state(),
                 });
             }
         }
@@ -388,6 +394,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
             let mut rewards = batch.rewards()[a..b].to_vec();
             let next = &batch.final_obs()[a * od..b * od];
             experiments[k].bonus().add(&mut states[k].bonus, next, od, &mut rewards);
+            experiments[k].config().constraint.observe(&mut states[k].constraint, experiments[k].oracle(), next, od);
             replay.push_batch(
                 &obs[a * od..b * od],
                 &actions[2 * a..2 * b],
@@ -409,9 +416,18 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
             let scales: Option<Vec<f64>> = (t.lr_schedule == LrSchedule::Linear).then(|| {
                 (0..t.updates_per_step as u64).map(|j| 1.0 - (first + j) as f64 / total_updates.max(1) as f64).collect()
             });
-            let parts = (0..t.updates_per_step)
+            let mut parts = (0..t.updates_per_step)
                 .map(|_| replays.iter_mut().map(|r| r.sample(learner.batch_size, device)).collect())
                 .collect::<Result<Vec<Vec<_>>, _>>()?;
+            // A constraint's penalty, with the multiplier of this step.
+            for part in &mut parts {
+                for (k, b) in part.iter_mut().enumerate() {
+                    let c = &experiments[k].config().constraint;
+                    if !c.is_none() {
+                        b.rewards = c.penalise(&states[k].constraint, experiments[k].oracle(), &b.rewards, &b.next_obs);
+                    }
+                }
+            }
             let every = run.record.log_every_updates as u64;
             let updated = sac_flow::guarded("updating", || Ok(team.update_many(&parts, scales.as_deref())))?;
             for (after, stats) in (first + 1..).zip(updated) {
