@@ -5,7 +5,8 @@
 //! seeds any setting was chosen on — run through `cargo xtask sweep` (here or
 //! on Slurm, resuming what is done), then compared by `frontier-compare`: the
 //! table of interquartile means with their 95 % bootstrap intervals and the
-//! figures, in `<out>/designs/` and `<out>/ablations/`.
+//! figures, in `<out>/designs/` and `<out>/ablations/`. With `--runs`, it
+//! compares the given folders of runs instead, and runs nothing.
 
 use std::path::{Path, PathBuf};
 
@@ -51,10 +52,7 @@ pub fn main(
             return Ok(());
         }
     }
-    let mut build = cargo_with_libtorch()?;
-    build.args(["build", "--release", "--locked", "--package", "experiments", "--bin", "frontier-compare"]);
-    run(build)?;
-    let binary = target_dir().join("release").join("frontier-compare");
+    let binary = build()?;
     let [designs, ablations] = [&sweeps[0], &sweeps[1]];
     let mut cmd = std::process::Command::new(&binary);
     cmd.arg(scenario).args(designs.overlay_dirs()).arg("--out").arg(out.join("designs"));
@@ -68,6 +66,27 @@ pub fn main(
     run(cmd)
 }
 
+/// `frontier-compare`, built in release mode with libtorch set up.
+fn build() -> Result<PathBuf> {
+    let mut build = cargo_with_libtorch()?;
+    build.args(["build", "--release", "--locked", "--package", "experiments", "--bin", "frontier-compare"]);
+    run(build)?;
+    Ok(target_dir().join("release").join("frontier-compare"))
+}
+
+/// Compares the folders of runs `runs` (`DIR` or `LABEL=DIR`) of `scenario`
+/// into `out` (default `runs/compare/<scenario>/folders`), running nothing.
+pub fn folders(scenario: &str, runs: &[String], out: Option<&Path>) -> Result<()> {
+    if !SCENARIOS.contains(&scenario) {
+        bail!("scenario: expected one of {}, got `{scenario}`", SCENARIOS.join(", "));
+    }
+    let out = out.map_or_else(|| Path::new("runs").join("compare").join(scenario).join("folders"), Path::to_path_buf);
+    let mut cmd = std::process::Command::new(build()?);
+    // From the user's folder, so that relative folders are theirs.
+    cmd.current_dir(std::env::current_dir()?).arg(scenario).args(runs).arg("--out").arg(out);
+    run(cmd)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -77,6 +96,8 @@ mod tests {
         let out = tempfile::tempdir().unwrap();
         let e = format!("{:#}", main("pure-exploraton", 1, false, &[], true, Some(out.path())).unwrap_err());
         assert!(e.contains("scenario") && e.contains("pure-exploraton"), "{e}");
+        let e = format!("{:#}", folders("goal-direct", &["runs".into()], Some(out.path())).unwrap_err());
+        assert!(e.contains("scenario") && e.contains("goal-direct"), "{e}");
     }
 
     #[test]

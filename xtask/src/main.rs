@@ -139,6 +139,11 @@ enum Task {
         /// Where the comparison goes (default `runs/compare/<scenario>`).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// Compare these folders of runs instead of the grid (`DIR` or
+        /// `LABEL=DIR`, laid out as `frontier-reproduce` writes them), into
+        /// `<out>` itself; runs nothing.
+        #[arg(long, num_args = 1.., value_name = "[LABEL=]DIR", conflicts_with_all = ["slurm", "read_only"])]
+        runs: Vec<String>,
     },
     /// Run the whole test suite: `cargo fmt --check`, every crate's unit, property,
     /// integration and doc tests, each benchmark once in test mode, the recordings
@@ -187,8 +192,12 @@ fn main() -> Result<()> {
         Task::Sweep { file, workers, slurm, sbatch, task_id, plan, binary, out } => {
             sweep::main(&file, out.as_deref(), usize::from(workers), slurm, &sbatch, task_id, plan, binary)
         }
-        Task::Compare { scenario, workers, slurm, sbatch, read_only, out } => {
-            compare::main(&scenario, usize::from(workers), slurm, &sbatch, read_only, out.as_deref())
+        Task::Compare { scenario, workers, slurm, sbatch, read_only, out, runs } => {
+            if runs.is_empty() {
+                compare::main(&scenario, usize::from(workers), slurm, &sbatch, read_only, out.as_deref())
+            } else {
+                compare::folders(&scenario, &runs, out.as_deref())
+            }
         }
         Task::Bench { suite, args } => bench::main(suite, &args),
         Task::Results { dir, write } => results::main(&dir, write.as_deref()),
