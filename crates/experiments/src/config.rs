@@ -350,7 +350,8 @@ impl RunConfig {
         Metrics::new(oracle, self.u_mid(), w, self.metrics).map_err(|e| match e {
             MetricsError::EmptyLevelSet(u) | MetricsError::Oracle(oracle::OracleError::EmptyLevelSet { u_mid: u }) => {
                 ConfigError {
-                    field: "shaping.u_mid".into(),
+                    // The field the level came from: the monitor's when there is no shaping.
+                    field: if self.shaping.u_mid().is_some() { "shaping.u_mid" } else { "env.monitor.u_mid" }.into(),
                     problem: format!(
                         "the level set U = {u} is empty in [0, 1]²: choose a level inside the range of the oracle"
                     ),

@@ -196,4 +196,9 @@ fn a_bad_bonus_is_refused_naming_its_field() {
     run.constraint = serde_json::from_str(r#"{"kind": "lagrangian", "budget": 2.0}"#).unwrap();
     let e = experiments::train::Experiment::new(&run).unwrap_err().to_string();
     assert!(e.contains("constraint.budget"), "{e}");
+    // Without shaping, an empty level set is the monitor's level's fault, and named so.
+    let mut run = count_run();
+    run.oracle = serde_json::from_str(r#"{"kind": "gaussian", "center": [-1.0, 0.5], "sigma": 0.12}"#).unwrap();
+    let e = experiments::train::Experiment::new(&run).unwrap_err().to_string();
+    assert!(e.contains("env.monitor.u_mid") && e.contains("empty"), "{e}");
 }
