@@ -159,8 +159,10 @@ fn particles() -> usize {
 
 /// The most cells per axis of a histogram or count grid.
 pub const MAX_CELLS: usize = 1024;
-/// The widest RND network layer.
-pub const MAX_WIDTH: usize = 1024;
+/// The widest RND network layer: the networks run in plain Rust on the
+/// driver's thread and are checkpointed as numbers (at 256, about half a
+/// million of them with the optimiser's moments).
+pub const MAX_WIDTH: usize = 256;
 /// The most recent states SMM's window or APT's particles may hold.
 pub const MAX_WINDOW: usize = 1 << 20;
 /// The most particles APT may hold (each new state is compared with all).
