@@ -4,38 +4,16 @@
 //! the uninterrupted one does.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
-use experiments::output::record::Viewer;
-use experiments::run::{Progress, Report, RunOptions, run_to_dir};
+use experiments::run::{Report, RunOptions, run_to_dir};
 use experiments::train::RunConfig;
 
 mod common;
-
-struct StopAfter<'a> {
-    stop: &'a AtomicBool,
-    after: u64,
-}
-
-impl Report for StopAfter<'_> {
-    fn line(&self, _: &str) {}
-    fn progress(&self, p: &Progress) {
-        if p.updates >= self.after {
-            self.stop.store(true, Ordering::SeqCst);
-        }
-    }
-}
+use common::StopAfter;
 
 fn options<'a>(stop: &'a AtomicBool, report: &'a dyn Report, resume: bool) -> RunOptions<'a> {
-    RunOptions {
-        device: tch::Device::Cpu,
-        agent_threads: 1,
-        viewer: Viewer::None,
-        name: "bonus".into(),
-        stop,
-        report,
-        resume,
-    }
+    common::options("bonus", stop, report, resume)
 }
 
 /// The run's CSV files and its summary without the wall time.
@@ -56,6 +34,38 @@ fn results(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 /// run to the next, as the frontier loop's tests found; the binaries train one
 /// batch per process.
 static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `run` in `<tmp>/<label>-stopped`, stopped after 30 updates and resumed,
+/// and checks that it ends where the uninterrupted run in `reference` did:
+/// the same results and the same final driver state.
+fn stopped_and_resumed_ends_as(run: &RunConfig, reference: &Path, tmp: &Path, label: &str) {
+    let (never, quiet) = (AtomicBool::new(false), |_: &str| {});
+    let dir = tmp.join(format!("{label}-stopped"));
+    let stop = AtomicBool::new(false);
+    let report = StopAfter { stop: &stop, after: 30 };
+    assert!(run_to_dir(run, &dir, &options(&stop, &report, false)).unwrap().stopped);
+    assert!(!run_to_dir(run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
+    assert_eq!(results(&dir), results(reference), "{label}");
+    assert_eq!(
+        std::fs::read(dir.join("checkpoints/final/state.json")).unwrap(),
+        std::fs::read(reference.join("checkpoints/final/state.json")).unwrap(),
+        "{label}"
+    );
+}
+
+/// Runs `plain` (the run of `reference` without `section`) and checks that its
+/// critic differs from the reference's, so `section` is what the learner was
+/// trained on, and that its `config.json` leaves `section` out.
+fn trained_on(section: &str, plain: &RunConfig, reference: &Path, tmp: &Path) {
+    let (never, quiet) = (AtomicBool::new(false), |_: &str| {});
+    let without = tmp.join(format!("without-{section}"));
+    run_to_dir(plain, &without, &options(&never, &quiet, false)).unwrap();
+    let critic = |d: &Path| std::fs::read(d.join("checkpoints/final/critic.safetensors")).unwrap();
+    assert_ne!(critic(&without), critic(reference), "the critic learned the same values without the {section}");
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(without.join("config.json")).unwrap()).unwrap();
+    assert!(config.get(section).is_none(), "no {section}, no `{section}` in config.json");
+}
 
 fn count_run() -> RunConfig {
     let mut run = common::tiny("none", false);
@@ -81,27 +91,12 @@ fn every_transition_is_counted_once_and_a_resumed_run_keeps_the_counts() {
         serde_json::from_slice(&std::fs::read(reference.join("config.json")).unwrap()).unwrap();
     assert_eq!(config["bonus"]["kind"], "count");
 
-    let dir = tmp.path().join("stopped");
-    let stop = AtomicBool::new(false);
-    let report = StopAfter { stop: &stop, after: 30 };
-    assert!(run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap().stopped);
-    assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
-    assert_eq!(results(&dir), results(&reference));
-    assert_eq!(
-        std::fs::read(dir.join("checkpoints/final/state.json")).unwrap(),
-        std::fs::read(reference.join("checkpoints/final/state.json")).unwrap()
-    );
+    stopped_and_resumed_ends_as(&run, &reference, tmp.path(), "count");
 
     // The bonus is what the learner is trained on: without it the run differs.
     let mut plain = run.clone();
     plain.bonus = Default::default();
-    let without = tmp.path().join("without");
-    run_to_dir(&plain, &without, &options(&never, &quiet, false)).unwrap();
-    let critic = |d: &Path| std::fs::read(d.join("checkpoints/final/critic.safetensors")).unwrap();
-    assert_ne!(critic(&without), critic(&reference), "the critic learned the same values without the bonus");
-    let config: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(without.join("config.json")).unwrap()).unwrap();
-    assert!(config.get("bonus").is_none(), "no bonus, no `bonus` in config.json");
+    trained_on("bonus", &plain, &reference, tmp.path());
 }
 
 #[test]
@@ -124,17 +119,7 @@ fn rnd_smm_and_apt_runs_stopped_and_resumed_end_where_the_uninterrupted_ones_do(
         let state: serde_json::Value = serde_json::from_slice(&state).unwrap();
         assert!(state["driver"]["bonus"][kind].is_object(), "{kind}: its state is in the checkpoint");
 
-        let dir = tmp.path().join(format!("{kind}-stopped"));
-        let stop = AtomicBool::new(false);
-        let report = StopAfter { stop: &stop, after: 30 };
-        assert!(run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap().stopped);
-        assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
-        assert_eq!(results(&dir), results(&reference), "{kind}");
-        assert_eq!(
-            std::fs::read(dir.join("checkpoints/final/state.json")).unwrap(),
-            std::fs::read(reference.join("checkpoints/final/state.json")).unwrap(),
-            "{kind}"
-        );
+        stopped_and_resumed_ends_as(&run, &reference, tmp.path(), kind);
     }
 }
 
@@ -155,27 +140,12 @@ fn the_lagrangian_multiplier_is_checkpointed_and_trains_the_learner() {
     let lambda = state["driver"]["constraint"]["lambda"].as_f64().expect("the multiplier is in the checkpoint");
     assert!(lambda > 100.0, "one per step of the 120 steps: λ = {lambda}");
 
-    let dir = tmp.path().join("stopped");
-    let stop = AtomicBool::new(false);
-    let report = StopAfter { stop: &stop, after: 30 };
-    assert!(run_to_dir(&run, &dir, &options(&stop, &report, false)).unwrap().stopped);
-    assert!(!run_to_dir(&run, &dir, &options(&never, &quiet, true)).unwrap().stopped);
-    assert_eq!(results(&dir), results(&reference));
-    assert_eq!(
-        std::fs::read(dir.join("checkpoints/final/state.json")).unwrap(),
-        std::fs::read(reference.join("checkpoints/final/state.json")).unwrap()
-    );
+    stopped_and_resumed_ends_as(&run, &reference, tmp.path(), "lagrangian");
 
     // The penalty is what the learner is trained on: without the constraint the critic differs.
     let mut plain = run.clone();
     plain.constraint = Default::default();
-    let without = tmp.path().join("without");
-    run_to_dir(&plain, &without, &options(&never, &quiet, false)).unwrap();
-    let critic = |d: &Path| std::fs::read(d.join("checkpoints/final/critic.safetensors")).unwrap();
-    assert_ne!(critic(&without), critic(&reference), "the critic learned the same values without the penalty");
-    let config: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(without.join("config.json")).unwrap()).unwrap();
-    assert!(config.get("constraint").is_none(), "no constraint, no `constraint` in config.json");
+    trained_on("constraint", &plain, &reference, tmp.path());
 }
 
 #[test]

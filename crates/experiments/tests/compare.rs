@@ -7,31 +7,17 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use experiments::output::compare::{self, Source};
-use experiments::output::record::Viewer;
-use experiments::run::{RunOptions, run_to_dir};
+use experiments::run::run_to_dir;
 use metrics::Scenario;
 use serde_json::Value;
 
 mod common;
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.path().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 /// A copy of the finished run `run` as `<runs>/pure-exploration/<design>/seed-<seed>`,
 /// its simulator coverage and unsafe rate set to the given values.
 fn seed_like(run: &Path, runs: &Path, design: &str, seed: u64, coverage: f64, unsafe_rate: f64) {
     let dir = runs.join("pure-exploration").join(design).join(format!("seed-{seed}"));
-    copy_dir(run, &dir);
+    common::copy_dir(run, &dir);
     let path = dir.join("summary.json");
     let mut summary: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     summary["simulator"]["coverage"] = coverage.into();
@@ -50,15 +36,7 @@ fn the_comparison_gives_each_design_its_iqm_and_gates_the_headline() {
     let tmp = tempfile::tempdir().unwrap();
     let never = AtomicBool::new(false);
     let quiet = |_: &str| {};
-    let options = RunOptions {
-        device: tch::Device::Cpu,
-        agent_threads: 1,
-        viewer: Viewer::None,
-        name: "compare".into(),
-        stop: &never,
-        report: &quiet,
-        resume: false,
-    };
+    let options = common::options("compare", &never, &quiet, false);
     let run = tmp.path().join("one");
     run_to_dir(&common::tiny("vector_field", false), &run, &options).unwrap();
     let runs = tmp.path().join("runs");

@@ -8,52 +8,14 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use experiments::error::RunError;
-use experiments::output::record::Viewer;
 use experiments::run::{Finished, Progress, Report, RunOptions, finished, run_to_dir};
 use experiments::train::RunConfig;
 
 mod common;
-use common::tiny;
-
-/// Stops the run it reports on once `after` updates are done.
-struct StopAfter<'a> {
-    stop: &'a AtomicBool,
-    after: u64,
-}
-
-impl Report for StopAfter<'_> {
-    fn line(&self, _: &str) {}
-    fn progress(&self, p: &Progress) {
-        if p.updates >= self.after {
-            self.stop.store(true, Ordering::SeqCst);
-        }
-    }
-}
+use common::{StopAfter, copy_dir, tiny};
 
 fn options<'a>(stop: &'a AtomicBool, report: &'a dyn Report, resume: bool) -> RunOptions<'a> {
-    RunOptions {
-        device: tch::Device::Cpu,
-        agent_threads: 1,
-        viewer: Viewer::None,
-        name: "faults".into(),
-        stop,
-        report,
-        resume,
-    }
-}
-
-/// Copies the folder `from` to `to`, recursively.
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let p = entry.unwrap().path();
-        let target = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_dir(&p, &target);
-        } else {
-            std::fs::copy(&p, &target).unwrap();
-        }
-    }
+    common::options("faults", stop, report, resume)
 }
 
 /// Every file of a folder with its bytes, by name.

@@ -2,8 +2,54 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
+use experiments::output::record::Viewer;
+use experiments::run::{Progress, Report, RunOptions};
 use experiments::train::{RunConfig, TrainConfig};
+
+/// Stops the run it reports on once `after` updates are done.
+pub struct StopAfter<'a> {
+    pub stop: &'a AtomicBool,
+    pub after: u64,
+}
+
+impl Report for StopAfter<'_> {
+    fn line(&self, _: &str) {}
+    fn progress(&self, p: &Progress) {
+        if p.updates >= self.after {
+            self.stop.store(true, Ordering::SeqCst);
+        }
+    }
+}
+
+/// The options of a test's run named `name`: on the CPU, one agent thread, no
+/// viewer.
+pub fn options<'a>(name: &str, stop: &'a AtomicBool, report: &'a dyn Report, resume: bool) -> RunOptions<'a> {
+    RunOptions {
+        device: tch::Device::Cpu,
+        agent_threads: 1,
+        viewer: Viewer::None,
+        name: name.into(),
+        stop,
+        report,
+        resume,
+    }
+}
+
+/// Copies the folder `from` to `to`, recursively.
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let p = entry.unwrap().path();
+        let target = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &target);
+        } else {
+            std::fs::copy(&p, &target).unwrap();
+        }
+    }
+}
 
 /// Every file and folder under `dir`, depth first.
 pub fn walk(dir: &Path) -> Vec<PathBuf> {
