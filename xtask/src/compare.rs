@@ -10,13 +10,15 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 
 use crate::sweep::Sweep;
 use crate::{cargo_with_libtorch, root, run, target_dir};
 
-/// The scenarios there is a grid for.
-const SCENARIOS: [&str; 2] = ["pure-exploration", "goal-directed"];
+/// Refuses a name that is not a scenario's, naming the argument.
+fn check_scenario(scenario: &str) -> Result<()> {
+    scenario.parse::<metrics::Scenario>().map(drop).map_err(|e| anyhow::anyhow!("scenario: {e}"))
+}
 
 /// The grid's sweep files of `scenario`: the designs, then the ablations.
 pub fn grid(scenario: &str) -> [PathBuf; 2] {
@@ -33,9 +35,7 @@ pub fn main(
     read_only: bool,
     out: Option<&Path>,
 ) -> Result<()> {
-    if !SCENARIOS.contains(&scenario) {
-        bail!("scenario: expected one of {}, got `{scenario}`", SCENARIOS.join(", "));
-    }
+    check_scenario(scenario)?;
     let out =
         std::path::absolute(out.map_or_else(|| Path::new("runs").join("compare").join(scenario), Path::to_path_buf))?;
     let files = grid(scenario);
@@ -77,9 +77,7 @@ fn build() -> Result<PathBuf> {
 /// Compares the folders of runs `runs` (`DIR` or `LABEL=DIR`) of `scenario`
 /// into `out` (default `runs/compare/<scenario>/folders`), running nothing.
 pub fn folders(scenario: &str, runs: &[String], out: Option<&Path>) -> Result<()> {
-    if !SCENARIOS.contains(&scenario) {
-        bail!("scenario: expected one of {}, got `{scenario}`", SCENARIOS.join(", "));
-    }
+    check_scenario(scenario)?;
     let out = out.map_or_else(|| Path::new("runs").join("compare").join(scenario).join("folders"), Path::to_path_buf);
     let mut cmd = std::process::Command::new(build()?);
     // From the user's folder, so that relative folders are theirs.
@@ -102,7 +100,7 @@ mod tests {
 
     #[test]
     fn every_scenario_has_its_grid_of_designs_and_ablations_on_unseen_seeds() {
-        for scenario in SCENARIOS {
+        for scenario in metrics::Scenario::ALL.map(metrics::Scenario::name) {
             for (file, seeds) in grid(scenario).iter().zip([100..110, 100..105]) {
                 let sweep = Sweep::load(file, &root().join("configs"), None).unwrap();
                 let mut used: Vec<u64> = sweep.tasks.iter().flat_map(|t| t.seed..t.seed + t.seeds).collect();
