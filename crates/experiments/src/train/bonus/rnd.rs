@@ -146,10 +146,11 @@ impl RndState {
             .collect()
     }
 
-    /// The mean error over `positions` and its gradient with respect to the
-    /// predictor's parameters.
-    fn loss_grad(&self, positions: &[[f32; 2]]) -> (f32, Vec<f32>) {
+    /// The error at each position ([`RndState::errors`]), their mean, and the
+    /// mean's gradient with respect to the predictor's parameters.
+    fn loss_grad(&self, positions: &[[f32; 2]]) -> (Vec<f32>, f32, Vec<f32>) {
         let mut grad = vec![0.0; self.predictor.params.len()];
+        let mut errors = Vec::with_capacity(positions.len());
         let mut loss = 0.0;
         let scale = 1.0 / positions.len() as f32;
         for &p in positions {
@@ -158,17 +159,21 @@ impl RndState {
             let y = self.predictor.forward(&x, Some(&mut activations));
             let t = self.target.forward(&x, None);
             let f = y.len() as f32;
-            loss += y.iter().zip(&t).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / f * scale;
+            let error = y.iter().zip(&t).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / f;
+            errors.push(error);
+            loss += error * scale;
             let g: Vec<f32> = y.iter().zip(&t).map(|(a, b)| 2.0 * (a - b) / f * scale).collect();
             self.predictor.backward(&activations, &g, &mut grad);
         }
-        (loss, grad)
+        (errors, loss, grad)
     }
 
     /// Adds `scale · error / σ` to each reward, then trains the predictor one
     /// Adam step (`lr`, β = 0.9, 0.999) on the positions.
     pub(super) fn add(&mut self, scale: f32, lr: f32, positions: &[[f32; 2]], rewards: &mut [f32]) {
-        let errors = self.errors(positions);
+        // One pass gives the bonus's errors and the predictor's gradient (the
+        // parameters do not change between them).
+        let (errors, _, grad) = self.loss_grad(positions);
         for &e in &errors {
             self.seen += 1;
             let d = f64::from(e) - self.mean;
@@ -181,7 +186,6 @@ impl RndState {
                 *r += scale * (f64::from(e) / std) as f32;
             }
         }
-        let (_, grad) = self.loss_grad(positions);
         self.steps += 1;
         let (b1, b2, eps) = (0.9f32, 0.999f32, 1e-8f32);
         let c1 = 1.0 - b1.powi(self.steps.min(1 << 20) as i32);
@@ -203,11 +207,12 @@ mod tests {
     fn the_predictor_gradient_matches_finite_differences() {
         let state = RndState::new(5, 3, 7);
         let positions = [[0.2, 0.7], [0.9, 0.1], [0.5, 0.45]];
-        let (_, grad) = state.loss_grad(&positions);
+        let (errors, _, grad) = state.loss_grad(&positions);
+        assert_eq!(errors, state.errors(&positions), "the pass's errors are the bonus's");
         let loss_at = |params: &[f32]| {
             let mut s = state.clone();
             s.predictor.params = params.to_vec();
-            f64::from(s.loss_grad(&positions).0)
+            f64::from(s.loss_grad(&positions).1)
         };
         let h = 1e-3;
         for i in 0..state.predictor.params.len() {
