@@ -270,7 +270,7 @@ impl Bonus {
             BonusConfig::None => {}
             BonusConfig::Count { cells, .. } => state.visits = vec![0; cells * cells],
             BonusConfig::Rnd { hidden, features, .. } => state.rnd = Some(RndState::new(hidden, features, seed)),
-            BonusConfig::Smm { window, .. } => state.smm = Some(SmmState::new(window)),
+            BonusConfig::Smm { .. } => state.smm = Some(SmmState::default()),
             BonusConfig::Apt { .. } => state.apt = Some(AptState::default()),
         }
         state
@@ -292,8 +292,8 @@ impl Bonus {
             BonusConfig::Rnd { scale, lr, .. } => {
                 state.rnd.as_mut().expect(MISMATCH).add(scale, lr, &positions, rewards);
             }
-            BonusConfig::Smm { scale, cells, floor, .. } => {
-                state.smm.as_mut().expect(MISMATCH).add(scale, cells, floor, &self.band, &positions, rewards);
+            BonusConfig::Smm { scale, cells, window, floor, .. } => {
+                state.smm.as_mut().expect(MISMATCH).add(scale, cells, window, floor, &self.band, &positions, rewards);
             }
             BonusConfig::Apt { scale, k, particles } => {
                 state.apt.as_mut().expect(MISMATCH).add(scale, k, particles, &positions, rewards);

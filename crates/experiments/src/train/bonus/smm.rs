@@ -16,11 +16,9 @@ pub(super) fn band(oracle: &dyn Oracle, cells: usize, u_mid: f32, epsilon: f32) 
 }
 
 /// SMM's memory: the cells of the last `window` states and their counts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SmmState {
-    /// The most states `recent` holds.
-    pub window: usize,
     /// The cells of the most recent states, a ring once full.
     pub recent: Vec<u32>,
     /// Where the next state goes in `recent` once it is full.
@@ -30,16 +28,15 @@ pub struct SmmState {
 }
 
 impl SmmState {
-    pub(super) fn new(window: usize) -> Self {
-        Self { window, recent: Vec::new(), next: 0, counts: Vec::new() }
-    }
-
-    /// For each position in order: enters it into the window (the oldest
-    /// leaving a full one), then adds `scale · (log p* − log q)` of its cell.
+    /// For each position in order: enters it into the window of the last
+    /// `window` states (the oldest leaving a full one), then adds
+    /// `scale · (log p* − log q)` of its cell.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn add(
         &mut self,
         scale: f32,
         cells: usize,
+        window: usize,
         floor: f32,
         band: &[bool],
         positions: &[[f32; 2]],
@@ -52,12 +49,12 @@ impl SmmState {
         let in_band = band.iter().filter(|&&b| b).count() as f64;
         for (r, &p) in rewards.iter_mut().zip(positions) {
             let c = cell_of(p, cells);
-            if self.recent.len() < self.window {
+            if self.recent.len() < window {
                 self.recent.push(c as u32);
             } else {
                 let old = std::mem::replace(&mut self.recent[self.next], c as u32);
                 self.counts[old as usize] -= 1;
-                self.next = (self.next + 1) % self.window;
+                self.next = (self.next + 1) % window;
             }
             self.counts[c] += 1;
             let q = (f64::from(self.counts[c]) + 1.0) / (self.recent.len() + n_cells) as f64;
