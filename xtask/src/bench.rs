@@ -25,7 +25,8 @@ pub fn main(suite: Suite, args: &[String]) -> Result<()> {
     }
     // The SAC peer's environment, and the machine's ceiling before the run.
     let sac_peer = if matches!(suite, Suite::Sac | Suite::All) {
-        let venv = libtorch::venv()?;
+        // `import torch` loads the CUDA libraries, even on the CPU.
+        let venv = libtorch::venv_with_cuda()?;
         let before = gemm_ceiling(&venv)?;
         Some((venv, before))
     } else {

@@ -22,9 +22,14 @@ struct Cli {
 #[derive(Subcommand)]
 enum Task {
     /// Install what the learner needs: torch==2.13.0 (libtorch) from PyPI into a
-    /// virtual environment in the per-user cache. Every command that needs it runs
-    /// this by itself; run it by hand only to prepare a machine.
-    Setup,
+    /// virtual environment in the per-user cache, for the CPU (0.54 GB to download).
+    /// Every command that needs it runs this by itself; run it by hand only to
+    /// prepare a machine.
+    Setup {
+        /// Add the CUDA packages (2.2 GB to download), for `--device cuda`.
+        #[arg(long)]
+        cuda: bool,
+    },
     /// Reproduce a scenario of the paper: train both reward designs, evaluate them on
     /// the simulator and the "real" dynamics, write `runs/<scenario>/<reward>/seed-<k>/`
     /// (metrics, trajectories, checkpoints, figures, a Rerun recording).
@@ -183,7 +188,13 @@ enum Suite {
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Task::Setup => libtorch::cargo_env().map(drop),
+        Task::Setup { cuda } => {
+            libtorch::cargo_env()?;
+            if cuda {
+                libtorch::venv_with_cuda()?;
+            }
+            Ok(())
+        }
         Task::Test { args } => test::main(&args),
         Task::Reproduce { args } => reproduce::main(&args),
         Task::Theory { args } => reproduce::theory(&args),

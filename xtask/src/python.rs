@@ -49,8 +49,14 @@ const MARKER: &str = "frontier-requirements.txt";
 /// Returns the environment `name` with exactly `requirements` installed, creating
 /// it first if needed (a few seconds to minutes, depending on the packages).
 pub fn ensure(name: &str, requirements: &[&str]) -> Result<Venv> {
+    ensure_with(name, requirements, &[])
+}
+
+/// [`ensure`], with `pip_args` (such as `--no-deps`) given to `pip install`; they
+/// are part of what the environment is keyed by.
+pub fn ensure_with(name: &str, requirements: &[&str], pip_args: &[&str]) -> Result<Venv> {
     let root = cache_dir()?.join(format!("venv-{name}"));
-    let wanted = requirements.join("\n");
+    let wanted = pip_args.iter().chain(requirements).copied().collect::<Vec<_>>().join("\n");
     if std::fs::read_to_string(root.join(MARKER)).is_ok_and(|have| have == wanted) {
         // Environments made by older versions of this code kept the temporary
         // folder's name in their scripts: repair them where they are.
@@ -79,6 +85,7 @@ pub fn ensure(name: &str, requirements: &[&str]) -> Result<Venv> {
     }
     let pip = Command::new(tmp.join("bin").join("python"))
         .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"])
+        .args(pip_args)
         .args(requirements)
         .status()
         .context("cannot run pip in the new environment")?;
@@ -103,6 +110,42 @@ pub fn ensure(name: &str, requirements: &[&str]) -> Result<Venv> {
         bail!("{} does not run after the install; remove {} and try again", pip.display(), root.display());
     }
     Ok(Venv { root })
+}
+
+/// Adds `requirements` (with their dependencies) to the finished environment
+/// `venv`, once: the set `name` is recorded in the environment when `pip`
+/// succeeded, and an interrupted install is simply run again next time (`pip`
+/// keeps what it had finished).
+pub fn add(venv: &Venv, name: &str, requirements: &[&str]) -> Result<()> {
+    let marker = added_marker(venv, name);
+    let wanted = requirements.join("\n");
+    if std::fs::read_to_string(&marker).is_ok_and(|have| have == wanted) {
+        return Ok(());
+    }
+    eprintln!("frontier: adding {} to the Python environment {}", requirements.join(", "), venv.root.display());
+    let pip = Command::new(venv.python())
+        .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"])
+        .args(requirements)
+        .status()
+        .context("cannot run pip in the environment")?;
+    if !pip.success() {
+        bail!(
+            "`pip install {}` failed in {}: check that PyPI is reachable (or set PIP_INDEX_URL to a mirror) and that there is disk space",
+            requirements.join(" "),
+            venv.root.display()
+        );
+    }
+    std::fs::write(&marker, &wanted).with_context(|| format!("cannot write {}", marker.display()))
+}
+
+/// Where [`add`] records the set `name`.
+fn added_marker(venv: &Venv, name: &str) -> PathBuf {
+    venv.root.join(format!("frontier-{name}.txt"))
+}
+
+/// Whether the set `name` was added to `venv` ([`add`]).
+pub fn added(venv: &Venv, name: &str) -> bool {
+    added_marker(venv, name).is_file()
 }
 
 /// The environment folder a script's `#!…/bin/python…` line names, if it has one.

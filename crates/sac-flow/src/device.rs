@@ -80,7 +80,11 @@ pub fn load_cuda() -> Result<(), String> {
             // SAFETY: a non-null `dlerror` result is a NUL-terminated string.
             unsafe { std::ffi::CStr::from_ptr(why) }.to_string_lossy().into_owned()
         };
-        return Err(format!("{} cannot be loaded: {why}", lib.display()));
+        return Err(format!(
+            "{} cannot be loaded: {why} (the CUDA libraries libtorch was built with are not installed; \
+             in the frontier repository, `cargo xtask setup --cuda` adds them)",
+            lib.display()
+        ));
     }
     Ok(())
 }

@@ -272,7 +272,11 @@ fn bad_input_is_an_error() {
     }
     if !tch::Cuda::is_available() {
         let err = parse_device("cuda:1").unwrap_err().to_string();
-        assert!(err.contains("sees no GPU") || err.contains("no CUDA backend"), "{err}");
+        // No GPU, no backend, or a backend whose CUDA libraries are not installed.
+        assert!(
+            err.contains("sees no GPU") || err.contains("no CUDA backend") || err.contains("cannot be loaded"),
+            "{err}"
+        );
     }
     assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
 }
