@@ -338,6 +338,13 @@ impl Sweep {
             .stderr(file)
             .status()
             .with_context(|| format!("cannot start {}", binary.display()))?;
+        if status.code() == Some(130) {
+            bail!(
+                "task {id} ({}) was interrupted and kept its checkpoints; the same command continues it (its output is in {})",
+                self.run_dir(task).display(),
+                log.display()
+            );
+        }
         if !status.success() {
             bail!(
                 "task {id} ({}) failed with {status}; its output is in {}",
@@ -723,6 +730,28 @@ mod tests {
         assert_eq!(design["shaping"]["k_align"], 2.0);
         assert_eq!(design["shaping"]["kind"], "vector_field");
         assert_eq!(s.state(&s.tasks[0]), State::New);
+    }
+
+    #[test]
+    fn an_interrupted_task_says_that_the_same_command_continues_it() {
+        let (dir, _, s) = written(TINY, "runs");
+        let s = s.unwrap();
+        s.write_configs().unwrap();
+        // A binary stopped by Ctrl-C exits with 130, its checkpoints kept.
+        let stopped = dir.path().join("stopped.sh");
+        fs::write(&stopped, "#!/bin/sh\nexit 130\n").unwrap();
+        fs::set_permissions(&stopped, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+        let e = format!("{:#}", s.run_task(0, &stopped).unwrap_err());
+        assert!(
+            e.contains("task 0") && e.contains("interrupted") && e.contains("the same command continues it"),
+            "{e}"
+        );
+        // Any other failure is reported as one, with its status.
+        let failed = dir.path().join("failed.sh");
+        fs::write(&failed, "#!/bin/sh\nexit 3\n").unwrap();
+        fs::set_permissions(&failed, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+        let e = format!("{:#}", s.run_task(0, &failed).unwrap_err());
+        assert!(e.contains("failed with exit status: 3") && !e.contains("interrupted"), "{e}");
     }
 
     /// A sweep small enough to run in seconds: 2 overlays × 2 designs × 1 seed.
