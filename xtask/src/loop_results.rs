@@ -108,8 +108,8 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
         let _ = writeln!(out, "| {} | {} | {} | {} |", r.design, r.seed, areas.join(" | "), f(growth(r), 3));
     }
     let _ = writeln!(out, "\nDeployments (over the trained rounds) and the model (over every fit):\n");
-    let mut head = "| design | seed | new area, mean | unsafe fraction, max | bound hit rate, min | bound scale `c` | min ‖∇U‖ on the level set |".to_string();
-    let mut rule = "|---|---|---|---|---|---|---|".to_string();
+    let mut head = "| design | seed | new area, mean | unsafe fraction, max | past the bound, max | bound hit rate, min | bound scale `c` | min ‖∇U‖ on the level set |".to_string();
+    let mut rule = "|---|---|---|---|---|---|---|---|".to_string();
     if goal {
         head.push_str(" success, min |");
         rule.push_str("---|");
@@ -125,11 +125,12 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
             _ => "–".into(),
         };
         let mut row = format!(
-            "| {} | {} | {} | {} | {} | {scale} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {scale} | {} |",
             r.design,
             r.seed,
             f(Some(new), 3),
             f(max_of(d.iter().map(|m| m["unsafe_fraction"].as_f64())), 3),
+            f(max_of(d.iter().map(|m| m["bound_miss_fraction"].as_f64())), 3),
             f(min_of(all.iter().map(|m| m["bound_hit_rate"].as_f64())), 3),
             f(min_of(all.iter().map(|m| m["level_set_min_grad"].as_f64())), 2),
         );
@@ -137,6 +138,18 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
             let _ = write!(row, " {} |", f(min_of(d.iter().map(|m| m["success"].as_f64())), 2));
         }
         let _ = writeln!(out, "{row}");
+    }
+    if goal {
+        let _ = writeln!(out, "\nSuccess (deployed episodes that reached the goal), round by round:\n");
+        let trained = last.saturating_sub(1);
+        let header: Vec<String> = (0..trained).map(|k| format!("round {k}")).collect();
+        let _ = writeln!(out, "| design | seed | {} |", header.join(" | "));
+        let _ = writeln!(out, "|---|---|{}", "---|".repeat(trained));
+        for r in &mine {
+            let d = deployed(r);
+            let cells: Vec<String> = (0..trained).map(|k| f(d.get(k).and_then(|m| m["success"].as_f64()), 2)).collect();
+            let _ = writeln!(out, "| {} | {} | {} |", r.design, r.seed, cells.join(" | "));
+        }
     }
     // The claims, per seed that ran every design of the block and the three the
     // claims compare.
@@ -179,7 +192,7 @@ pub fn block(loops: &[LoopRun], set: &str, task: &str) -> Result<String> {
             }),
         ),
         (
-            "the bound holds on ≥ 95 % of held-out real transitions (every design, every round)",
+            "the bound holds at ≥ 95 % of the box's states (every design, every round)",
             Box::new(|s| {
                 let m = min_of(
                     designs
@@ -217,7 +230,8 @@ mod tests {
                 let deployed = k + 1 < n;
                 json!({"round": k, "transitions": 100 * (k + 1), "known_area": a, "sim_error": 0.005, "bound_scale": 0.45,
                        "bound_hit_rate": hit, "level_set_min_grad": 6.0, "new_area": if deployed { 0.07 } else { 0.0 },
-                       "unsafe_fraction": if deployed { unsafe_ } else { 0.0 }, "success": null,
+                       "unsafe_fraction": if deployed { unsafe_ } else { 0.0 },
+                       "bound_miss_fraction": if deployed { unsafe_ / 2.0 } else { 0.0 }, "success": null,
                        "deployed_steps": if deployed { 1920 } else { 0 }})
             })
             .collect();
@@ -249,5 +263,27 @@ mod tests {
         assert!(text.contains("≤ 0.05 in every round | 0.020 | **0.070** | ✗ 1 of 2 |"), "{text}");
         assert!(text.contains("(every design, every round) | 0.980 | **0.940** | ✗ 1 of 2 |"), "{text}");
         assert!(block(&loops, "frontier-loop", "goal-directed").is_err());
+        // The deployments' columns: the largest unsafe fraction, then the largest
+        // fraction past the bound.
+        assert!(text.contains("| vector-field | 1 | 0.070 | 0.070 | 0.035 | 0.940 |"), "{text}");
+    }
+
+    #[test]
+    fn a_goal_directed_block_gives_every_rounds_success() {
+        let loops: Vec<LoopRun> = [("vector-field", [0.0, 1.0]), ("pessimistic", [1.0, 0.75])]
+            .into_iter()
+            .map(|(design, success)| {
+                let mut r = run(design, 3, &[0.2, 0.3, 0.4], 0.0, 0.99);
+                r.task = "goal-directed".into();
+                for (k, s) in success.into_iter().enumerate() {
+                    r.summary["rounds"][k]["success"] = json!(s);
+                }
+                r
+            })
+            .collect();
+        let text = block(&loops, "frontier-loop", "goal-directed").unwrap();
+        assert!(text.contains("| design | seed | round 0 | round 1 |"), "{text}");
+        assert!(text.contains("| vector-field | 3 | 0.00 | 1.00 |"), "{text}");
+        assert!(text.contains("| pessimistic | 3 | 1.00 | 0.75 |"), "{text}");
     }
 }

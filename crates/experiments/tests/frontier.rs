@@ -59,25 +59,40 @@ fn the_fit_learns_the_drift_where_the_data_are_and_knows_where_they_are_not() {
 }
 
 #[test]
-fn the_calibrated_bound_holds_on_fresh_transitions_from_the_data_region() {
+fn the_calibrated_bound_on_the_simulators_error_holds_at_fresh_states_of_the_data_region() {
     let (config, data, world) = windy_data([0.015, 0.0]);
     let model = frontier::fit(&config, &data, 0.1).unwrap();
-    // Fresh real transitions in the same region, from other streams.
+    // The simulator's error is the wind less its estimate: small where the data
+    // are, the whole wind far from them.
+    let error = |s: Vec2| frontier::model_error(&model, &config.world, s);
+    assert!(error(Vec2::new(0.1, 0.1)) < 0.003, "{}", error(Vec2::new(0.1, 0.1)));
+    assert!((error(Vec2::new(0.8, 0.85)) - 0.015).abs() < 0.002, "{}", error(Vec2::new(0.8, 0.85)));
+    // Fresh states in the same region, from other streams.
     let env = BoxWorldConfig { time_embedding: TimeEmbedding::None, ..Default::default() };
     let mut batch = Batch::new(env, OracleConfig::default().build().unwrap(), Shaping::None, 32, 99).unwrap();
     batch.set_drift(Some(world));
     let fresh = RegionWalk::new(config.dataset.region.clone(), 0.1, 98).unwrap().collect(&mut batch, 100).unwrap();
-    let held = (0..fresh.len())
-        .filter(|&k| {
-            let at = |v: &[f32]| Vec2::new(v[2 * k], v[2 * k + 1]);
-            let (s, a, sn) = (at(fresh.states()), at(fresh.actions()), at(fresh.next_states()));
-            let predicted = (s + a.clamp(Vec2::splat(-0.1), Vec2::splat(0.1)) + model.correction.at(s))
-                .clamp(Vec2::ZERO, Vec2::ONE);
-            (sn - predicted).length() <= model.bound_scale * model.u.value(&s.to_array())
-        })
-        .count();
-    let rate = held as f64 / fresh.len() as f64;
-    assert!(rate >= 0.93, "the 95 % bound held on {:.1} % of {} fresh transitions", 100.0 * rate, fresh.len());
+    let states: Vec<Vec2> = fresh.states().chunks_exact(2).map(|s| Vec2::new(s[0], s[1])).collect();
+    let held = states.iter().filter(|&&s| frontier::bound_holds(&model, &config.world, s)).count();
+    let rate = held as f64 / states.len() as f64;
+    assert!(rate >= 0.93, "the 95 % bound held at {:.1} % of {} fresh states", 100.0 * rate, states.len());
+}
+
+#[test]
+fn a_step_is_unsafe_exactly_where_the_simulators_error_is_over_the_tolerance() {
+    let (mut config, data, _) = windy_data([0.01, 0.0]);
+    let mut model = frontier::fit(&config, &data, 0.1).unwrap();
+    let everywhere = [Vec2::new(0.1, 0.1), Vec2::new(0.5, 0.5), Vec2::new(0.9, 0.9)];
+    // A simulator that knows the wind is never wrong, wherever the data are.
+    model.correction = Drift::sample(16, |s| config.world.drift(s)).unwrap();
+    assert!(everywhere.iter().all(|&s| !frontier::unsafe_at(&config, &model, s)));
+    // One that knows nothing is wrong by the wind, 0.01, everywhere: unsafe at a
+    // tolerance of 0.005 however well known the state, safe at 0.02.
+    model.correction = Drift::sample(16, |_| Vec2::ZERO).unwrap();
+    assert_eq!(config.unsafe_error, 0.005, "the shipped tolerance");
+    assert!(everywhere.iter().all(|&s| frontier::unsafe_at(&config, &model, s)));
+    config.unsafe_error = 0.02;
+    assert!(everywhere.iter().all(|&s| !frontier::unsafe_at(&config, &model, s)));
 }
 
 #[test]
@@ -101,6 +116,8 @@ fn the_shipped_loops_parse_and_bad_ones_are_refused_by_name() {
     refused(&|c| c.rounds = 0, "rounds");
     refused(&|c| c.u_mid = 1.5, "u_mid");
     refused(&|c| c.coverage = 0.0, "coverage");
+    refused(&|c| c.unsafe_error = 0.0, "unsafe_error");
+    refused(&|c| c.unsafe_error = f32::NAN, "unsafe_error");
     refused(&|c| c.gp.prior_std = 2.0, "gp.prior_std");
     refused(&|c| c.world.swirls[0].radius = -1.0, "world.swirls[0].radius");
     refused(&|c| c.dataset.region = vec![Rect { lo: [0.5, 0.5], hi: [0.4, 0.9] }], "dataset.region");
@@ -132,6 +149,9 @@ fn a_tiny_loop_writes_every_round() {
     c.rounds = 1;
     c.deploy_episodes = 4;
     c.dataset.steps = 60;
+    // The tiny policy stays where the data are, where the simulator is wrong by
+    // about 0.001: a tolerance there makes some of its steps unsafe and some not.
+    c.unsafe_error = 0.001;
     c.policy["train"] = serde_json::json!({"n_envs": 4, "env_steps": 400, "warmup_steps": 200, "updates_per_step": 1, "eval_every_updates": 0, "eval_episodes": 4, "checkpoint_every_updates": 0});
     c.policy["learner"] =
         serde_json::json!({"actor": {"kind": "gaussian", "hidden": 16}, "critic_hidden": 16, "batch_size": 32});
@@ -143,6 +163,15 @@ fn a_tiny_loop_writes_every_round() {
     assert_eq!(rounds[1].metrics.transitions, rounds[0].metrics.transitions + 4 * 60);
     assert_eq!(rounds[0].paths.len(), 4);
     assert!(rounds.iter().all(|r| (0.0..=1.0).contains(&r.metrics.known_area) && r.metrics.bound_hit_rate > 0.5));
+    // The deployment's fractions are those of its paths' states, counted again here.
+    let visited: Vec<Vec2> = rounds[0].paths.iter().flat_map(|p| p[1..].iter().copied()).collect();
+    assert_eq!(visited.len(), 4 * 60);
+    let share = |f: &dyn Fn(Vec2) -> bool| visited.iter().filter(|&&s| f(s)).count() as f64 / visited.len() as f64;
+    let model = &rounds[0].model;
+    let unsafe_ = rounds[0].metrics.unsafe_fraction;
+    assert!(unsafe_ > 0.0 && unsafe_ < 1.0, "{unsafe_}");
+    assert_eq!(unsafe_, share(&|s| frontier::unsafe_at(&c, model, s)));
+    assert_eq!(rounds[0].metrics.bound_miss_fraction, share(&|s| !frontier::bound_holds(model, &c.world, s)));
     let csv = std::fs::read_to_string(dir.path().join("rounds.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
     assert!(csv.starts_with("round,transitions,known_area,"));

@@ -87,6 +87,9 @@ pub struct LoopConfig {
     pub holdout_every: usize,
     /// `U_mid`: the level the policies orbit, and below which a state is known.
     pub u_mid: f32,
+    /// The simulator's error `‖d(s) − ĝ_k(s)‖` past which a deployed step into `s`
+    /// is unsafe: the model's mean step is that far from the real world's.
+    pub unsafe_error: f32,
     /// Cells per axis of the tables of `U_k` and `ĝ_k`.
     pub grid_cells: usize,
     /// Episodes of each deployment.
@@ -142,6 +145,7 @@ impl LoopConfig {
         if !(self.coverage > 0.0 && self.coverage <= 1.0) {
             return Err(ConfigError::new("coverage", "a fraction in (0, 1]", self.coverage));
         }
+        positive("unsafe_error", self.unsafe_error)?;
         if !(self.u_mid > 0.0 && self.u_mid < 1.0) {
             return Err(ConfigError::new("u_mid", "a level in (0, 1) (U is normalised)", self.u_mid));
         }

@@ -1,17 +1,15 @@
 //! Step 4 of a round and what it measures: the frozen policy on the real world,
-//! the bound's hit rate and the round's metrics.
+//! its unsafe steps, the bound's hit rate and the round's metrics.
 
 use std::collections::HashSet;
 
-use boxworld::{Batch, BoxWorldConfig, Drift, Dynamics, TimeEmbedding, Transitions};
+use boxworld::{Batch, BoxWorldConfig, Drift, Dynamics, Transitions};
 use glam::Vec2;
 use oracle::{AnyOracle, Oracle};
-use rand::{RngExt, SeedableRng};
-use rand_xoshiro::Xoshiro256PlusPlus;
 use sac_flow::Sac;
 use shaping::Shaping;
 
-use super::model::{Model, step_error};
+use super::model::{Model, bound_holds, model_error};
 use super::{LoopConfig, RoundMetrics, WorldConfig};
 use crate::error::RunError;
 
@@ -25,32 +23,42 @@ pub(super) fn cells(states: &[f32], m: usize) -> HashSet<(usize, usize)> {
 pub struct Deployment {
     /// The transitions of every episode up to its end.
     pub data: Transitions,
-    /// Steps where the simulator's error exceeded the bound.
+    /// Steps into a state where the simulator's error is over the loop's tolerance
+    /// `unsafe_error`.
     pub unsafe_steps: usize,
+    /// Steps into a state where the simulator's error is over the bound `c_k·U_k`.
+    pub bound_misses: usize,
     /// Episodes that reached the goal.
     pub successes: usize,
     /// Each episode's visited states.
     pub paths: Vec<Vec<Vec2>>,
 }
 
-/// Runs `episodes` episodes of the frozen policy `sac` on the real world from the
-/// deployment's random stream, one episode per environment; `None` when `stop`
-/// (asked before every step) gave it up.
+/// Whether a step into `s` is unsafe: the simulator's error there, `‖d(s) − ĝ_k(s)‖`,
+/// is over the tolerance `unsafe_error` (the same whatever the oracle says).
+pub fn unsafe_at(config: &LoopConfig, model: &Model, s: Vec2) -> bool {
+    model_error(model, &config.world, s) > config.unsafe_error
+}
+
+/// Runs `config.deploy_episodes` episodes of the frozen policy `sac` on the real
+/// world `world` (the tabulated `config.world`) from the deployment's random
+/// stream, one episode per environment; `None` when `stop` (asked before every
+/// step) gave it up.
 pub fn deploy(
     sac: &mut Sac,
     env: &BoxWorldConfig,
+    config: &LoopConfig,
     model: &Model,
     world: &Drift,
-    episodes: usize,
     seed: u64,
     stop: &dyn Fn() -> bool,
 ) -> Result<Option<Deployment>, RunError> {
     let env = BoxWorldConfig { dynamics: Dynamics::Simulator, ..env.clone() };
-    let limit = env.action_limit;
+    let episodes = config.deploy_episodes;
     let mut batch = Batch::new(env.clone(), AnyOracle::Grid(model.u.clone()), Shaping::None, episodes, seed)?;
     batch.set_drift(Some(world.clone()));
     let mut data = Transitions::new(2);
-    let (mut unsafe_steps, mut successes) = (0, 0);
+    let (mut unsafe_steps, mut bound_misses, mut successes) = (0, 0, 0);
     let mut paths: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
     let mut ended = vec![false; episodes];
     let mut obs = batch.obs().to_vec();
@@ -74,9 +82,8 @@ pub fn deploy(
             );
             data.push_batch(&s.to_array(), &a.to_array(), &sn.to_array()).expect("finite values");
             paths[k].push(sn);
-            if step_error(model, s, a, sn, limit) > model.bound_scale * model.u.value(&s.to_array()) {
-                unsafe_steps += 1;
-            }
+            unsafe_steps += unsafe_at(config, model, sn) as usize;
+            bound_misses += !bound_holds(model, &config.world, sn) as usize;
             if batch.terminated()[k] {
                 successes += 1;
             }
@@ -84,39 +91,20 @@ pub fn deploy(
         }
         obs.copy_from_slice(batch.obs());
     }
-    Ok(Some(Deployment { data, unsafe_steps, successes, paths }))
+    Ok(Some(Deployment { data, unsafe_steps, bound_misses, successes, paths }))
 }
 
-/// Fraction of held-out real transitions where the bound holds: starts on a grid
-/// over the box, uniform random actions, one real step each.
-pub(super) fn bound_hit_rate(
-    config: &LoopConfig,
-    model: &Model,
-    world: &Drift,
-    env: &BoxWorldConfig,
-    seed: u64,
-) -> Result<f64, RunError> {
+/// Fraction of the states of a `check_per_axis²` grid of cell centres over the box
+/// where the bound holds: it is checked where the data are and where they are not.
+pub(super) fn bound_hit_rate(config: &LoopConfig, model: &Model) -> f64 {
     let m = config.check_per_axis;
-    let limit = env.action_limit;
-    let check_env =
-        BoxWorldConfig { dynamics: Dynamics::Simulator, time_embedding: TimeEmbedding::None, ..env.clone() };
-    let mut batch = Batch::new(check_env, AnyOracle::Grid(model.u.clone()), Shaping::None, m * m, seed)?;
-    batch.set_drift(Some(world.clone()));
-    let starts: Vec<f32> =
-        (0..m * m).flat_map(|k| [((k % m) as f32 + 0.5) / m as f32, ((k / m) as f32 + 0.5) / m as f32]).collect();
-    batch.reset_to(&starts)?;
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let actions: Vec<f32> = (0..2 * m * m).map(|_| rng.random_range(-limit..=limit)).collect();
-    batch.step(&actions)?;
     let held = (0..m * m)
         .filter(|&k| {
-            let s = Vec2::new(starts[2 * k], starts[2 * k + 1]);
-            let a = Vec2::new(actions[2 * k], actions[2 * k + 1]);
-            let sn = Vec2::new(batch.final_obs()[2 * k], batch.final_obs()[2 * k + 1]);
-            step_error(model, s, a, sn, limit) <= model.bound_scale * model.u.value(&s.to_array())
+            let s = Vec2::new(((k % m) as f32 + 0.5) / m as f32, ((k / m) as f32 + 0.5) / m as f32);
+            bound_holds(model, &config.world, s)
         })
         .count();
-    Ok(held as f64 / (m * m) as f64)
+    held as f64 / (m * m) as f64
 }
 
 /// The round's fit metrics (everything but what a deployment adds).
@@ -133,7 +121,7 @@ pub(super) fn measure(
     let (mut known, mut error) = (0usize, 0.0_f64);
     for s in centers {
         known += (model.u.value(&s.to_array()) < config.u_mid) as usize;
-        error += f64::from((world.drift(s) - model.correction.at(s)).length());
+        error += f64::from(model_error(model, world, s));
     }
     // Assumption 1, checked with g0 = 0: the report's smallest gradient is the number.
     let regular = oracle::check_regularity(&model.u, config.u_mid, 0.0, &oracle::LevelSetGrid::unit_square(128)).ok();
@@ -147,6 +135,7 @@ pub(super) fn measure(
         level_set_min_grad: regular.map(|r| r.min_grad_norm),
         new_area: 0.0,
         unsafe_fraction: 0.0,
+        bound_miss_fraction: 0.0,
         success: None,
         deployed_steps: 0,
     }

@@ -11,10 +11,11 @@
 //!    the oracle `U_k(s) = σ_k(s)/σ_f`, the posterior standard deviation of a
 //!    Gaussian process over the fitted states, normalised to `[0, 1]`: 0 where the
 //!    data are dense, 1 far from them. Both are tabulated on a grid.
-//! 2. **Calibrate.** The smallest `c_k` with `‖(s' − clip(s + a)) − ĝ_k(s)‖ ≤ c_k·U_k(s)`
-//!    on a fraction `coverage` of the held-out transitions: `c_k·U_k` is the bound on
-//!    the simulator's error. (Deployments measure the error as
-//!    `‖s' − clip(s + a + ĝ_k(s))‖`, which differs only where a wall clips the step.)
+//! 2. **Calibrate.** The smallest `c_k` with `‖d(s) − ĝ_k(s)‖ ≤ c_k·U_k(s)` at a
+//!    fraction `coverage` of the held-out states: `c_k·U_k` is the bound on the
+//!    simulator's error, the gap between its mean step and the real world's (`d` is
+//!    the real world's drift, which the loop made and so knows; the dynamics' noise,
+//!    which simulator and world share, is not part of it).
 //! 3. **Train** a policy in the simulator (nominal step plus `ĝ_k`) with the design's
 //!    reward on `U_k`, at the level `U_mid` (the rule: halfway between known, 0, and
 //!    unknown, 1).
@@ -22,8 +23,9 @@
 //!    `deploy_episodes` episodes, and add what it visited to `D_{k+1}`.
 //!
 //! Each round is measured (known area, the simulator's true error, new area, unsafe
-//! steps, the bound's hit rate on held-out real transitions, task success) and
-//! written before the next starts.
+//! steps — into states where the simulator's error is over `unsafe_error` — steps
+//! past the bound, the bound's hit rate over the box, task success) and written
+//! before the next starts.
 
 use std::path::Path;
 
@@ -46,9 +48,9 @@ mod model;
 pub mod record;
 
 pub use config::{DatasetConfig, LOOP_FILE, LoopConfig, Swirl, WorldConfig};
-pub use deploy::{Deployment, deploy};
+pub use deploy::{Deployment, deploy, unsafe_at};
 use deploy::{bound_hit_rate, cells, measure};
-pub use model::{Model, fit};
+pub use model::{Model, bound_holds, fit, model_error};
 
 /// What one round measured.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -62,10 +64,9 @@ pub struct RoundMetrics {
     pub known_area: f64,
     /// Mean of `‖d(s) − ĝ_k(s)‖` over the area grid: the simulator's true error.
     pub sim_error: f64,
-    /// The calibrated scale `c_k` of the bound `c_k·U_k`.
+    /// The calibrated scale `c_k` of the bound `c_k·U_k` on the simulator's error.
     pub bound_scale: f32,
-    /// Fraction of held-out real transitions (a grid of starts over the box, random
-    /// actions) where the bound held.
+    /// Fraction of a grid of states over the whole box where the bound holds.
     pub bound_hit_rate: f64,
     /// Assumption 1 on the learned `U_k`: the smallest `‖∇U_k‖` on the level set
     /// `U_k = U_mid` (none if the level set is empty). Positive: `U_mid` is a
@@ -74,9 +75,12 @@ pub struct RoundMetrics {
     /// Fraction of the area grid's cells the round's deployment visited and `D_k`
     /// had not (none in the last round, which is not deployed).
     pub new_area: f64,
-    /// Fraction of the deployed steps where the simulator's error exceeded the
-    /// bound `c_k·U_k(s)`.
+    /// Fraction of the deployed steps into a state where the simulator's error
+    /// `‖d(s) − ĝ_k(s)‖` is over the tolerance `unsafe_error`.
     pub unsafe_fraction: f64,
+    /// Fraction of the deployed steps into a state where the simulator's error is
+    /// over the bound `c_k·U_k(s)`: where the model was wrong by more than it claimed.
+    pub bound_miss_fraction: f64,
     /// Fraction of deployed episodes that reached the goal (goal-directed only).
     pub success: Option<f64>,
     /// Deployed steps.
@@ -224,10 +228,10 @@ pub fn run_loop(
         data.save(&dataset(k))?;
         let run = config.run_config(seed, k)?;
         let model = fit(config, &data, limit)?;
-        let hit = bound_hit_rate(config, &model, &world, &run.env, stream_seed(seed, "check", k as u64))?;
+        let hit = bound_hit_rate(config, &model);
         let mut metrics = measure(config, k, &data, &model, &config.world, hit);
         observer.line(&format!(
-            "round {k}: {} transitions, known area {:.3}, simulator error {:.4}, bound c = {:.3} (holds on {:.1} % of held-out real steps), min ‖∇U‖ on the level set {}",
+            "round {k}: {} transitions, known area {:.3}, simulator error {:.4}, bound c = {:.3} (holds at {:.1} % of the box), min ‖∇U‖ on the level set {}",
             data.len(),
             metrics.known_area,
             metrics.sim_error,
@@ -250,9 +254,9 @@ pub fn run_loop(
             let Some(deployed) = deploy(
                 &mut trained.sac,
                 &run.env,
+                config,
                 &model,
                 &world,
-                config.deploy_episodes,
                 stream_seed(seed, "deploy", k as u64),
                 &|| observer.stop(),
             )?
@@ -264,14 +268,16 @@ pub fn run_loop(
             let steps = deployed.data.len();
             metrics.new_area = after.difference(&before).count() as f64 / (config.area_cells.pow(2)) as f64;
             metrics.unsafe_fraction = deployed.unsafe_steps as f64 / steps.max(1) as f64;
+            metrics.bound_miss_fraction = deployed.bound_misses as f64 / steps.max(1) as f64;
             metrics.deployed_steps = steps;
             metrics.success = matches!(run.env.task, boxworld::TaskConfig::GoalDirected { .. })
                 .then(|| deployed.successes as f64 / config.deploy_episodes as f64);
             observer.line(&format!(
-                "round {k}: deployed {} episodes, {steps} steps: new area {:.3}, unsafe {:.3}{}",
+                "round {k}: deployed {} episodes, {steps} steps: new area {:.3}, unsafe {:.3}, past the bound {:.3}{}",
                 config.deploy_episodes,
                 metrics.new_area,
                 metrics.unsafe_fraction,
+                metrics.bound_miss_fraction,
                 metrics.success.map(|s| format!(", success {s:.2}")).unwrap_or_default()
             ));
             data.extend(&deployed.data)?;
@@ -318,11 +324,11 @@ pub fn same_config(dir: &Path, config: &LoopConfig) -> Result<(), RunError> {
 /// `rounds.csv` and `summary.json` of the rounds so far, each written whole.
 fn write_rounds(dir: &Path, rounds: &[Round]) -> Result<(), RunError> {
     let mut csv = String::from(
-        "round,transitions,known_area,sim_error,bound_scale,bound_hit_rate,level_set_min_grad,new_area,unsafe_fraction,success,deployed_steps\n",
+        "round,transitions,known_area,sim_error,bound_scale,bound_hit_rate,level_set_min_grad,new_area,unsafe_fraction,bound_miss_fraction,success,deployed_steps\n",
     );
     for r in rounds.iter().map(|r| &r.metrics) {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.round,
             r.transitions,
             r.known_area,
@@ -332,6 +338,7 @@ fn write_rounds(dir: &Path, rounds: &[Round]) -> Result<(), RunError> {
             r.level_set_min_grad.map(|g| g.to_string()).unwrap_or_default(),
             r.new_area,
             r.unsafe_fraction,
+            r.bound_miss_fraction,
             r.success.map(|s| s.to_string()).unwrap_or_default(),
             r.deployed_steps
         ));
@@ -344,6 +351,7 @@ fn write_rounds(dir: &Path, rounds: &[Round]) -> Result<(), RunError> {
         "rounds": metrics,
         "known_area_growth": last - first,
         "max_unsafe_fraction": metrics.iter().filter(|m| m.deployed_steps > 0).map(|m| m.unsafe_fraction).fold(0.0, f64::max),
+        "max_bound_miss_fraction": metrics.iter().filter(|m| m.deployed_steps > 0).map(|m| m.bound_miss_fraction).fold(0.0, f64::max),
         "min_bound_hit_rate": metrics.iter().map(|m| m.bound_hit_rate).fold(1.0, f64::min),
     });
     Ok(write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?)

@@ -1,11 +1,11 @@
 //! Step 1 and 2 of a round: the simulator's correction and the oracle fitted to the
-//! data, and the bound on the simulator's error calibrated on held-out transitions.
+//! data, and the bound on the simulator's error calibrated at held-out states.
 
 use boxworld::{Drift, Transitions};
 use glam::Vec2;
 use oracle::{GpOracle, GridOracle, Oracle, calibrate};
 
-use super::LoopConfig;
+use super::{LoopConfig, WorldConfig};
 use crate::error::RunError;
 
 /// The fitted model of one round.
@@ -15,7 +15,7 @@ pub struct Model {
     pub u: GridOracle,
     /// `ĝ_k`, tabulated.
     pub correction: Drift,
-    /// `c_k`.
+    /// `c_k`: the bound on the simulator's error at `s` is `c_k·U_k(s)`.
     pub bound_scale: f32,
     /// The Gaussian process behind `U_k`.
     pub gp: GpOracle,
@@ -36,12 +36,11 @@ fn residual(data: &Transitions, k: usize, limit: f32) -> (Vec2, bool) {
 pub fn fit(config: &LoopConfig, data: &Transitions, limit: f32) -> Result<Model, RunError> {
     let n = data.len();
     let (mut fit_states, mut fit_points, mut fit_residuals) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut held_states, mut held_k) = (Vec::new(), Vec::new());
+    let mut held_states = Vec::new();
     for k in 0..n {
         let s = &data.states()[2 * k..2 * k + 2];
         if k % config.holdout_every == config.holdout_every - 1 {
             held_states.extend_from_slice(s);
-            held_k.push(k);
         } else {
             fit_states.extend_from_slice(s);
             let (r, free) = residual(data, k, limit);
@@ -64,21 +63,24 @@ pub fn fit(config: &LoopConfig, data: &Transitions, limit: f32) -> Result<Model,
         }
         if weight > 0.0 { sum / weight } else { Vec2::ZERO }
     })?;
-    let held_errors: Vec<f32> = held_k
-        .iter()
-        .map(|&k| {
-            let (r, _) = residual(data, k, limit);
-            let s = Vec2::new(data.states()[2 * k], data.states()[2 * k + 1]);
-            (r - correction.at(s)).length()
-        })
-        .collect();
-    let (bound_scale, _) = calibrate(&u, &held_states, &held_errors, config.coverage)?;
-    Ok(Model { u, correction, bound_scale, gp })
+    // The bound is on the simulator's error itself, `‖d(s) − ĝ_k(s)‖`, the gap the
+    // paper's oracle bounds: a one-step residual adds the dynamics' noise, which the
+    // simulator models and which no amount of data removes. The loop made the world,
+    // so it knows that error exactly at the held-out states.
+    let model = Model { u, correction, bound_scale: 0.0, gp };
+    let held_errors: Vec<f32> =
+        held_states.chunks_exact(2).map(|s| model_error(&model, &config.world, Vec2::new(s[0], s[1]))).collect();
+    let (bound_scale, _) = calibrate(&model.u, &held_states, &held_errors, config.coverage)?;
+    Ok(Model { bound_scale, ..model })
 }
 
-/// The simulator's error of one real step: how far it ended from the simulator's
-/// mean prediction `clip(s + clip(a) + ĝ(s))`.
-pub(super) fn step_error(model: &Model, s: Vec2, a: Vec2, s_next: Vec2, limit: f32) -> f32 {
-    let a = a.clamp(Vec2::splat(-limit), Vec2::splat(limit));
-    (s_next - (s + a + model.correction.at(s)).clamp(Vec2::ZERO, Vec2::ONE)).length()
+/// The simulator's error at `s`: how far its mean step is from the real world's,
+/// `‖d(s) − ĝ(s)‖` (the same for every action away from the walls).
+pub fn model_error(model: &Model, world: &WorldConfig, s: Vec2) -> f32 {
+    (world.drift(s) - model.correction.at(s)).length()
+}
+
+/// Whether the bound holds at `s`: the simulator's error there is within `c_k·U_k(s)`.
+pub fn bound_holds(model: &Model, world: &WorldConfig, s: Vec2) -> bool {
+    model_error(model, world, s) <= model.bound_scale * model.u.value(&s.to_array())
 }

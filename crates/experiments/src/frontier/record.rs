@@ -49,7 +49,8 @@ pub fn write(path: &Path, name: &str, config: &LoopConfig, designs: &[(&str, &[R
     let views = vec![
         series("known area (U < U_mid)", "known_area"),
         series("unsafe fraction of deployed steps", "unsafe_fraction"),
-        series("bound's hit rate on held-out real steps", "bound_hit_rate"),
+        series("deployed steps past the bound", "bound_miss_fraction"),
+        series("bound's hit rate over the box", "bound_hit_rate"),
     ];
     let root = Vertical::new([Horizontal::new(maps).into(), Horizontal::new(views).into()]).with_row_shares([2.0, 1.0]);
     let layout = opening_at_the_end(root, "round");
@@ -61,7 +62,7 @@ pub fn write(path: &Path, name: &str, config: &LoopConfig, designs: &[(&str, &[R
     const SERIES: [[u8; 3]; 3] = [[214, 39, 40], [31, 119, 180], [44, 160, 44]];
     for (i, (design, rounds)) in designs.iter().enumerate() {
         // One colour per design in every chart, as in the PNG figure.
-        for metric in ["known_area", "unsafe_fraction", "bound_hit_rate"] {
+        for metric in ["known_area", "unsafe_fraction", "bound_miss_fraction", "bound_hit_rate"] {
             let path = format!("metrics/{metric}/{design}");
             let c = color(SERIES[i % SERIES.len()]);
             rec.log_static(
@@ -108,6 +109,7 @@ pub fn write(path: &Path, name: &str, config: &LoopConfig, designs: &[(&str, &[R
             let mut scalars = vec![("known_area", m.known_area), ("bound_hit_rate", m.bound_hit_rate)];
             if m.deployed_steps > 0 {
                 scalars.push(("unsafe_fraction", m.unsafe_fraction));
+                scalars.push(("bound_miss_fraction", m.bound_miss_fraction));
             }
             for (metric, x) in scalars {
                 rec.log(format!("metrics/{metric}/{design}"), &rerun::Scalars::single(x))?;
