@@ -64,20 +64,25 @@ pub fn cargo_env() -> Result<Vec<(&'static str, OsString)>> {
         eprintln!("frontier: using the torch of the `python` on the PATH (LIBTORCH_USE_PYTORCH is set)");
         return Ok(vec![]);
     }
-    let venv = venv()?;
-    Ok(vec![("LIBTORCH", view(&venv)?.into())])
+    let (venv, site) = installed()?;
+    Ok(vec![("LIBTORCH", view(&venv, &site)?.into())])
 }
 
 /// The virtual environment with `torch==2.13.0` for the CPU, installed if needed.
 pub fn venv() -> Result<python::Venv> {
+    Ok(installed()?.0)
+}
+
+/// [`venv`] and its `site-packages`, the torch version checked on the way.
+fn installed() -> Result<(python::Venv, PathBuf)> {
     let venv = python::ensure_with(&format!("torch-{TORCH_VERSION}-cpu"), &CPU_PACKAGES, &["--no-deps"])?;
     // The environment of earlier versions of this project, with every CUDA package.
     let old = python::cache_dir()?.join(format!("venv-torch-{TORCH_VERSION}"));
     if old.is_dir() {
         eprintln!("frontier: {} (5 GB) is no longer used; delete it to free the space", old.display());
     }
-    check_version(&venv)?;
-    Ok(venv)
+    let site = check_version(&venv)?;
+    Ok((venv, site))
 }
 
 /// [`venv`] with the CUDA packages added (2.2 GB to download, once): what
@@ -88,27 +93,12 @@ pub fn venv_with_cuda() -> Result<python::Venv> {
     Ok(venv)
 }
 
-/// The environment's `site-packages`.
-fn site_packages(venv: &python::Venv) -> Result<PathBuf> {
-    let out = Command::new(venv.python())
-        .args(["-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"])
-        .output()
-        .context("cannot run the torch environment's python")?;
-    if !out.status.success() {
-        bail!(
-            "the python of {} does not run: delete that folder and run `cargo xtask setup` again",
-            venv.root().display()
-        );
-    }
-    Ok(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
-}
-
 /// The CPU view of the wheel's libtorch (see the module docs), made if needed:
 /// `include` and `lib/<each of VIEW_LIBRARIES>` as links into `torch/`, and the
 /// `build-version` file `tch` checks. It is made beside its final place and
 /// renamed into it, so an interrupted set-up never leaves half a view.
-pub fn view(venv: &python::Venv) -> Result<PathBuf> {
-    make_view(&site_packages(venv)?)
+fn view(venv: &python::Venv, site: &Path) -> Result<PathBuf> {
+    make_view(site)
         .map_err(|e| anyhow::anyhow!("{e:#}: delete {} and run `cargo xtask setup` again", venv.root().display()))
 }
 
@@ -141,27 +131,35 @@ fn make_view(site: &Path) -> Result<PathBuf> {
 }
 
 /// Fails with advice when the environment's torch is not the expected version
-/// (read from its metadata: importing `torch` needs the CUDA packages).
-fn check_version(venv: &python::Venv) -> Result<()> {
+/// (read from its metadata: importing `torch` needs the CUDA packages), and
+/// returns the environment's `site-packages`, asked of the same Python.
+fn check_version(venv: &python::Venv) -> Result<PathBuf> {
     let out = Command::new(venv.python())
-        .args(["-c", "import importlib.metadata as m; print(m.version('torch').split('+')[0])"])
+        .args([
+            "-c",
+            "import importlib.metadata as m, sysconfig\n\
+             print(m.version('torch').split('+')[0]); print(sysconfig.get_paths()['purelib'])",
+        ])
         .output()
         .context("cannot run the torch environment's python")?;
-    let version = String::from_utf8_lossy(&out.stdout).trim().to_owned();
-    if !out.status.success() || version != TORCH_VERSION {
-        bail!(
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut lines = text.lines().map(str::trim);
+    let version = lines.next().unwrap_or("").to_owned();
+    let site = match lines.next() {
+        Some(site) if out.status.success() && version == TORCH_VERSION && !site.is_empty() => PathBuf::from(site),
+        _ => bail!(
             "the environment {} has torch {version:?}, expected {TORCH_VERSION} ({}); delete that folder and run `cargo xtask setup` again",
             venv.root().display(),
             String::from_utf8_lossy(&out.stderr).trim()
-        );
-    }
+        ),
+    };
     let cuda = python::added(venv, "cuda");
     eprintln!(
         "frontier: libtorch {version} from {} ({})",
         venv.root().display(),
         if cuda { "with its CUDA packages" } else { "CPU only; `cargo xtask setup --cuda` adds CUDA" }
     );
-    Ok(())
+    Ok(site)
 }
 
 #[cfg(test)]

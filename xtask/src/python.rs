@@ -83,13 +83,7 @@ pub fn ensure_with(name: &str, requirements: &[&str], pip_args: &[&str]) -> Resu
             python.display()
         );
     }
-    let pip = Command::new(tmp.join("bin").join("python"))
-        .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"])
-        .args(pip_args)
-        .args(requirements)
-        .status()
-        .context("cannot run pip in the new environment")?;
-    if !pip.success() {
+    if !pip_install(&tmp.join("bin").join("python"), pip_args, requirements)? {
         let _ = std::fs::remove_dir_all(&tmp);
         bail!(
             "`pip install {}` failed: check that PyPI is reachable (or set PIP_INDEX_URL to a mirror) and that there is disk space in {}",
@@ -123,12 +117,7 @@ pub fn add(venv: &Venv, name: &str, requirements: &[&str]) -> Result<()> {
         return Ok(());
     }
     eprintln!("frontier: adding {} to the Python environment {}", requirements.join(", "), venv.root.display());
-    let pip = Command::new(venv.python())
-        .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"])
-        .args(requirements)
-        .status()
-        .context("cannot run pip in the environment")?;
-    if !pip.success() {
+    if !pip_install(&venv.python(), &[], requirements)? {
         bail!(
             "`pip install {}` failed in {}: check that PyPI is reachable (or set PIP_INDEX_URL to a mirror) and that there is disk space",
             requirements.join(" "),
@@ -136,6 +125,18 @@ pub fn add(venv: &Venv, name: &str, requirements: &[&str]) -> Result<()> {
         );
     }
     std::fs::write(&marker, &wanted).with_context(|| format!("cannot write {}", marker.display()))
+}
+
+/// Runs `python -m pip install` of `requirements` with `pip_args`, its output
+/// shown; whether it succeeded.
+fn pip_install(python: &Path, pip_args: &[&str], requirements: &[&str]) -> Result<bool> {
+    let status = Command::new(python)
+        .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"])
+        .args(pip_args)
+        .args(requirements)
+        .status()
+        .with_context(|| format!("cannot run pip with {}", python.display()))?;
+    Ok(status.success())
 }
 
 /// Where [`add`] records the set `name`.

@@ -19,6 +19,11 @@ pub(super) fn cells(states: &[f32], m: usize) -> HashSet<(usize, usize)> {
     states.chunks_exact(2).map(|p| (cell(p[0]), cell(p[1]))).collect()
 }
 
+/// The centre of cell `k` (row-major, `x` fastest) of an `m × m` grid over the box.
+pub(super) fn cell_centre(k: usize, m: usize) -> Vec2 {
+    Vec2::new(((k % m) as f32 + 0.5) / m as f32, ((k / m) as f32 + 0.5) / m as f32)
+}
+
 /// What a deployment collected.
 pub struct Deployment {
     /// The transitions of every episode up to its end.
@@ -98,12 +103,7 @@ pub fn deploy(
 /// where the bound holds: it is checked where the data are and where they are not.
 pub(super) fn bound_hit_rate(config: &LoopConfig, model: &Model) -> f64 {
     let m = config.check_per_axis;
-    let held = (0..m * m)
-        .filter(|&k| {
-            let s = Vec2::new(((k % m) as f32 + 0.5) / m as f32, ((k / m) as f32 + 0.5) / m as f32);
-            bound_holds(model, &config.world, s)
-        })
-        .count();
+    let held = (0..m * m).filter(|&k| bound_holds(model, &config.world, cell_centre(k, m))).count();
     held as f64 / (m * m) as f64
 }
 
@@ -117,7 +117,7 @@ pub(super) fn measure(
     hit: f64,
 ) -> RoundMetrics {
     let m = config.area_cells;
-    let centers = (0..m * m).map(|k| Vec2::new(((k % m) as f32 + 0.5) / m as f32, ((k / m) as f32 + 0.5) / m as f32));
+    let centers = (0..m * m).map(|k| cell_centre(k, m));
     let (mut known, mut error) = (0usize, 0.0_f64);
     for s in centers {
         known += (model.u.value(&s.to_array()) < config.u_mid) as usize;

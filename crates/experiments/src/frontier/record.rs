@@ -2,7 +2,6 @@
 
 use std::path::Path;
 
-use glam::Vec2;
 use oracle::{LevelSetGrid, extract_level_set};
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use rerun::blueprint::{ContainerLike, Horizontal, Spatial2DView, TimeSeriesView, Vertical};
@@ -56,8 +55,7 @@ pub fn write(path: &Path, name: &str, config: &LoopConfig, designs: &[(&str, &[R
     let layout = opening_at_the_end(root, "round");
     send_layout(&rec, layout, &charts)?;
     let cells = 64;
-    let center =
-        |k: usize| Vec2::new(((k % cells) as f32 + 0.5) / cells as f32, ((k / cells) as f32 + 0.5) / cells as f32);
+    let center = |k: usize| super::deploy::cell_centre(k, cells);
     let top = (0..cells * cells).map(|k| config.world.drift(center(k)).length()).fold(f32::MIN_POSITIVE, f32::max);
     const SERIES: [[u8; 3]; 3] = [[214, 39, 40], [31, 119, 180], [44, 160, 44]];
     for (i, (design, rounds)) in designs.iter().enumerate() {
