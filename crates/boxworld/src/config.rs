@@ -17,6 +17,28 @@ pub enum Dynamics {
     Real,
 }
 
+/// Where the rotation `W` of the vector-field reward comes from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rotation {
+    /// The reward's own `W`, the same in every episode.
+    #[default]
+    Fixed,
+    /// Each episode draws a rotation plane, spanned by an orthonormal pair `(u, v)`
+    /// uniformly distributed over the planes through the origin, and the reward uses
+    /// `W = u vᵀ − v uᵀ` in place of its own `W`; the observation carries the
+    /// `d(d − 1)/2` entries `W[i][j]`, `i < j`, so that a policy can be conditioned
+    /// on its rotation (`π(a | s, W)`). [`crate::Batch::set_planes`] fixes the planes
+    /// instead, for a deployment that cycles through a chosen set.
+    PerEpisode,
+}
+
+impl Rotation {
+    fn is_fixed(&self) -> bool {
+        *self == Self::Fixed
+    }
+}
+
 /// The task: what the base reward is and whether the goal ends an episode.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -211,20 +233,32 @@ impl Default for MonitorConfig {
 /// that fills the memory (each evaluation keeps every step of every episode).
 pub const MAX_HORIZON: u32 = 1 << 16;
 
+/// The largest state dimension a config may ask for (a rotation-conditioned
+/// observation grows with `d²`).
+pub const MAX_DIM: usize = 8;
+
+fn is_planar(d: &usize) -> bool {
+    *d == 2
+}
+
 /// The box world of the paper's appendix with the numbers of `docs/design.md`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BoxWorldConfig {
+    /// Dimension `d` of the state `[0, 1]^d` and the action `[−limit, limit]^d`
+    /// (2 to [`MAX_DIM`]; the goal-directed task and a drift are 2-D only).
+    #[serde(skip_serializing_if = "is_planar")]
+    pub dim: usize,
     /// Pure exploration or goal-directed.
     pub task: TaskConfig,
     /// Episode length `H` (steps, at most [`MAX_HORIZON`]); reaching it is
     /// reported as `truncated`.
     pub horizon: u32,
-    /// Lower corner of the start region.
-    pub start_lo: [f32; 2],
-    /// Upper corner of the start region.
-    pub start_hi: [f32; 2],
-    /// Actions are clipped to `[−limit, limit]²`.
+    /// Lower corner of the start region (`d` coordinates).
+    pub start_lo: Vec<f32>,
+    /// Upper corner of the start region (`d` coordinates).
+    pub start_hi: Vec<f32>,
+    /// Actions are clipped to `[−limit, limit]^d`.
     pub action_limit: f32,
     /// Standard deviation of the simulator's noise per axis.
     pub noise_std: f32,
@@ -238,15 +272,19 @@ pub struct BoxWorldConfig {
     pub bootstrap_at_horizon: BootstrapAtHorizon,
     /// Thresholds of the episode statistics.
     pub monitor: MonitorConfig,
+    /// The reward's rotation: fixed, or a plane drawn each episode.
+    #[serde(skip_serializing_if = "Rotation::is_fixed")]
+    pub rotation: Rotation,
 }
 
 impl Default for BoxWorldConfig {
     fn default() -> Self {
         Self {
+            dim: 2,
             task: TaskConfig::PureExploration,
             horizon: 60,
-            start_lo: [0.05, 0.05],
-            start_hi: [0.2, 0.2],
+            start_lo: vec![0.05, 0.05],
+            start_hi: vec![0.2, 0.2],
             action_limit: 0.1,
             noise_std: 0.01,
             real_noise_kappa: 0.05,
@@ -254,6 +292,7 @@ impl Default for BoxWorldConfig {
             time_embedding: TimeEmbedding::None,
             bootstrap_at_horizon: BootstrapAtHorizon::Auto,
             monitor: MonitorConfig::default(),
+            rotation: Rotation::Fixed,
         }
     }
 }
@@ -268,9 +307,19 @@ fn finite_at_least(field: &str, x: f32, min: f32, strict: bool) -> Result<(), Bo
 }
 
 impl BoxWorldConfig {
-    /// Length of one observation: 2 plus the time embedding.
+    /// Length of one observation: the state's `d`, the time embedding, and with a
+    /// rotation per episode the `d(d − 1)/2` entries of its `W`.
     pub fn obs_dim(&self) -> usize {
-        2 + self.time_embedding.len()
+        self.dim + self.time_embedding.len() + self.rotation_obs_len()
+    }
+
+    /// How many entries of the episode's `W` the observation carries (0 unless the
+    /// rotation is drawn per episode).
+    pub fn rotation_obs_len(&self) -> usize {
+        match self.rotation {
+            Rotation::Fixed => 0,
+            Rotation::PerEpisode => self.dim * (self.dim - 1) / 2,
+        }
     }
 
     /// Whether a learner should bootstrap through the horizon, `auto` resolved.
@@ -291,7 +340,26 @@ impl BoxWorldConfig {
                 self.horizon,
             ));
         }
-        for axis in 0..2 {
+        if !(2..=MAX_DIM).contains(&self.dim) {
+            return Err(BoxWorldError::field("dim", format!("a dimension from 2 to {MAX_DIM}"), self.dim));
+        }
+        for (name, corner) in [("start_lo", &self.start_lo), ("start_hi", &self.start_hi)] {
+            if corner.len() != self.dim {
+                return Err(BoxWorldError::field(
+                    name,
+                    format!("{} coordinates, one per dimension (dim = {})", self.dim, self.dim),
+                    corner.len(),
+                ));
+            }
+        }
+        if self.dim != 2 && self.task != TaskConfig::PureExploration {
+            return Err(BoxWorldError::field(
+                "task",
+                format!("pure_exploration: the goal-directed task is 2-dimensional, and dim = {}", self.dim),
+                "goal_directed",
+            ));
+        }
+        for axis in 0..self.dim {
             let (lo, hi) = (self.start_lo[axis], self.start_hi[axis]);
             if !(lo.is_finite() && (0.0..=1.0).contains(&lo)) {
                 return Err(BoxWorldError::field(format!("start_lo[{axis}]"), "a number in [0, 1]", lo));

@@ -23,7 +23,7 @@ pub enum BoxWorldError {
     InvalidAction {
         /// Index of the environment.
         env: usize,
-        /// 0 for x, 1 for y.
+        /// The axis (0 for x, 1 for y, …).
         component: usize,
         /// The value given.
         value: f32,
@@ -38,9 +38,14 @@ pub enum BoxWorldError {
         /// Actual length.
         got: usize,
     },
-    /// The oracle is not 2-dimensional.
-    #[error("the box world is 2-dimensional, the oracle is {0}-dimensional")]
-    OracleDimension(usize),
+    /// The oracle's dimension is not the world's.
+    #[error("the box world is {world}-dimensional (its `dim`), the oracle is {oracle}-dimensional")]
+    OracleDimension {
+        /// The oracle's dimension.
+        oracle: usize,
+        /// The world's `dim`.
+        world: usize,
+    },
     /// Building the shaping reward failed.
     #[error(transparent)]
     Shaping(#[from] ShapingError),

@@ -12,7 +12,10 @@ mod rng;
 
 pub use batch::{Batch, BatchState, ENV_CHUNK, EpisodeStats};
 pub use behaviour::{Rect, RegionWalk};
-pub use config::{BootstrapAtHorizon, BoxWorldConfig, Dynamics, MAX_HORIZON, MonitorConfig, TaskConfig, TimeEmbedding};
+pub use config::{
+    BootstrapAtHorizon, BoxWorldConfig, Dynamics, MAX_DIM, MAX_HORIZON, MonitorConfig, Rotation, TaskConfig,
+    TimeEmbedding,
+};
 pub use dataset::{DatasetError, Transitions};
 pub use drift::Drift;
 pub use error::BoxWorldError;
@@ -21,3 +24,5 @@ pub use rng::RngState;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_dim;

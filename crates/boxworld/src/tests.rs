@@ -374,8 +374,8 @@ fn bad_input_is_an_error_that_says_what_was_wrong() {
     assert_eq!(field(BoxWorldConfig { noise_std: -0.1, ..d() }), "noise_std");
     assert_eq!(field(BoxWorldConfig { action_limit: 0.0, ..d() }), "action_limit");
     assert_eq!(field(BoxWorldConfig { real_noise_kappa: f32::NAN, ..d() }), "real_noise_kappa");
-    assert_eq!(field(BoxWorldConfig { start_lo: [0.3, 0.05], ..d() }), "start_hi[0]");
-    assert_eq!(field(BoxWorldConfig { start_lo: [-0.1, 0.05], ..d() }), "start_lo[0]");
+    assert_eq!(field(BoxWorldConfig { start_lo: vec![0.3, 0.05], ..d() }), "start_hi[0]");
+    assert_eq!(field(BoxWorldConfig { start_lo: vec![-0.1, 0.05], ..d() }), "start_lo[0]");
     assert_eq!(field(BoxWorldConfig { time_embedding: TimeEmbedding::Fourier(0), ..d() }), "time_embedding.fourier");
     let goal =
         TaskConfig::GoalDirected { center: [0.9, 0.9], radius: 0.0, progress: 10.0, step_penalty: 0.01, bonus: 20.0 };
@@ -389,7 +389,10 @@ fn bad_input_is_an_error_that_says_what_was_wrong() {
         other => panic!("{other:?}"),
     }
     let u3 = OracleConfig::Gaussian { center: vec![0.5; 3], sigma: 0.1, amplitude: 1.0 }.build().unwrap();
-    assert!(matches!(Batch::new(d(), u3, Shaping::None, 1, 0), Err(BoxWorldError::OracleDimension(3))));
+    assert!(matches!(
+        Batch::new(d(), u3, Shaping::None, 1, 0),
+        Err(BoxWorldError::OracleDimension { oracle: 3, world: 2 })
+    ));
 }
 
 #[test]
@@ -487,7 +490,7 @@ fn a_restored_batch_continues_exactly() {
 #[test]
 fn a_drift_moves_every_step_and_can_be_removed() {
     let mut b = batch(quiet(TaskConfig::PureExploration), ShapingConfig::None, 2);
-    b.set_drift(Some(Drift::sample(8, |s| Vec2::new(0.02, -0.01) * (1.0 + s.x)).unwrap()));
+    b.set_drift(Some(Drift::sample(8, |s| Vec2::new(0.02, -0.01) * (1.0 + s.x)).unwrap())).unwrap();
     b.reset_to(&[0.5, 0.5, 0.95, 0.2]).unwrap();
     b.step(&[0.05, 0.0, 0.1, 0.0]).unwrap();
     // d(0.5, 0.5) = (0.03, −0.015); the second reaches the wall at x = 1 (where the
@@ -497,7 +500,7 @@ fn a_drift_moves_every_step_and_can_be_removed() {
     let d = b.drift().unwrap().at(Vec2::new(0.95, 0.2));
     assert!((d.y + 0.0195).abs() < 2e-4);
     assert!((p[2] - 1.0).abs() < 1e-6 && (p[3] - (0.2 + d.y)).abs() < 1e-6, "{p:?}");
-    b.set_drift(None);
+    b.set_drift(None).unwrap();
     b.step(&[0.0, 0.0, 0.0, 0.0]).unwrap();
     assert!((b.positions()[0] - 0.58).abs() < 1e-5);
 }

@@ -70,7 +70,7 @@ fn the_calibrated_bound_on_the_simulators_error_holds_at_fresh_states_of_the_dat
     // Fresh states in the same region, from other streams.
     let env = BoxWorldConfig { time_embedding: TimeEmbedding::None, ..Default::default() };
     let mut batch = Batch::new(env, OracleConfig::default().build().unwrap(), Shaping::None, 32, 99).unwrap();
-    batch.set_drift(Some(world));
+    batch.set_drift(Some(world)).unwrap();
     let fresh = RegionWalk::new(config.dataset.region.clone(), 0.1, 98).unwrap().collect(&mut batch, 100).unwrap();
     let states: Vec<Vec2> = fresh.states().chunks_exact(2).map(|s| Vec2::new(s[0], s[1])).collect();
     let held = states.iter().filter(|&&s| frontier::bound_holds(&model, &config.world, s)).count();

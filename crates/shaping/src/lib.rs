@@ -9,7 +9,7 @@ mod vector_field;
 pub use baseline::{Pessimistic, StateIntrinsic};
 pub use config::{PlaneConfig, ShapingConfig, WConfig};
 pub use error::ShapingError;
-pub use skew::SkewMatrix;
+pub use skew::{SkewMatrix, check_plane, plane_bilinear};
 pub use vector_field::{Alignment, PlanarField, Terms, VectorField, alpha, beta, psi};
 
 use glam::Vec2;

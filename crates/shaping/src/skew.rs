@@ -109,6 +109,21 @@ impl SkewMatrix {
         Ok(Self { d, entries })
     }
 
+    /// The rotation in the plane spanned by orthonormal `u`, `v`: `W = u vᵀ − v uᵀ`
+    /// (a unit bivector; for `u = e_0`, `v = e_1` in 2-D it is [`SkewMatrix::planar`]).
+    /// `u` and `v` must have one length and be orthonormal to 1e-4.
+    pub fn from_plane(u: &[f32], v: &[f32]) -> Result<Self, ShapingError> {
+        check_plane(u, v)?;
+        let d = u.len();
+        let mut w = Self::zeros(d);
+        for i in 0..d {
+            for j in 0..d {
+                w.entries[i * d + j] = u[i] * v[j] - v[i] * u[j];
+            }
+        }
+        Ok(w)
+    }
+
     /// `−W`, which reverses the direction of the orbit.
     pub fn negated(&self) -> Self {
         Self { d: self.d, entries: self.entries.iter().map(|x| -x).collect() }
@@ -153,6 +168,38 @@ impl SkewMatrix {
         let w = self.entries[1];
         Vec2::new(w * g.y, -w * g.x)
     }
+}
+
+/// `⟨W·g, x⟩` for the plane rotation `W = u vᵀ − v uᵀ` of [`SkewMatrix::from_plane`],
+/// as `(u·x)(v·g) − (v·x)(u·g)`: four dot products, no matrix.
+#[inline]
+pub fn plane_bilinear(u: &[f32], v: &[f32], g: &[f32], x: &[f32]) -> f32 {
+    let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f32>();
+    dot(u, x) * dot(v, g) - dot(v, x) * dot(u, g)
+}
+
+/// Checks that `u` and `v` are an orthonormal pair of one dimension (to 1e-4).
+pub fn check_plane(u: &[f32], v: &[f32]) -> Result<(), ShapingError> {
+    if v.len() != u.len() {
+        return Err(ShapingError::field("v", format!("{} entries, as many as u", u.len()), v.len()));
+    }
+    check_dim(u.len())?;
+    for (name, x) in [("u", u), ("v", v)] {
+        if let Some(k) = x.iter().position(|c| !c.is_finite()) {
+            return Err(ShapingError::field(format!("{name}[{k}]"), "a finite number", x[k]));
+        }
+    }
+    let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f32>();
+    for (name, value, want) in [("|u|²", dot(u, u), 1.0), ("|v|²", dot(v, v), 1.0), ("u·v", dot(u, v), 0.0)] {
+        if (value - want).abs() > 1e-4 {
+            return Err(ShapingError::field(
+                name,
+                format!("{want} (u and v orthonormal, spanning the rotation plane)"),
+                value,
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn check_dim(d: usize) -> Result<(), ShapingError> {

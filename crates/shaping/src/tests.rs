@@ -197,6 +197,23 @@ fn skew_builders() {
     p.apply(&[1.0, 1.0, 1.0], &mut out);
     assert_eq!(out, [2.0, -2.5, 0.5]);
     assert_eq!(p.bilinear(&[1.0, 1.0, 1.0], &[1.0, 0.0, 0.0]), 2.0);
+    assert_eq!(SkewMatrix::from_plane(&[1.0, 0.0], &[0.0, 1.0]).unwrap(), SkewMatrix::planar());
+    let w = SkewMatrix::from_plane(&[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0]).unwrap();
+    assert_eq!(w, SkewMatrix::plane(3, 1, 2, 1.0).unwrap());
+    assert_eq!(plane_bilinear(&[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0], &[0.0, 0.0, 1.0], &[0.0, 1.0, 0.0]), 1.0);
+}
+
+#[test]
+fn a_rotation_plane_must_be_an_orthonormal_pair() {
+    let field = |u: &[f32], v: &[f32]| match SkewMatrix::from_plane(u, v) {
+        Err(ShapingError::InvalidField { field, .. }) => field,
+        other => panic!("expected a field error, got {other:?}"),
+    };
+    assert_eq!(field(&[1.0, 0.0], &[0.0, 1.0, 0.0]), "v");
+    assert_eq!(field(&[2.0, 0.0], &[0.0, 1.0]), "|u|²");
+    assert_eq!(field(&[1.0, 0.0], &[0.0, 0.5]), "|v|²");
+    assert_eq!(field(&[1.0, 0.0], &[0.6, 0.8]), "u·v");
+    assert_eq!(field(&[f32::NAN, 0.0], &[0.0, 1.0]), "u[0]");
 }
 
 #[test]

@@ -169,6 +169,23 @@ impl VectorField {
         let rotation = beta * self.w.bilinear(grad, delta);
         Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
     }
+
+    /// Both terms in any dimension, with the rotation `W = u vᵀ − v uᵀ` of the plane
+    /// spanned by orthonormal `u`, `v` in place of [`VectorField::w`]: the reward of a
+    /// policy conditioned on its rotation plane, which changes from episode to
+    /// episode. Equal to [`VectorField::terms`] with `w` =
+    /// [`SkewMatrix::from_plane`]`(u, v)` (to rounding).
+    #[inline]
+    pub fn terms_in_plane(&self, u: f32, grad: &[f32], u_next: f32, delta: &[f32], plane: (&[f32], &[f32])) -> Terms {
+        let d = u - self.u_mid;
+        let (t_abs, beta) = tanh_abs_and_complement(d);
+        let alignment = match self.alignment {
+            Alignment::Gradient => -t_abs.copysign(d) * grad.iter().zip(delta).map(|(g, x)| g * x).sum::<f32>(),
+            Alignment::PotentialDifference => psi(u, self.u_mid) - psi(u_next, self.u_mid),
+        };
+        let rotation = beta * crate::skew::plane_bilinear(plane.0, plane.1, grad, delta);
+        Terms { alignment: self.k_align * alignment, rotation: self.k_rot * rotation }
+    }
 }
 
 /// The 2-D vector-field reward with `W = [[0, w01], [−w01, 0]]`, a small `Copy`

@@ -40,6 +40,24 @@ fn step(d: usize) -> impl Strategy<Value = Vec<f32>> {
     })
 }
 
+/// An orthonormal pair `(u, v)` in `d ≥ 2` dimensions, by Gram–Schmidt from two
+/// random directions (rejected where they are nearly parallel).
+fn plane(d: usize) -> impl Strategy<Value = (Vec<f32>, Vec<f32>)> {
+    (prop::collection::vec(-1.0_f32..1.0, d), prop::collection::vec(-1.0_f32..1.0, d))
+        .prop_filter("two independent directions", |(a, b)| {
+            let (na, nb, ab) = (dot(a, a), dot(b, b), dot(a, b));
+            na > 1e-2 && nb > 1e-2 && na * nb - ab * ab > 1e-2 * na * nb
+        })
+        .prop_map(|(a, b)| {
+            let na = dot(&a, &a).sqrt();
+            let u: Vec<f32> = a.iter().map(|x| x / na).collect();
+            let ub = dot(&u, &b);
+            let v: Vec<f32> = b.iter().zip(&u).map(|(x, y)| x - ub * y).collect();
+            let nv = dot(&v, &v).sqrt();
+            (u, v.iter().map(|x| x / nv).collect())
+        })
+}
+
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -59,6 +77,33 @@ proptest! {
         let scale = dot(&g, &g) * w.as_slice().iter().fold(1.0_f32, |m, x| m.max(x.abs())) * d as f32;
         prop_assert!(dot(&g, &wg).abs() <= 1e-5 * scale.max(1e-12), "<g, Wg> = {}", dot(&g, &wg));
         prop_assert!(w.bilinear(&g, &g).abs() <= 1e-5 * scale.max(1e-12));
+    }
+
+    /// The rotation of a plane `(u, v)` is the skew matrix `u vᵀ − v uᵀ`: the reward
+    /// with the plane in place of `W` is the reward with that matrix, and its flow
+    /// is tangent to the level set (`⟨∇U, W_plane ∇U⟩ = 0`).
+    #[test]
+    fn a_rotation_plane_is_the_skew_matrix_it_spans(
+        (u, (pu, pv), s, delta, u_mid) in (2_usize..=5).prop_flat_map(|d| (bumps(d, 3), plane(d), prop::collection::vec(0.0_f32..1.0, d), step(d), 0.1_f32..0.9))
+    ) {
+        let d = u.dim();
+        let w = SkewMatrix::from_plane(&pu, &pv).unwrap();
+        for i in 0..d {
+            for j in 0..d {
+                prop_assert!((w.get(i, j) + w.get(j, i)).abs() <= 1e-7);
+            }
+        }
+        let field = VectorField::new(u_mid, w).unwrap().with_coefficients(1.5, 2.0).unwrap();
+        let mut g = vec![0.0; d];
+        let us = u.value_grad(&s, &mut g);
+        let by_matrix = field.terms(us, &g, 0.0, &delta);
+        let by_plane = field.terms_in_plane(us, &g, 0.0, &delta, (&pu, &pv));
+        let scale = dot(&g, &g).sqrt() * dot(&delta, &delta).sqrt();
+        prop_assert_eq!(by_matrix.alignment, by_plane.alignment);
+        prop_assert!((by_matrix.rotation - by_plane.rotation).abs() <= ROUNDING * scale.max(1e-6),
+            "rotation {} by the matrix, {} by the plane", by_matrix.rotation, by_plane.rotation);
+        let tangent = field.terms_in_plane(us, &g, 0.0, &g, (&pu, &pv)).rotation;
+        prop_assert!(tangent.abs() <= ROUNDING * dot(&g, &g).max(1e-12), "<g, W g> = {tangent}");
     }
 
     /// Theorem 1, claim 1: `|α(s)⟨∇U, Δs⟩ + Ψ(s') − Ψ(s)| ≤ (L_Ψ/2)‖Δs‖²`, with

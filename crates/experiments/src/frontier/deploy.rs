@@ -61,7 +61,7 @@ pub fn deploy(
     let env = BoxWorldConfig { dynamics: Dynamics::Simulator, ..env.clone() };
     let episodes = config.deploy_episodes;
     let mut batch = Batch::new(env.clone(), AnyOracle::Grid(model.u.clone()), Shaping::None, episodes, seed)?;
-    batch.set_drift(Some(world.clone()));
+    batch.set_drift(Some(world.clone()))?;
     let mut data = Transitions::new(2);
     let (mut unsafe_steps, mut bound_misses, mut successes) = (0, 0, 0);
     let mut paths: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();

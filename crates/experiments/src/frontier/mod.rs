@@ -136,7 +136,7 @@ pub fn first_dataset(config: &LoopConfig, world: &Drift, seed: u64) -> Result<Tr
         config.dataset.envs,
         stream_seed(seed, "d0-envs", 0),
     )?;
-    batch.set_drift(Some(world.clone()));
+    batch.set_drift(Some(world.clone()))?;
     let mut walk = RegionWalk::new(config.dataset.region.clone(), env.action_limit, stream_seed(seed, "d0-walk", 0))?;
     Ok(walk.collect(&mut batch, config.dataset.steps)?)
 }

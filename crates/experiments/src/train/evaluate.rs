@@ -71,7 +71,7 @@ impl EvalRun {
             n,
             stream_seed(run.train.seed, "eval", 0),
         )?;
-        batch.set_drift(experiment.drift(dynamics));
+        batch.set_drift(experiment.drift(dynamics))?;
         let states: Vec<Vec<Vec2>> = batch.positions().chunks(2).map(|p| vec![Vec2::new(p[0], p[1])]).collect();
         let obs = batch.obs().to_vec();
         Ok(Self { batch, obs, states, steps: vec![Vec::new(); n], ended: vec![None; n] })

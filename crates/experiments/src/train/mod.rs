@@ -267,7 +267,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
     let seed_of = |e: &Experiment| (e.config().train.seed, e.config().learner.seed);
     let env_seeds: Vec<u64> = experiments.iter().map(|e| stream_seed(seed_of(e).0, "envs", 0)).collect();
     let mut batch = Batch::with_seeds(run.env.clone(), head.oracle().clone(), head.shaping().clone(), n, &env_seeds)?;
-    batch.set_drift(head.drift(Dynamics::Simulator));
+    batch.set_drift(head.drift(Dynamics::Simulator))?;
     let od = batch.obs_dim();
     let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(members.len());
     let (mut sacs, mut replays, mut states, mut envs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());

@@ -5,6 +5,13 @@
 //! arrays: noise (one RNG stream per environment, vectorised Box–Muller), dynamics,
 //! the oracle at the new states (the oracle's vectorised chunk kernel), rewards and
 //! statistics, then observations and autoreset.
+//!
+//! The 2-D world with a fixed rotation, the paper's, steps through SIMD kernels
+//! compiled for each CPU level; every other world (`d > 2`, or a rotation plane
+//! drawn per episode) through the plain loops of `general`, the same phases in the
+//! same order.
+
+mod general;
 
 use std::cell::RefCell;
 
@@ -13,12 +20,12 @@ use oracle::{AnyOracle, Oracle};
 use rand::RngExt;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use shaping::{Shaping, TransitionLoop};
+use shaping::{Shaping, TransitionLoop, check_plane};
 
 use crate::error::check_len;
 use crate::noise::{Draw, standard_normals};
 use crate::rng::{self, Group, LANES, RngState};
-use crate::{BoxWorldConfig, BoxWorldError, Drift, Dynamics, Kernel, TaskConfig};
+use crate::{BoxWorldConfig, BoxWorldError, Drift, Dynamics, Kernel, Rotation, TaskConfig};
 
 /// Environments per rayon task. Chunks are fixed, so the work split — and with one
 /// RNG per environment, every number — is the same on any thread count. A multiple
@@ -62,14 +69,21 @@ fn pad_rng(index: usize) -> RngState {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BatchState {
-    /// `N × 2` positions.
+    /// `N × d` positions.
     pub pos: Vec<f32>,
     /// `U` at each position.
     pub u: Vec<f32>,
-    /// `∂U/∂x` at each position.
+    /// `∂U/∂x` at each position (the 2-D world with a fixed rotation; empty otherwise).
     pub gx: Vec<f32>,
-    /// `∂U/∂y` at each position.
+    /// `∂U/∂y` at each position (as `gx`).
     pub gy: Vec<f32>,
+    /// `∇U` at each position, `N × d` (every other world; empty in the one of `gx`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub grad: Vec<f32>,
+    /// Each environment's rotation plane `(u, v)`, `N × 2d` (with a rotation drawn per
+    /// episode; empty otherwise).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plane: Vec<f32>,
     /// Steps into the current episode.
     pub t: Vec<u32>,
     /// Each environment's random stream (xoshiro256++).
@@ -89,6 +103,8 @@ impl BatchState {
             u: Vec::new(),
             gx: Vec::new(),
             gy: Vec::new(),
+            grad: Vec::new(),
+            plane: Vec::new(),
             t: Vec::new(),
             rng: Vec::new(),
             episode: Vec::new(),
@@ -99,6 +115,8 @@ impl BatchState {
             all.u.extend_from_slice(&p.u);
             all.gx.extend_from_slice(&p.gx);
             all.gy.extend_from_slice(&p.gy);
+            all.grad.extend_from_slice(&p.grad);
+            all.plane.extend_from_slice(&p.plane);
             all.t.extend_from_slice(&p.t);
             all.rng.extend_from_slice(&p.rng);
             all.episode.extend_from_slice(&p.episode);
@@ -116,17 +134,20 @@ impl BatchState {
     pub fn slice(&self, start: usize, len: usize) -> BatchState {
         let n = self.u.len();
         assert!(start + len <= n, "environments {start}..{} of a state of {n}", start + len);
-        let od = self.obs.len() / n.max(1);
+        let per_env = |v: &[f32]| v.len() / n.max(1);
+        let cut = |v: &[f32]| v[per_env(v) * start..per_env(v) * (start + len)].to_vec();
         let r = start..start + len;
         BatchState {
-            pos: self.pos[2 * start..2 * (start + len)].to_vec(),
+            pos: cut(&self.pos),
             u: self.u[r.clone()].to_vec(),
-            gx: self.gx[r.clone()].to_vec(),
-            gy: self.gy[r.clone()].to_vec(),
+            gx: cut(&self.gx),
+            gy: cut(&self.gy),
+            grad: cut(&self.grad),
+            plane: cut(&self.plane),
             t: self.t[r.clone()].to_vec(),
             rng: self.rng[r.clone()].to_vec(),
             episode: self.episode[r].to_vec(),
-            obs: self.obs[od * start..od * (start + len)].to_vec(),
+            obs: cut(&self.obs),
         }
     }
 }
@@ -139,6 +160,9 @@ struct Envs<'a> {
     u: &'a mut [f32],
     gx: &'a mut [f32],
     gy: &'a mut [f32],
+    /// `∇U`, `N × d`, and the rotation planes, `N × 2d`, where the world has them.
+    grad: &'a mut [f32],
+    plane: &'a mut [f32],
     t: &'a mut [u32],
     /// The streams of these environments, `LANES` per group (the last group may
     /// hold lanes past the end).
@@ -180,12 +204,15 @@ impl<'a> Sums<'a> {
 impl<'a> Envs<'a> {
     /// Environments `..k` and `k..`, `k` a multiple of the streams' groups of
     /// [`LANES`].
-    fn split_at(self, k: usize, obs_dim: usize) -> (Self, Self) {
+    fn split_at(self, k: usize, l: Layout) -> (Self, Self) {
         debug_assert!(k.is_multiple_of(LANES));
-        let (pos0, pos1) = self.pos.split_at_mut(2 * k);
+        let obs_dim = l.obs;
+        let (pos0, pos1) = self.pos.split_at_mut(l.dim * k);
         let (u0, u1) = self.u.split_at_mut(k);
-        let (gx0, gx1) = self.gx.split_at_mut(k);
-        let (gy0, gy1) = self.gy.split_at_mut(k);
+        let (gx0, gx1) = self.gx.split_at_mut(l.planar_grad * k);
+        let (gy0, gy1) = self.gy.split_at_mut(l.planar_grad * k);
+        let (grad0, grad1) = self.grad.split_at_mut(l.grad * k);
+        let (plane0, plane1) = self.plane.split_at_mut(l.plane * k);
         let (t0, t1) = self.t.split_at_mut(k);
         let (rng0, rng1) = self.rng.split_at_mut(k / LANES);
         let (sums0, sums1) = self.sums.split_at(k);
@@ -203,6 +230,8 @@ impl<'a> Envs<'a> {
                 u: u0,
                 gx: gx0,
                 gy: gy0,
+                grad: grad0,
+                plane: plane0,
                 t: t0,
                 rng: rng0,
                 sums: sums0,
@@ -220,6 +249,8 @@ impl<'a> Envs<'a> {
                 u: u1,
                 gx: gx1,
                 gy: gy1,
+                grad: grad1,
+                plane: plane1,
                 t: t1,
                 rng: rng1,
                 sums: sums1,
@@ -234,6 +265,38 @@ impl<'a> Envs<'a> {
             },
         )
     }
+}
+
+/// How many values each environment has in the arrays of a batch whose length
+/// depends on the world: positions, `gx`/`gy`, `∇U`, planes and observations.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    dim: usize,
+    planar_grad: usize,
+    grad: usize,
+    plane: usize,
+    obs: usize,
+}
+
+impl Layout {
+    fn of(config: &BoxWorldConfig) -> Self {
+        let d = config.dim;
+        let fast = is_fast(config);
+        let per_episode = config.rotation == Rotation::PerEpisode;
+        Self {
+            dim: d,
+            planar_grad: usize::from(fast),
+            grad: if fast { 0 } else { d },
+            plane: if per_episode { 2 * d } else { 0 },
+            obs: config.obs_dim(),
+        }
+    }
+}
+
+/// Whether a world steps through the 2-D SIMD kernels: the paper's 2-D world with a
+/// fixed rotation.
+fn is_fast(config: &BoxWorldConfig) -> bool {
+    config.dim == 2 && config.rotation == Rotation::Fixed
 }
 
 /// Per-thread working arrays of one chunk, allocated once per thread.
@@ -276,20 +339,38 @@ struct Model<'a> {
     drift: Option<&'a Drift>,
     inv_scale: f32,
     obs_dim: usize,
+    /// The rotation planes a deployment fixed (see [`Batch::set_planes`]).
+    plane_set: Option<&'a [f32]>,
 }
 
 impl<'a> Model<'a> {
     /// Borrows the parts of a batch that every environment reads (a free constructor,
     /// so that the batch's buffers stay free to borrow mutably beside it).
-    fn new(config: &'a BoxWorldConfig, oracle: &'a AnyOracle, shaping: &'a Shaping, drift: Option<&'a Drift>) -> Self {
-        Self { config, oracle, shaping, drift, inv_scale: 1.0 / oracle.scale(), obs_dim: config.obs_dim() }
+    fn new(
+        config: &'a BoxWorldConfig,
+        oracle: &'a AnyOracle,
+        shaping: &'a Shaping,
+        drift: Option<&'a Drift>,
+        plane_set: Option<&'a [f32]>,
+    ) -> Self {
+        Self { config, oracle, shaping, drift, inv_scale: 1.0 / oracle.scale(), obs_dim: config.obs_dim(), plane_set }
+    }
+
+    /// Starts an episode in environment `k` (see [`Model::start`] and
+    /// [`Model::start_general`]).
+    fn begin(&self, e: &mut Envs<'_>, k: usize, s: Option<&[f32]>) {
+        if is_fast(self.config) {
+            self.start(e, k, s.map(|p| Vec2::new(p[0], p[1])));
+        } else {
+            self.start_general(e, k, s);
+        }
     }
 
     /// Puts environment `k` at the start of an episode at `s` (or a uniform draw from
     /// the start region) and writes its first observation.
     fn start(&self, e: &mut Envs<'_>, k: usize, s: Option<Vec2>) {
         let s = s.unwrap_or_else(|| {
-            let (lo, hi) = (self.config.start_lo, self.config.start_hi);
+            let (lo, hi) = (&self.config.start_lo, &self.config.start_hi);
             let mut rng = e.rng[k / LANES].lane(k % LANES);
             let x = if lo[0] < hi[0] { rng.random_range(lo[0]..hi[0]) } else { lo[0] };
             let y = if lo[1] < hi[1] { rng.random_range(lo[1]..hi[1]) } else { lo[1] };
@@ -316,6 +397,10 @@ impl<'a> Model<'a> {
     /// must support (`Batch` only ever holds such a kernel).
     fn step(&self, e: Envs<'_>, actions: &[f32], kernel: Kernel) {
         debug_assert!(kernel.is_supported());
+        if !is_fast(self.config) {
+            general::SCRATCH.with_borrow_mut(|sc| self.step_general(e, actions, sc));
+            return;
+        }
         SCRATCH.with_borrow_mut(|sc| match kernel {
             // SAFETY: the CPU supports the kernel's target features (checked when the
             // batch's kernel was set).
@@ -514,18 +599,18 @@ impl<B: Fn(Vec2, Vec2) -> (f32, bool)> TransitionLoop for RewardLoop<'_, '_, '_,
 /// Steps `e` in chunks of [`ENV_CHUNK`] environments, halving the run at a chunk
 /// boundary for rayon until one chunk is left: the chunks, and so every number, are
 /// the same on any thread count.
-fn step_chunks(model: &Model<'_>, e: Envs<'_>, actions: &[f32], kernel: Kernel, obs_dim: usize) {
+fn step_chunks(model: &Model<'_>, e: Envs<'_>, actions: &[f32], kernel: Kernel, layout: Layout) {
     let n = e.u.len();
     if n <= ENV_CHUNK {
         model.step(e, actions, kernel);
         return;
     }
     let mid = n.div_ceil(ENV_CHUNK) / 2 * ENV_CHUNK;
-    let (first, second) = e.split_at(mid, obs_dim);
-    let (a_first, a_second) = actions.split_at(2 * mid);
+    let (first, second) = e.split_at(mid, layout);
+    let (a_first, a_second) = actions.split_at(layout.dim * mid);
     rayon::join(
-        || step_chunks(model, first, a_first, kernel, obs_dim),
-        || step_chunks(model, second, a_second, kernel, obs_dim),
+        || step_chunks(model, first, a_first, kernel, layout),
+        || step_chunks(model, second, a_second, kernel, layout),
     );
 }
 
@@ -575,7 +660,7 @@ struct Transitions<'a> {
 
 /// A batch of `N` box-world environments.
 ///
-/// Flat, preallocated buffers: observations `N × obs_dim`, actions `N × 2`, rewards
+/// Flat, preallocated buffers: observations `N × obs_dim`, actions `N × d`, rewards
 /// and flags `N`; a step allocates nothing. Autoreset is same-step: after the step
 /// that ends an episode, [`Batch::obs`] holds the new episode's first observation,
 /// [`Batch::final_obs`] the observation the old one ended in, and
@@ -589,6 +674,10 @@ pub struct Batch {
     u: Vec<f32>,
     gx: Vec<f32>,
     gy: Vec<f32>,
+    grad: Vec<f32>,
+    plane: Vec<f32>,
+    /// The rotation planes of a deployment (see [`Batch::set_planes`]).
+    plane_set: Option<Vec<f32>>,
     t: Vec<u32>,
     rng: Vec<Group>,
     kernel: Kernel,
@@ -626,20 +715,32 @@ impl Batch {
         if n == 0 {
             return Err(BoxWorldError::field("n", "at least one environment", n));
         }
-        if oracle.dim() != 2 {
-            return Err(BoxWorldError::OracleDimension(oracle.dim()));
+        let d = config.dim;
+        if oracle.dim() != d {
+            return Err(BoxWorldError::OracleDimension { oracle: oracle.dim(), world: d });
         }
         if let Shaping::VectorField(v) = &shaping
-            && v.w.dim() != 2
+            && v.w.dim() != d
         {
-            return Err(shaping::ShapingError::Dimension { w: v.w.dim(), oracle: 2 }.into());
+            return Err(shaping::ShapingError::Dimension { w: v.w.dim(), oracle: d }.into());
         }
+        if config.rotation == Rotation::PerEpisode && !matches!(shaping, Shaping::VectorField(_)) {
+            return Err(BoxWorldError::field(
+                "rotation",
+                "\"fixed\" unless the shaping is the vector field (only its reward has a rotation)",
+                "per_episode",
+            ));
+        }
+        let l = Layout::of(&config);
         let od = config.obs_dim();
         let mut batch = Self {
-            pos: vec![0.0; 2 * n],
+            pos: vec![0.0; d * n],
             u: vec![0.0; n],
-            gx: vec![0.0; n],
-            gy: vec![0.0; n],
+            gx: vec![0.0; l.planar_grad * n],
+            gy: vec![0.0; l.planar_grad * n],
+            grad: vec![0.0; l.grad * n],
+            plane: vec![0.0; l.plane * n],
+            plane_set: None,
             t: vec![0; n],
             rng: rng::groups(&(0..n).map(|i| env_rng(seed, i)).collect::<Vec<_>>(), pad_rng),
             kernel: Kernel::preferred(),
@@ -688,12 +789,14 @@ impl Batch {
     /// The model and every buffer, split so they can be borrowed together.
     fn parts(&mut self) -> (Model<'_>, Envs<'_>) {
         (
-            Model::new(&self.config, &self.oracle, &self.shaping, self.drift.as_ref()),
+            Model::new(&self.config, &self.oracle, &self.shaping, self.drift.as_ref(), self.plane_set.as_deref()),
             Envs {
                 pos: &mut self.pos,
                 u: &mut self.u,
                 gx: &mut self.gx,
                 gy: &mut self.gy,
+                grad: &mut self.grad,
+                plane: &mut self.plane,
                 t: &mut self.t,
                 rng: &mut self.rng,
                 sums: Sums {
@@ -718,22 +821,23 @@ impl Batch {
     pub fn reset(&mut self) -> &[f32] {
         let (model, mut e) = self.parts();
         for k in 0..e.u.len() {
-            model.start(&mut e, k, None);
+            model.begin(&mut e, k, None);
         }
         self.after_reset();
         &self.obs
     }
 
-    /// Starts a new episode in every environment at the given positions (`N × 2`,
+    /// Starts a new episode in every environment at the given positions (`N × d`,
     /// inside the box): for evaluation from fixed starts and for tests.
     pub fn reset_to(&mut self, positions: &[f32]) -> Result<&[f32], BoxWorldError> {
-        check_len("positions", positions.len(), 2 * self.len())?;
+        let d = self.dim();
+        check_len("positions", positions.len(), d * self.len())?;
         if let Some(k) = positions.iter().position(|p| !(p.is_finite() && (0.0..=1.0).contains(p))) {
             return Err(BoxWorldError::field(format!("positions[{k}]"), "a coordinate in [0, 1]", positions[k]));
         }
         let (model, mut e) = self.parts();
-        for (k, p) in positions.chunks_exact(2).enumerate() {
-            model.start(&mut e, k, Some(Vec2::new(p[0], p[1])));
+        for (k, p) in positions.chunks_exact(d).enumerate() {
+            model.begin(&mut e, k, Some(p));
         }
         self.after_reset();
         Ok(&self.obs)
@@ -746,6 +850,8 @@ impl Batch {
             u: self.u.clone(),
             gx: self.gx.clone(),
             gy: self.gy.clone(),
+            grad: self.grad.clone(),
+            plane: self.plane.clone(),
             t: self.t.clone(),
             rng: rng::states(&self.rng, self.len()),
             episode: (0..self.len())
@@ -767,11 +873,27 @@ impl Batch {
     /// reset. Every length is checked before anything changes.
     pub fn restore(&mut self, state: BatchState) -> Result<(), BoxWorldError> {
         let n = self.len();
-        check_len("state.pos", state.pos.len(), 2 * n)?;
+        let l = Layout::of(&self.config);
+        check_len("state.pos", state.pos.len(), l.dim * n)?;
+        check_len("state.gx", state.gx.len(), l.planar_grad * n)?;
+        check_len("state.gy", state.gy.len(), l.planar_grad * n)?;
+        check_len("state.grad", state.grad.len(), l.grad * n)?;
+        check_len("state.plane", state.plane.len(), l.plane * n)?;
+        if l.plane > 0
+            && let Some((k, _)) = state
+                .plane
+                .chunks_exact(l.plane)
+                .enumerate()
+                .find(|(_, p)| check_plane(&p[..l.dim], &p[l.dim..]).is_err())
+        {
+            return Err(BoxWorldError::field(
+                format!("state.plane[{k}]"),
+                "an orthonormal pair (u, v) spanning a rotation plane",
+                &state.plane[k * l.plane..(k + 1) * l.plane],
+            ));
+        }
         for (name, len) in [
             ("state.u", state.u.len()),
-            ("state.gx", state.gx.len()),
-            ("state.gy", state.gy.len()),
             ("state.t", state.t.len()),
             ("state.rng", state.rng.len()),
             ("state.episode", state.episode.len()),
@@ -803,6 +925,8 @@ impl Batch {
             u: self.u,
             gx: self.gx,
             gy: self.gy,
+            grad: self.grad,
+            plane: self.plane,
             t: self.t,
             rng: _,
             episode: _,
@@ -822,7 +946,7 @@ impl Batch {
         self.episodes.fill(None);
     }
 
-    /// Steps every environment with `actions` (`N × 2`, finite; clipped to the
+    /// Steps every environment with `actions` (`N × d`, finite; clipped to the
     /// action limit). On an error nothing is stepped.
     ///
     /// A batch of more than [`ENV_CHUNK`] environments is stepped in chunks on
@@ -834,20 +958,21 @@ impl Batch {
     /// in four runs (`docs/performance.md`). The numbers are the same either way.
     pub fn step(&mut self, actions: &[f32]) -> Result<(), BoxWorldError> {
         let n = self.len();
-        check_len("actions", actions.len(), 2 * n)?;
-        let od = self.obs_dim();
+        let layout = Layout::of(&self.config);
+        let d = layout.dim;
+        check_len("actions", actions.len(), d * n)?;
         let kernel = self.kernel;
         let (model, e) = self.parts();
         // The check that every action is finite, and then the step. The check runs in
         // parallel only where it costs more than sharing it out.
         let check_and_step = || {
             let finite = if n >= 16 * ENV_CHUNK {
-                actions.par_chunks(2 * ENV_CHUNK).all(all_finite)
+                actions.par_chunks(d * ENV_CHUNK).all(all_finite)
             } else {
                 all_finite(actions)
             };
             if finite {
-                step_chunks(&model, e, actions, kernel, od);
+                step_chunks(&model, e, actions, kernel, layout);
             }
             finite
         };
@@ -857,7 +982,7 @@ impl Batch {
         let finite = if n > ENV_CHUNK { rayon::scope(|_| check_and_step()) } else { check_and_step() };
         if !finite {
             let k = actions.iter().position(|a| !a.is_finite()).expect("a value that is not finite");
-            return Err(BoxWorldError::InvalidAction { env: k / 2, component: k % 2, value: actions[k] });
+            return Err(BoxWorldError::InvalidAction { env: k / d, component: k % d, value: actions[k] });
         }
         Ok(())
     }
@@ -916,8 +1041,67 @@ impl Batch {
     /// Adds the drift `d(s)` to every step from now on (`None`: no drift, the
     /// default): a world the simulator does not know, or a simulator's learned
     /// correction.
-    pub fn set_drift(&mut self, drift: Option<Drift>) {
+    ///
+    /// A drift is a field over the 2-D box: an error for any other dimension, and
+    /// then nothing changes.
+    pub fn set_drift(&mut self, drift: Option<Drift>) -> Result<(), BoxWorldError> {
+        if drift.is_some() && self.dim() != 2 {
+            return Err(BoxWorldError::field(
+                "drift",
+                "none: a drift is 2-dimensional",
+                format!("dim = {}", self.dim()),
+            ));
+        }
         self.drift = drift;
+        Ok(())
+    }
+
+    /// Fixes the rotation planes of the episodes from the next reset on: environment
+    /// `k` uses plane `k mod M` of `planes` (`M × 2d`, each an orthonormal pair
+    /// `(u, v)`) in every episode, in place of a random draw; `None` goes back to
+    /// drawing. For a deployment that cycles a frozen policy through a chosen set of
+    /// planes. An error, before anything changes, unless the rotation is drawn per
+    /// episode and every plane is an orthonormal pair.
+    pub fn set_planes(&mut self, planes: Option<Vec<f32>>) -> Result<(), BoxWorldError> {
+        let width = 2 * self.dim();
+        if let Some(p) = &planes {
+            if self.config.rotation != Rotation::PerEpisode {
+                return Err(BoxWorldError::field(
+                    "rotation",
+                    "\"per_episode\" for a batch given rotation planes",
+                    "fixed",
+                ));
+            }
+            if p.is_empty() || !p.len().is_multiple_of(width) {
+                return Err(BoxWorldError::field(
+                    "planes",
+                    format!("one or more planes of {width} numbers (u then v, d = {} each)", self.dim()),
+                    format!("{} numbers", p.len()),
+                ));
+            }
+            for (k, pair) in p.chunks_exact(width).enumerate() {
+                if let Err(e) = check_plane(&pair[..width / 2], &pair[width / 2..]) {
+                    return Err(BoxWorldError::field(
+                        format!("planes[{k}]"),
+                        "an orthonormal pair (u, v)",
+                        e.to_string(),
+                    ));
+                }
+            }
+        }
+        self.plane_set = planes;
+        Ok(())
+    }
+
+    /// Each environment's rotation plane `(u, v)`, `N × 2d`: the current episode's
+    /// (empty unless the rotation is drawn per episode).
+    pub fn planes(&self) -> &[f32] {
+        &self.plane
+    }
+
+    /// The dimension `d` of states and actions.
+    pub fn dim(&self) -> usize {
+        self.config.dim
     }
 
     /// The drift added to every step, if any.
@@ -976,7 +1160,7 @@ impl Batch {
         &self.t
     }
 
-    /// Current positions `s`, `N × 2` (after autoreset).
+    /// Current positions `s`, `N × d` (after autoreset).
     pub fn positions(&self) -> &[f32] {
         &self.pos
     }
