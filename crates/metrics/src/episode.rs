@@ -63,6 +63,22 @@ pub enum MetricsError {
     /// The level set `U = U_mid` is empty in the unit square.
     #[error("the level set U = {0} is empty in [0, 1]²: coverage is undefined")]
     EmptyLevelSet(f32),
+    /// An argument or setting had a bad value.
+    #[error("invalid metrics argument `{field}`: expected {expected}, got {got}")]
+    InvalidField {
+        /// Name of the argument or setting.
+        field: String,
+        /// What a valid value looks like.
+        expected: String,
+        /// What was given.
+        got: String,
+    },
+}
+
+impl MetricsError {
+    pub(crate) fn field(field: impl Into<String>, expected: impl Into<String>, got: impl std::fmt::Debug) -> Self {
+        Self::InvalidField { field: field.into(), expected: expected.into(), got: format!("{got:?}") }
+    }
 }
 
 /// The metrics of one episode.
