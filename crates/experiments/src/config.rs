@@ -4,7 +4,7 @@
 //! (`train.n_envs: must be at least 1, got 0`).
 
 use boxworld::{BoxWorldConfig, MonitorConfig};
-use oracle::{AnyOracle, OracleConfig};
+use oracle::{AnyOracle, Oracle, OracleConfig};
 use sac_flow::SacConfig;
 use serde::{Deserialize, Serialize};
 use shaping::{Shaping, ShapingConfig, SkewMatrix};
@@ -125,8 +125,11 @@ pub(crate) struct Built {
     pub config: RunConfig,
     /// The reward.
     pub shaping: Shaping,
-    /// The metrics, with the oracle they own and its level set traced.
-    pub metrics: Metrics<AnyOracle>,
+    /// The oracle `U`.
+    pub oracle: AnyOracle,
+    /// The metrics of the plane, with the level set traced (`None` in a world of
+    /// another dimension, judged on its level surface by [`crate::surface`]).
+    pub metrics: Option<Metrics<AnyOracle>>,
     /// The exploration bonus, with what it needs of the oracle.
     pub bonus: crate::train::bonus::Bonus,
 }
@@ -272,18 +275,26 @@ impl RunConfig {
             Some(oracle) => oracle,
             None => run.oracle.build().map_err(ConfigError::of)?,
         };
-        let shaping = run.shaping.build(2).map_err(ConfigError::of)?;
+        let shaping = run.shaping.build(run.env.dim).map_err(ConfigError::of)?;
         run.check_fields()?;
-        let metrics = run.metrics_on(oracle, &rotation_of(&shaping))?;
-        let bonus = run.bonus.build(metrics.oracle())?;
-        Ok(Built { config: run, shaping, metrics, bonus })
+        if oracle.dim() != run.env.dim {
+            return Err(ConfigError::new(
+                "oracle",
+                format!("an oracle of env.dim = {} dimensions", run.env.dim),
+                format!("{} dimensions", oracle.dim()),
+            ));
+        }
+        let metrics =
+            if run.env.dim == 2 { Some(run.metrics_on(oracle.clone(), &rotation_of(&shaping))?) } else { None };
+        let bonus = run.bonus.build(&oracle)?;
+        Ok(Built { config: run, shaping, oracle, metrics, bonus })
     }
 
     /// [`RunConfig::resolved`] for a run whose oracle is learned later (the
     /// frontier loop's policies): every check but the oracle's and its level set's.
     pub(crate) fn resolved_without_oracle(self) -> Result<Self, ConfigError> {
         let run = self.shared_made_one()?;
-        run.shaping.build(2).map_err(ConfigError::of)?;
+        run.shaping.build(run.env.dim).map_err(ConfigError::of)?;
         run.check_fields()?;
         Ok(run)
     }
@@ -375,6 +386,24 @@ impl RunConfig {
         at_least("metrics.grid_resolution", m.grid_resolution, 2, limits::GRID)?;
         self.env.validate().map_err(ConfigError::of)?;
         self.learner.validate().map_err(ConfigError::of)?;
+        if self.env.dim != 2 {
+            // Beyond the plane the exploration bonuses and the constraint, built on
+            // grids over [0, 1]², do not apply, and the evaluation is the surface's
+            // at deployment.
+            if !self.bonus.is_none() {
+                return Err(ConfigError::new("bonus", "none in a world of env.dim ≠ 2", self.env.dim));
+            }
+            if !self.constraint.is_none() {
+                return Err(ConfigError::new("constraint", "none in a world of env.dim ≠ 2", self.env.dim));
+            }
+            if self.train.eval_every_updates != 0 {
+                return Err(ConfigError::new(
+                    "train.eval_every_updates",
+                    "0 in a world of env.dim ≠ 2 (its policies are judged on the level surface at deployment)",
+                    self.train.eval_every_updates,
+                ));
+            }
+        }
 
         let t = &self.train;
         at_least("train.n_envs", t.n_envs, 1, limits::ENVS)?;

@@ -14,6 +14,8 @@
 //!   does per design and seed);
 //! - [`frontier`]: the deploy → collect → retrain loop on a learned simulator and
 //!   oracle, with its own recording;
+//! - [`surface`]: the scenario beyond the plane, a level set that is a sphere:
+//!   deployments of frozen policies (cycling or drawing rotation planes) judged on it;
 //! - [`cli`]: what the two binaries share: the designs of a profile's folder, the
 //!   common arguments, their checks and how a finished run moves into place.
 //!
@@ -39,5 +41,6 @@ pub mod frontier;
 pub use ::metrics;
 pub mod output;
 pub mod run;
+pub mod surface;
 pub mod theory;
 pub mod train;

@@ -122,7 +122,7 @@ fn an_experiment_refuses_a_level_set_that_does_not_exist() {
     let mut run = tiny("vector_field");
     let experiment = Experiment::new(&run).unwrap();
     assert_eq!(experiment.config(), &run.clone().resolved().unwrap(), "the resolved config");
-    assert!(!experiment.metrics().level_set_samples().is_empty());
+    assert!(!experiment.metrics().unwrap().level_set_samples().is_empty());
     if let shaping::ShapingConfig::VectorField { u_mid, .. } = &mut run.shaping {
         *u_mid = 2.0;
     }

@@ -16,7 +16,7 @@
 //!   (in 2-D the `|v_t|` of the plane metrics); **parking index**: the share of in-band
 //!   transitions slower than 0.02 along the surface; **unsafe** and **band** as in 2-D.
 //! - **Orbit plane** of an episode: the span of the two principal directions of its
-//!   in-band states about the sphere's centre; **distinct planes**: how many planes a
+//!   in-band states about their mean (the plane of the circle they run along); **distinct planes**: how many planes a
 //!   set of episodes orbited in, two planes being one when their projections differ
 //!   by less than a tolerance ([`plane_distance`]).
 
@@ -407,30 +407,37 @@ impl<O: Oracle> SurfaceMetrics<O> {
     }
 
     /// The plane the in-band states of an episode orbit in: the top two principal
-    /// directions of `s − c`; `None` with fewer than three in-band states or where the
-    /// second direction carries under 1 % of the spread.
+    /// directions of those states about their own mean (so that a circle off the
+    /// sphere's equator, parallel to its plane, gives that plane); `None` with fewer
+    /// than three in-band states or where the second direction carries under 1 % of
+    /// the spread (or a standard deviation under 1e-4).
     pub fn orbit_plane(&self, states: &[f32]) -> Option<Plane> {
         let d = self.dim();
-        let mut cov = vec![0.0_f64; d * d];
-        let mut count = 0usize;
-        for s in states.chunks_exact(d) {
-            if (self.oracle.value(s) - self.u_mid).abs() > self.config.band {
-                continue;
+        let inside: Vec<&[f32]> =
+            states.chunks_exact(d).filter(|s| (self.oracle.value(s) - self.u_mid).abs() <= self.config.band).collect();
+        if inside.len() < 3 {
+            return None;
+        }
+        let mut mean = vec![0.0_f64; d];
+        for s in &inside {
+            for (m, x) in mean.iter_mut().zip(s.iter()) {
+                *m += f64::from(*x) / inside.len() as f64;
             }
-            count += 1;
-            let x: Vec<f64> = s.iter().zip(&self.center).map(|(a, c)| f64::from(a - c)).collect();
+        }
+        let mut cov = vec![0.0_f64; d * d];
+        for s in &inside {
+            let x: Vec<f64> = s.iter().zip(&mean).map(|(a, m)| f64::from(*a) - m).collect();
             for i in 0..d {
                 for j in 0..d {
                     cov[i * d + j] += x[i] * x[j];
                 }
             }
         }
-        if count < 3 {
-            return None;
-        }
         let (values, mut vectors) = symmetric_eigen(cov, d);
         let total: f64 = values.iter().map(|v| v.max(0.0)).sum();
-        if total <= 0.0 || values[1] < 0.01 * total {
+        // A second direction with under 1 % of the spread, or a spread of under 1e-4
+        // (rounding), spans no plane.
+        if values[1] < 0.01 * total || values[1] < 1e-8 * inside.len() as f64 {
             return None;
         }
         let v = vectors.swap_remove(1);

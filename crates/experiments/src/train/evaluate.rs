@@ -28,6 +28,8 @@ pub fn evaluate_all(
     if experiments.len() != agents {
         return Err(RunError::Batch(format!("{} evaluations for learners of {agents} agents", experiments.len())));
     }
+    // The plane's metrics, before any step (an error in a world of another dimension).
+    let metrics: Vec<&Metrics<AnyOracle>> = experiments.iter().map(|e| e.metrics()).collect::<Result<_, _>>()?;
     let mut runs: Vec<EvalRun> = experiments.iter().map(|e| EvalRun::new(e, dynamics)).collect::<Result<_, _>>()?;
     let horizon = experiments.iter().map(|e| e.config().env.horizon).max().unwrap_or(0);
     let mut obs: Vec<f32> = Vec::new();
@@ -41,12 +43,12 @@ pub fn evaluate_all(
             sac_flow::guarded("acting", || Sac::act_each(learners, &obs, policy == EvalPolicy::Deterministic))?;
         let mut at = 0;
         for r in &mut runs {
-            let len = r.obs.len() / r.batch.obs_dim() * 2;
+            let len = r.obs.len() / r.batch.obs_dim() * r.batch.dim();
             r.step(&actions[at..at + len])?;
             at += len;
         }
     }
-    Ok(Some(runs.into_iter().zip(experiments).map(|(r, e)| r.finish(e.metrics())).collect()))
+    Ok(Some(runs.into_iter().zip(metrics).map(|(r, m)| r.finish(m)).collect()))
 }
 
 /// One experiment's evaluation in progress.

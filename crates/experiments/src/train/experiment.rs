@@ -19,7 +19,8 @@ use crate::metrics::Metrics;
 pub struct Experiment {
     pub(super) config: RunConfig,
     shaping: Shaping,
-    metrics: Metrics<AnyOracle>,
+    oracle: AnyOracle,
+    metrics: Option<Metrics<AnyOracle>>,
     bonus: Bonus,
     pub(super) world: World,
 }
@@ -39,15 +40,15 @@ impl Experiment {
     /// Resolves and checks `run` (as [`RunConfig::resolved`] does) and builds it,
     /// each part once.
     pub fn new(run: &RunConfig) -> Result<Self, RunError> {
-        let Built { config, shaping, metrics, bonus } = run.clone().build_on(None)?;
-        Ok(Self { config, shaping, metrics, bonus, world: World::default() })
+        let Built { config, shaping, oracle, metrics, bonus } = run.clone().build_on(None)?;
+        Ok(Self { config, shaping, oracle, metrics, bonus, world: World::default() })
     }
 
     /// The run of `run` on another oracle than its config's (a learned `U`, for
     /// example), in `world`; `run.oracle` is not used.
     pub fn with_world(run: &RunConfig, oracle: AnyOracle, world: World) -> Result<Self, RunError> {
-        let Built { config, shaping, metrics, bonus } = run.clone().build_on(Some(oracle))?;
-        Ok(Self { config, shaping, metrics, bonus, world })
+        let Built { config, shaping, oracle, metrics, bonus } = run.clone().build_on(Some(oracle))?;
+        Ok(Self { config, shaping, oracle, metrics, bonus, world })
     }
 
     /// The same run with another seed (`train.seed` and `learner.seed`): nothing
@@ -73,7 +74,7 @@ impl Experiment {
 
     /// The uncertainty oracle `U`.
     pub fn oracle(&self) -> &AnyOracle {
-        self.metrics.oracle()
+        &self.oracle
     }
 
     /// The shaping reward of the run's design.
@@ -86,9 +87,16 @@ impl Experiment {
         &self.bonus
     }
 
-    /// The metrics, with the level set traced.
-    pub fn metrics(&self) -> &Metrics<AnyOracle> {
-        &self.metrics
+    /// The metrics of the plane, with the level set traced; an error in a world of
+    /// another dimension (judged on its level surface, [`crate::surface`]).
+    pub fn metrics(&self) -> Result<&Metrics<AnyOracle>, RunError> {
+        self.metrics.as_ref().ok_or_else(|| {
+            RunError::Config(crate::error::ConfigError::new(
+                "env.dim",
+                "2 for the plane's metrics, figures and recording (a world of higher dimension is judged on its level surface)",
+                self.config.env.dim,
+            ))
+        })
     }
 
     /// Runs `eval_episodes` episodes of the frozen policy (a one-agent learner) on

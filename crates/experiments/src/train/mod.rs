@@ -269,6 +269,8 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
     let mut batch = Batch::with_seeds(run.env.clone(), head.oracle().clone(), head.shaping().clone(), n, &env_seeds)?;
     batch.set_drift(head.drift(Dynamics::Simulator))?;
     let od = batch.obs_dim();
+    // The action has one component per axis of the world.
+    let ad = batch.dim();
     let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(members.len());
     let (mut sacs, mut replays, mut states, mut envs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for m in members {
@@ -285,7 +287,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
                 replays.push(ReplayBuffer::new(
                     learner.replay_capacity,
                     od,
-                    2,
+                    ad,
                     stream_seed(learner_seed, "replay", 0),
                 )?);
                 states.push(LoopState {
@@ -304,7 +306,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
     }
     let mut team = if sacs.is_empty() {
         let seeds: Vec<u64> = experiments.iter().map(|e| seed_of(e).1).collect();
-        Team::new(learner.clone(), &seeds, threads, od, 2, device)?
+        Team::new(learner.clone(), &seeds, threads, od, ad, device)?
     } else {
         batch.restore(BatchState::concat(&envs))?;
         Team::from_learners(sacs, threads)?
@@ -385,7 +387,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
         } else {
             states
                 .iter_mut()
-                .flat_map(|s| (0..2 * n).map(|_| s.warmup.random_range(-lim..=lim)).collect::<Vec<_>>())
+                .flat_map(|s| (0..ad * n).map(|_| s.warmup.random_range(-lim..=lim)).collect::<Vec<_>>())
                 .collect()
         };
         batch.step(&actions)?;
@@ -397,7 +399,7 @@ pub fn train_batch(members: Vec<Member<'_>>, device: tch::Device, threads: usize
             experiments[k].config().constraint.observe(&mut states[k].constraint, experiments[k].oracle(), next, od);
             replay.push_batch(
                 &obs[a * od..b * od],
-                &actions[2 * a..2 * b],
+                &actions[ad * a..ad * b],
                 &rewards,
                 &batch.final_obs()[a * od..b * od],
                 &batch.terminated()[a..b],
