@@ -35,7 +35,9 @@ enum Task {
     /// (metrics, trajectories, checkpoints, figures, a Rerun recording).
     /// The arguments go to `frontier-reproduce` (`cargo xtask reproduce --help`).
     /// `reproduce frontier-loop [--task T] …` runs the deploy → collect → retrain
-    /// loop instead (`frontier-loop`, `cargo xtask reproduce frontier-loop --help`).
+    /// loop instead (`frontier-loop`, `cargo xtask reproduce frontier-loop --help`),
+    /// and `reproduce surface [--dim 3|4] …` the scenario beyond the plane
+    /// (`frontier-surface`, `cargo xtask reproduce surface --help`).
     #[command(disable_help_flag = true)]
     Reproduce {
         /// `<scenario> [--profile P] [--seeds N] [--first-seed K] [--design D] [--out DIR]

@@ -1,6 +1,6 @@
-//! `cargo xtask reproduce`: `frontier-reproduce` (or, for `frontier-loop`, the
-//! loop's own binary) built in release mode with libtorch set up, run from the
-//! user's folder on the repository's configs.
+//! `cargo xtask reproduce`: `frontier-reproduce` (or, for `frontier-loop` and
+//! `surface`, their own binaries) built in release mode with libtorch set up, run
+//! from the user's folder on the repository's configs.
 
 use anyhow::Result;
 
@@ -11,10 +11,11 @@ pub fn main(args: &[String]) -> Result<()> {
     // Run from the user's folder, so that `--out` is relative to it.
     let mut cmd = cargo_with_libtorch()?;
     cmd.current_dir(std::env::current_dir()?);
-    // `frontier-loop` is the loop's own binary; any other scenario is a folder
-    // of the profile, for `frontier-reproduce`.
+    // `frontier-loop` and `surface` have their own binaries; any other scenario is
+    // a folder of the profile, for `frontier-reproduce`.
     let (bin, args) = match args.split_first() {
         Some((scenario, rest)) if scenario == "frontier-loop" => ("frontier-loop", rest.to_vec()),
+        Some((scenario, rest)) if scenario == "surface" => ("frontier-surface", rest.to_vec()),
         _ => ("frontier-reproduce", args.to_vec()),
     };
     cmd.args(["run", "--release", "--locked", "--package", "experiments", "--bin", bin, "--manifest-path"]);

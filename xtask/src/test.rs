@@ -83,6 +83,7 @@ fn no_process_left(before: &std::collections::BTreeMap<u32, String>) -> Result<(
         c.contains("rerun")
             || c.contains("frontier-reproduce")
             || c.contains("frontier-loop")
+            || c.contains("frontier-surface")
             || c.contains(&*target_dir().to_string_lossy())
     };
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);

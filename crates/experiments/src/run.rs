@@ -351,6 +351,11 @@ struct Prepared<'a> {
 /// in separate batches, one per point.
 pub fn run_batch(runs: Vec<BatchRun<'_>>) -> Result<Vec<Outcome>, RunError> {
     let start = Instant::now();
+    // A run's figures, recording and evaluation are the plane's: a world of another
+    // dimension is refused before anything is written.
+    for r in &runs {
+        r.experiment.metrics()?;
+    }
     // Trained together, they must fit together.
     let configs: Vec<&RunConfig> = runs.iter().map(|r| r.experiment.config()).collect();
     crate::train::memory::check(&configs)?;

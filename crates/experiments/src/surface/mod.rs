@@ -159,5 +159,9 @@ pub fn judge(
         .map_err(|e| RunError::Config(ConfigError::new("deployment", "states of the run's dimension", e.to_string())))
 }
 
+pub mod figure;
+mod run;
+pub use run::{SurfaceDeployment, SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, run_surface_batch};
+
 #[cfg(test)]
 mod tests;

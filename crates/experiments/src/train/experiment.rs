@@ -93,7 +93,7 @@ impl Experiment {
         self.metrics.as_ref().ok_or_else(|| {
             RunError::Config(crate::error::ConfigError::new(
                 "env.dim",
-                "2 for the plane's metrics, figures and recording (a world of higher dimension is judged on its level surface)",
+                "2 for the plane's metrics, figures and recording (a world of higher dimension is the surface scenario, judged on its level surface: `cargo xtask reproduce surface`)",
                 self.config.env.dim,
             ))
         })

@@ -1,0 +1,314 @@
+//! Training the surface scenario's runs and judging them: one design's seeds are
+//! trained as one batch ([`crate::train::train_batch`]) with a checkpoint on the
+//! run's cadence, each frozen policy is deployed ([`super::deploy`]: a
+//! rotation-conditioned one under both plane schedules) and judged on the level
+//! sphere, and each run's folder gets its files:
+//!
+//! - `config.json`: the resolved config;
+//! - `checkpoints/final/`: the trained agent, replay buffer and driver state
+//!   (`checkpoints/latest/` while training);
+//! - `summary.json`: the deployments' surface metrics ([`SurfaceRunSummary`]);
+//! - `deployment.csv`: every deployed state (`planes,episode,step,s0,…`), and
+//!   `planes.csv` each episode's rotation plane (`planes,episode,u0,…,v0,…`);
+//! - `figures/surface.png`: the deployments drawn ([`super::figure`]).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use boxworld::Rotation;
+use serde::{Deserialize, Serialize};
+
+use super::{Deployment, PlaneSchedule, deploy, judge};
+use crate::error::RunError;
+use crate::metrics::surface::{SurfaceConfig, SurfaceSummary};
+use crate::output::record::RecordHistory;
+use crate::output::rundir::{RunDir, write_atomic};
+use crate::run::same_config;
+use crate::train::{Experiment, Member, Observer, Resume, Snapshot, checkpoint, total_updates, train_batch};
+
+/// One deployment of a run and its metrics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceDeployment {
+    /// `fixed` (the run's own `W`), `cycle` or `sample` ([`PlaneSchedule`]).
+    pub planes: String,
+    /// The metrics on the level sphere.
+    pub summary: SurfaceSummary,
+}
+
+/// A finished surface run's `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceRunSummary {
+    /// The state's dimension.
+    pub dim: usize,
+    /// The seed.
+    pub seed: u64,
+    /// Gradient updates of training.
+    pub updates: u64,
+    /// Environment transitions of training.
+    pub env_steps: usize,
+    /// Seconds of training and deployment in this process (a resumed run counts
+    /// from its resumption).
+    pub wall_s: f64,
+    /// The level sphere's radius.
+    pub radius: f32,
+    /// The deployments: `fixed` for a run with one `W`, `cycle` and `sample` for a
+    /// rotation-conditioned one.
+    pub deployments: Vec<SurfaceDeployment>,
+}
+
+/// How the runs of [`run_surface_batch`] are made.
+pub struct SurfaceOptions<'a> {
+    /// Where the learner runs.
+    pub device: tch::Device,
+    /// Threads the seeds' agents are spread over (no number changes).
+    pub agent_threads: usize,
+    /// Continue from each run's latest checkpoint where there is one.
+    pub resume: bool,
+    /// Deployment episodes per schedule.
+    pub episodes: usize,
+    /// The surface metrics' settings.
+    pub metrics: SurfaceConfig,
+    /// Where progress lines go.
+    pub report: &'a (dyn Fn(&str) + Sync),
+    /// Set to stop: every run writes its checkpoint and returns.
+    pub stop: &'a AtomicBool,
+}
+
+/// Prints progress every [`LINE_EVERY`] updates and writes checkpoints.
+struct SurfaceObserver<'a> {
+    dir: &'a RunDir,
+    label: String,
+    opts: &'a SurfaceOptions<'a>,
+    total_updates: u64,
+    next_line: u64,
+    learning_since: Option<(Instant, u64)>,
+}
+
+/// Updates between two progress lines.
+const LINE_EVERY: u64 = 2000;
+
+impl Observer for SurfaceObserver<'_> {
+    fn step(&mut self, env_steps: usize, updates: u64) {
+        if self.learning_since.is_none() && updates > 0 {
+            self.learning_since = Some((Instant::now(), updates));
+        }
+        if updates >= self.next_line {
+            self.next_line = (updates / LINE_EVERY + 1) * LINE_EVERY;
+            let (rate, eta) = match self.learning_since {
+                Some((t0, u0)) if updates > u0 => {
+                    let rate = (updates - u0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+                    (format!("{rate:.1} updates/s"), format!("{:.0} s", (self.total_updates - updates) as f64 / rate))
+                }
+                _ => ("-".into(), "-".into()),
+            };
+            (self.opts.report)(&format!(
+                "   {}: updates {updates:>6}/{}  env steps {env_steps:>7}  ({rate}, ETA {eta})",
+                self.label, self.total_updates
+            ));
+        }
+    }
+
+    fn checkpoint(&mut self, snapshot: &Snapshot<'_>) -> Result<(), RunError> {
+        checkpoint::save(&self.dir.checkpoint("latest"), snapshot, &RecordHistory::default())
+    }
+
+    fn stop(&self) -> bool {
+        self.opts.stop.load(Ordering::Relaxed)
+    }
+}
+
+/// What became of a run of [`run_surface_batch`].
+pub enum SurfaceOutcome {
+    /// Trained, deployed and judged: its summary, and each deployment by its
+    /// schedule's name.
+    Done(SurfaceRunSummary, Vec<(String, Deployment)>),
+    /// Stopped; its latest checkpoint continues it.
+    Stopped,
+}
+
+/// Trains the runs (one design, seeds differing only in `train.seed`), each into
+/// its directory, deploys and judges them. With [`SurfaceOptions::resume`] a run
+/// continues from its latest checkpoint (refused when its config differs), and a
+/// finished one (final checkpoint and summary in place) is kept as it is.
+pub fn run_surface_batch(
+    runs: &[(Experiment, PathBuf)],
+    opts: &SurfaceOptions<'_>,
+) -> Result<Vec<SurfaceOutcome>, RunError> {
+    let start = Instant::now();
+    let dirs: Vec<RunDir> = runs.iter().map(|(_, d)| RunDir::create(d)).collect::<Result<_, _>>()?;
+    let mut resumes: Vec<Option<Resume>> = Vec::new();
+    // Finished runs: their final learner, deployed again (the same files).
+    let mut finished: Vec<Option<Resume>> = Vec::new();
+    for ((experiment, _), dir) in runs.iter().zip(&dirs) {
+        dir.remove_temporaries()?;
+        let run = experiment.config();
+        let (final_, latest) = (dir.checkpoint("final"), dir.checkpoint("latest"));
+        let done = opts.resume && final_.exists() && dir.summary().is_file();
+        if done {
+            same_config(dir.root(), run)?;
+            finished.push(Some(checkpoint::load(&final_, opts.device)?.0));
+            resumes.push(None);
+            continue;
+        }
+        finished.push(None);
+        let resume = if opts.resume && latest.exists() {
+            same_config(dir.root(), run)?;
+            Some(checkpoint::load(&latest, opts.device)?.0)
+        } else {
+            None
+        };
+        write_atomic(&dir.config(), serde_json::to_string_pretty(run)?)?;
+        resumes.push(resume);
+    }
+    // Runs resumed from different points train apart, one batch per point.
+    let key = |r: &Option<Resume>| r.as_ref().map(|r| (r.state.step, r.sac.updates()));
+    let mut keys: Vec<_> = (0..runs.len()).filter(|&i| finished[i].is_none()).map(|i| key(&resumes[i])).collect();
+    keys.sort();
+    keys.dedup();
+    let mut trained = (0..runs.len()).map(|_| None).collect::<Vec<_>>();
+    for k in keys {
+        let group: Vec<usize> = (0..runs.len()).filter(|&i| finished[i].is_none() && key(&resumes[i]) == k).collect();
+        let mut observers: Vec<SurfaceObserver<'_>> = group
+            .iter()
+            .map(|&i| SurfaceObserver {
+                dir: &dirs[i],
+                label: format!("seed {}", runs[i].0.config().train.seed),
+                opts,
+                total_updates: total_updates(&runs[i].0.config().train),
+                next_line: 0,
+                learning_since: None,
+            })
+            .collect();
+        let members: Vec<Member<'_>> = group
+            .iter()
+            .zip(&mut observers)
+            .map(|(&i, observer)| Member { experiment: &runs[i].0, observer, resume: resumes[i].take() })
+            .collect();
+        for (&i, result) in group.iter().zip(train_batch(members, opts.device, opts.agent_threads)?) {
+            trained[i] = Some(result);
+        }
+    }
+    let mut outcomes = Vec::new();
+    for (i, ((experiment, _), dir)) in runs.iter().zip(&dirs).enumerate() {
+        if let Some(mut kept) = finished[i].take() {
+            (opts.report)(&format!("   seed {}: trained before, deployed again", experiment.config().train.seed));
+            let (summary, deployments) =
+                deploy_and_judge(experiment, &mut kept.sac, dir, opts, kept.state.env_steps, start)?;
+            outcomes.push(SurfaceOutcome::Done(summary, deployments));
+            continue;
+        }
+        let mut result = trained[i].take().expect("every unfinished run was trained");
+        if result.stopped {
+            outcomes.push(SurfaceOutcome::Stopped);
+            continue;
+        }
+        let (latest, final_) = (dir.checkpoint("latest"), dir.checkpoint("final"));
+        if final_.exists() {
+            std::fs::remove_dir_all(&final_).map_err(|e| RunError::io(&final_, e))?;
+        }
+        std::fs::rename(&latest, &final_).map_err(|e| RunError::io(&final_, e))?;
+        let (summary, deployments) = deploy_and_judge(experiment, &mut result.sac, dir, opts, result.env_steps, start)?;
+        outcomes.push(SurfaceOutcome::Done(summary, deployments));
+    }
+    Ok(outcomes)
+}
+
+/// Deploys the trained agent under each schedule its world allows, judges it, and
+/// writes `summary.json`, `deployment.csv`, `planes.csv` and `figures/surface.png`.
+fn deploy_and_judge(
+    experiment: &Experiment,
+    sac: &mut sac_flow::Sac,
+    dir: &RunDir,
+    opts: &SurfaceOptions<'_>,
+    env_steps: usize,
+    start: Instant,
+) -> Result<(SurfaceRunSummary, Vec<(String, Deployment)>), RunError> {
+    let run = experiment.config();
+    let d = run.env.dim;
+    let schedules: Vec<(String, PlaneSchedule)> = match run.env.rotation {
+        Rotation::Fixed => vec![("fixed".into(), PlaneSchedule::Cycle)],
+        Rotation::PerEpisode => PlaneSchedule::ALL.iter().map(|s| (s.name().to_string(), *s)).collect(),
+    };
+    let mut deployments = Vec::new();
+    let mut deployed = Vec::new();
+    let mut states_csv = String::from("planes,episode,step");
+    (0..d).for_each(|i| states_csv.push_str(&format!(",s{i}")));
+    states_csv.push('\n');
+    let mut planes_csv = String::from("planes,episode");
+    (0..d).for_each(|i| planes_csv.push_str(&format!(",u{i}")));
+    (0..d).for_each(|i| planes_csv.push_str(&format!(",v{i}")));
+    planes_csv.push('\n');
+    for (name, schedule) in schedules {
+        let seed = sac_flow::stream_seed(run.train.seed, "surface-deploy", 0);
+        let mut act =
+            |obs: &[f32]| -> Result<Vec<f32>, RunError> { Ok(sac_flow::guarded("acting", || sac.act(obs, true))?) };
+        let deployment: Deployment = deploy(experiment, opts.episodes, schedule, seed, &mut act)?;
+        let summary = judge(experiment, &deployment, opts.metrics)?;
+        for (e, states) in deployment.episodes.iter().enumerate() {
+            for (t, s) in states.chunks(d).enumerate() {
+                states_csv.push_str(&format!("{name},{e},{t}"));
+                s.iter().for_each(|x| states_csv.push_str(&format!(",{x}")));
+                states_csv.push('\n');
+            }
+        }
+        for (e, p) in deployment.planes.iter().enumerate() {
+            planes_csv.push_str(&format!("{name},{e}"));
+            p.iter().for_each(|x| planes_csv.push_str(&format!(",{x}")));
+            planes_csv.push('\n');
+        }
+        (opts.report)(&format!(
+            "   seed {}: {name} planes: coverage {:.3} (an episode {:.3}), parking {}, unsafe {:.3}, {} orbit planes",
+            run.train.seed,
+            summary.coverage,
+            summary.episode_coverage,
+            summary.parking_index.map_or("-".into(), |p| format!("{p:.3}")),
+            summary.unsafe_rate,
+            summary.distinct_planes
+        ));
+        deployments.push(SurfaceDeployment { planes: name.clone(), summary });
+        deployed.push((name, deployment));
+    }
+    let metrics = super::surface_metrics(experiment, opts.metrics)?;
+    let radius = metrics.sphere().1;
+    let summary = SurfaceRunSummary {
+        dim: d,
+        seed: run.train.seed,
+        updates: sac.updates(),
+        env_steps,
+        wall_s: start.elapsed().as_secs_f64(),
+        radius,
+        deployments,
+    };
+    write_atomic(&dir.root().join("deployment.csv"), states_csv)?;
+    write_atomic(&dir.root().join("planes.csv"), planes_csv)?;
+    let covered: Vec<Vec<bool>> =
+        deployed.iter().map(|(_, dep)| metrics.covered(&dep.episodes.concat())).collect::<Result<_, _>>().map_err(
+            |e| {
+                RunError::Config(crate::error::ConfigError::new(
+                    "deployment",
+                    "states of the run's dimension",
+                    e.to_string(),
+                ))
+            },
+        )?;
+    let panels: Vec<super::figure::SurfacePanel<'_>> = deployed
+        .iter()
+        .zip(&covered)
+        .zip(&summary.deployments)
+        .map(|(((name, dep), cov), s)| super::figure::SurfacePanel {
+            label: name.clone(),
+            deployment: dep,
+            points: metrics.points(),
+            covered: cov,
+            summary: &s.summary,
+        })
+        .collect();
+    let title = format!("seed {} · {} episodes, deterministic", run.train.seed, opts.episodes);
+    super::figure::draw(&dir.figure("surface.png"), &title, metrics.sphere().0, radius, &panels)?;
+    // The summary last: a run with one is whole.
+    write_atomic(&dir.summary(), serde_json::to_string_pretty(&summary)?)?;
+    Ok((summary, deployed))
+}
