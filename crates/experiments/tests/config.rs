@@ -163,3 +163,22 @@ fn every_shipped_config_resolves() {
         }
     }
 }
+
+/// The surface scenario's designs resolve and build in their folder's dimension,
+/// and their level set is a sphere the surface metrics can judge.
+#[test]
+fn every_shipped_surface_config_resolves() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default");
+    for d in [3, 4] {
+        let dir = root.join(format!("surface-{d}d"));
+        let designs = experiments::cli::designs(&dir, experiments::config::SCENARIO_FILE, None).unwrap();
+        assert_eq!(designs.len(), 4, "{}: {designs:?}", dir.display());
+        for design in &designs {
+            let run = RunConfig::from_profile(&dir, design).unwrap_or_else(|e| panic!("{e}"));
+            let e =
+                experiments::train::Experiment::new(&run).unwrap_or_else(|e| panic!("{}/{design}: {e}", dir.display()));
+            assert_eq!(e.config().env.dim, d);
+            experiments::surface::surface_metrics(&e, Default::default()).unwrap();
+        }
+    }
+}
