@@ -352,3 +352,53 @@ fn a_viewer_that_goes_away_mid_run_costs_neither_the_run_nor_the_file() {
     assert_no_error_marker(&shot, "after the viewer went away");
     world_square(&shot);
 }
+
+/// The surface scenario's recording opens on its 3-D views, one per deployment:
+/// the level sphere's covered points in yellow and the others in grey, the
+/// trajectories in their planes' colours. A deployment along one great circle shows
+/// less yellow than one along three.
+#[test]
+#[ignore = "needs the Rerun viewer and a Vulkan renderer: run by `cargo xtask test`"]
+fn the_surface_recording_opens_on_3d_views_of_the_sphere_and_its_coverage() {
+    use experiments::metrics::surface::{SurfaceConfig, SurfaceMetrics};
+    use experiments::surface::Deployment;
+    use experiments::surface::record::{RecordPanel, write};
+    let tmp = tempfile::tempdir().unwrap();
+    let bump = oracle::GaussianBump::new(vec![0.5; 3], 0.12, 1.0).unwrap();
+    let metrics = SurfaceMetrics::<oracle::GaussianBump>::for_bump(&bump, 0.5, SurfaceConfig::default()).unwrap();
+    let radius = metrics.sphere().1;
+    let circle = |i: usize, j: usize| -> Vec<f32> {
+        (0..=240)
+            .flat_map(|k| {
+                let a = k as f32 / 240.0 * std::f32::consts::TAU;
+                let mut p = [0.5_f32; 3];
+                p[i] += radius * a.cos();
+                p[j] += radius * a.sin();
+                p
+            })
+            .collect()
+    };
+    let plane =
+        |i: usize, j: usize| -> Vec<f32> { (0..6).map(|k| f32::from(u8::from(k == i || k == 3 + j))).collect() };
+    let one = Deployment { dim: 3, episodes: vec![circle(0, 1)], planes: vec![plane(0, 1)] };
+    let three = Deployment {
+        dim: 3,
+        episodes: vec![circle(0, 1), circle(0, 2), circle(1, 2)],
+        planes: vec![plane(0, 1), plane(0, 2), plane(1, 2)],
+    };
+    let flags: Vec<Vec<bool>> = [&one, &three].iter().map(|d| metrics.covered(&d.episodes.concat()).unwrap()).collect();
+    let panels =
+        [("one_plane", &one, &flags[0]), ("three_planes", &three, &flags[1])].map(|(label, deployment, covered)| {
+            RecordPanel { label: label.into(), deployment, points: metrics.points(), covered }
+        });
+    let rrd = tmp.path().join("surface.rrd");
+    write(&rrd, "surface", &panels).unwrap();
+    let shot = screenshot(&rrd);
+    assert_no_error_marker(&shot, "surface");
+    let half = shot.width / 2;
+    let yellow = |x0, x1| shot.matching([250, 220, 40], 60.0, x0, x1).len();
+    let grey = |x0, x1| shot.matching([150, 150, 150], 25.0, x0, x1).len();
+    let (y_one, y_three) = (yellow(0, half), yellow(half, shot.width));
+    assert!(y_one > 50 && grey(0, half) > 200, "the one-plane view: {y_one} yellow, {} grey pixels", grey(0, half));
+    assert!(y_three > 2 * y_one, "three planes show {y_three} yellow pixels, one plane {y_one}");
+}

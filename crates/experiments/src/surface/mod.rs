@@ -160,6 +160,7 @@ pub fn judge(
 }
 
 pub mod figure;
+pub mod record;
 mod run;
 pub use run::{SurfaceDeployment, SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, run_surface_batch};
 

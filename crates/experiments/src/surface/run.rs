@@ -10,7 +10,8 @@
 //! - `summary.json`: the deployments' surface metrics ([`SurfaceRunSummary`]);
 //! - `deployment.csv`: every deployed state (`planes,episode,step,s0,…`), and
 //!   `planes.csv` each episode's rotation plane (`planes,episode,u0,…,v0,…`);
-//! - `figures/surface.png`: the deployments drawn ([`super::figure`]).
+//! - `figures/surface.png`: the deployments drawn ([`super::figure`]);
+//! - `recording.rrd`: the deployments in 3-D for Rerun ([`super::record`]).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -217,7 +218,8 @@ pub fn run_surface_batch(
 }
 
 /// Deploys the trained agent under each schedule its world allows, judges it, and
-/// writes `summary.json`, `deployment.csv`, `planes.csv` and `figures/surface.png`.
+/// writes `summary.json`, `deployment.csv`, `planes.csv`, `figures/surface.png` and
+/// `recording.rrd`.
 fn deploy_and_judge(
     experiment: &Experiment,
     sac: &mut sac_flow::Sac,
@@ -308,6 +310,17 @@ fn deploy_and_judge(
         .collect();
     let title = format!("seed {} · {} episodes, deterministic", run.train.seed, opts.episodes);
     super::figure::draw(&dir.figure("surface.png"), &title, metrics.sphere().0, radius, &panels)?;
+    let views: Vec<super::record::RecordPanel<'_>> = deployed
+        .iter()
+        .zip(&covered)
+        .map(|((name, dep), cov)| super::record::RecordPanel {
+            label: name.clone(),
+            deployment: dep,
+            points: metrics.points(),
+            covered: cov,
+        })
+        .collect();
+    super::record::write(&dir.recording(), &format!("surface-{d}d seed {}", run.train.seed), &views)?;
     // The summary last: a run with one is whole.
     write_atomic(&dir.summary(), serde_json::to_string_pretty(&summary)?)?;
     Ok((summary, deployed))
