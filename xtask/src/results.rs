@@ -63,7 +63,8 @@ impl Run {
 /// Interrupted runs (whose `summary.json` says `"interrupted": true`) are
 /// returned apart, as paths, so that a table never mixes them in silently.
 /// The frontier loop's runs (a `summary.json` with `rounds`) are returned apart too
-/// ([`crate::loop_results`]).
+/// ([`crate::loop_results`]); the surface scenario's (with `deployments`) are left
+/// out.
 pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)> {
     if !dir.is_dir() {
         bail!(
@@ -79,6 +80,11 @@ pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)>
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
         let summary: Value =
             serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+        // The surface scenario's runs (a `summary.json` with `deployments`) are judged
+        // on their level sphere, by `frontier-surface`, whose table the docs hold.
+        if summary["deployments"].is_array() {
+            continue;
+        }
         if loop_results::is_loop(&summary) {
             let run = loop_results::from_summary(rel, summary).with_context(|| {
                 format!("{}: expected [<set>/]<task>/<design>/seed-<k>/summary.json", path.display())
@@ -523,6 +529,16 @@ mod tests {
         assert_eq!(judged_digits(0.0504, 3, Some((0.05, false))), "0.0504");
         assert_eq!(judged_digits(0.0496, 3, Some((0.05, false))), "0.050", "met, and 0.050 reads as met");
         assert_eq!(judged_digits(0.2996, 3, None), "0.300", "no threshold, the usual digits");
+    }
+
+    #[test]
+    fn a_surface_run_is_left_out_of_the_tables() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path();
+        write_run(p, "bonus/goal-directed/count/seed-0", &summary(0.1, 1.0, 20.0, 0.0));
+        write_run(p, "surface-3d/fixed-w/seed-0", &json!({"dim": 3, "seed": 0, "deployments": []}));
+        let (runs, loops, interrupted) = collect_all(p).unwrap();
+        assert_eq!((runs.len(), loops.len(), interrupted.len()), (1, 0, 0));
     }
 
     #[test]

@@ -50,8 +50,8 @@ pub struct SurfaceRunSummary {
     pub updates: u64,
     /// Environment transitions of training.
     pub env_steps: usize,
-    /// Seconds of training and deployment in this process (a resumed run counts
-    /// from its resumption).
+    /// Seconds of training and deployment in the process that trained it (a resumed
+    /// run counts from its resumption; a finished run deployed again keeps its own).
     pub wall_s: f64,
     /// The level sphere's radius.
     pub radius: f32,
@@ -196,8 +196,13 @@ pub fn run_surface_batch(
     for (i, ((experiment, _), dir)) in runs.iter().zip(&dirs).enumerate() {
         if let Some(mut kept) = finished[i].take() {
             (opts.report)(&format!("   seed {}: trained before, deployed again", experiment.config().train.seed));
+            // Its wall time is the one it was made in, where its summary still says so.
+            let made_in = std::fs::read_to_string(dir.summary())
+                .ok()
+                .and_then(|t| serde_json::from_str::<SurfaceRunSummary>(&t).ok())
+                .map(|s| s.wall_s);
             let (summary, deployments) =
-                deploy_and_judge(experiment, &mut kept.sac, dir, opts, kept.state.env_steps, start)?;
+                deploy_and_judge(experiment, &mut kept.sac, dir, opts, kept.state.env_steps, start, made_in)?;
             outcomes.push(SurfaceOutcome::Done(summary, deployments));
             continue;
         }
@@ -211,7 +216,8 @@ pub fn run_surface_batch(
             std::fs::remove_dir_all(&final_).map_err(|e| RunError::io(&final_, e))?;
         }
         std::fs::rename(&latest, &final_).map_err(|e| RunError::io(&final_, e))?;
-        let (summary, deployments) = deploy_and_judge(experiment, &mut result.sac, dir, opts, result.env_steps, start)?;
+        let (summary, deployments) =
+            deploy_and_judge(experiment, &mut result.sac, dir, opts, result.env_steps, start, None)?;
         outcomes.push(SurfaceOutcome::Done(summary, deployments));
     }
     Ok(outcomes)
@@ -227,6 +233,7 @@ fn deploy_and_judge(
     opts: &SurfaceOptions<'_>,
     env_steps: usize,
     start: Instant,
+    wall_s: Option<f64>,
 ) -> Result<(SurfaceRunSummary, Vec<(String, Deployment)>), RunError> {
     let run = experiment.config();
     let d = run.env.dim;
@@ -280,7 +287,7 @@ fn deploy_and_judge(
         seed: run.train.seed,
         updates: sac.updates(),
         env_steps,
-        wall_s: start.elapsed().as_secs_f64(),
+        wall_s: wall_s.unwrap_or_else(|| start.elapsed().as_secs_f64()),
         radius,
         deployments,
     };
