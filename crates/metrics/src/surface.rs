@@ -253,6 +253,38 @@ pub struct SurfaceSummary {
     pub distinct_planes: usize,
 }
 
+/// One deployment of a run and its metrics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceDeployment {
+    /// `fixed` (the run's own `W`), `cycle` or `sample` ([`PlaneSchedule`]).
+    pub planes: String,
+    /// The metrics on the level sphere.
+    pub summary: SurfaceSummary,
+}
+
+/// A finished surface run's `summary.json` (what `frontier-surface` writes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceRunSummary {
+    /// The state's dimension.
+    pub dim: usize,
+    /// The seed.
+    pub seed: u64,
+    /// Gradient updates of training.
+    pub updates: u64,
+    /// Environment transitions of training.
+    pub env_steps: usize,
+    /// Seconds of training and deployment in the process that trained it (a resumed
+    /// run counts from its resumption; a finished run deployed again keeps its own).
+    pub wall_s: f64,
+    /// The level sphere's radius.
+    pub radius: f32,
+    /// The deployments: `fixed` for a run with one `W`, `cycle` and `sample` for a
+    /// rotation-conditioned one.
+    pub deployments: Vec<SurfaceDeployment>,
+}
+
 /// The surface metrics for one oracle and target level, whose level set is a sphere.
 #[derive(Debug, Clone)]
 pub struct SurfaceMetrics<O: Oracle> {

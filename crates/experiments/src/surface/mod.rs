@@ -162,7 +162,8 @@ pub fn judge(
 pub mod figure;
 pub mod record;
 mod run;
-pub use run::{SurfaceDeployment, SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, run_surface_batch};
+pub use crate::metrics::surface::{SurfaceDeployment, SurfaceRunSummary};
+pub use run::{SurfaceOptions, SurfaceOutcome, run_surface_batch};
 
 #[cfg(test)]
 mod tests;

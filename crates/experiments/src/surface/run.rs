@@ -18,47 +18,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use boxworld::Rotation;
-use serde::{Deserialize, Serialize};
 
 use super::{Deployment, PlaneSchedule, deploy, judge};
 use crate::error::RunError;
-use crate::metrics::surface::{SurfaceConfig, SurfaceSummary};
+use crate::metrics::surface::{SurfaceConfig, SurfaceDeployment, SurfaceRunSummary};
 use crate::output::record::RecordHistory;
 use crate::output::rundir::{RunDir, write_atomic};
 use crate::run::same_config;
 use crate::train::{Experiment, Member, Observer, Resume, Snapshot, checkpoint, total_updates, train_batch};
-
-/// One deployment of a run and its metrics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SurfaceDeployment {
-    /// `fixed` (the run's own `W`), `cycle` or `sample` ([`PlaneSchedule`]).
-    pub planes: String,
-    /// The metrics on the level sphere.
-    pub summary: SurfaceSummary,
-}
-
-/// A finished surface run's `summary.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SurfaceRunSummary {
-    /// The state's dimension.
-    pub dim: usize,
-    /// The seed.
-    pub seed: u64,
-    /// Gradient updates of training.
-    pub updates: u64,
-    /// Environment transitions of training.
-    pub env_steps: usize,
-    /// Seconds of training and deployment in the process that trained it (a resumed
-    /// run counts from its resumption; a finished run deployed again keeps its own).
-    pub wall_s: f64,
-    /// The level sphere's radius.
-    pub radius: f32,
-    /// The deployments: `fixed` for a run with one `W`, `cycle` and `sample` for a
-    /// rotation-conditioned one.
-    pub deployments: Vec<SurfaceDeployment>,
-}
 
 /// How the runs of [`run_surface_batch`] are made.
 pub struct SurfaceOptions<'a> {
