@@ -15,6 +15,11 @@ use crate::critic::{TwinQ, polyak};
 use crate::error::{check_finite, check_len};
 use crate::{ActorConfig, FlowActor, GaussianActor, Minibatch, SacConfig, SacError, Squash, TemperatureLoss};
 
+/// Held while libtorch's process-wide random generator is seeded and drawn from
+/// (a learner's initial values, its noise draws): two threads seeding it at once
+/// would each draw from the other's seed.
+static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Either policy network.
 #[derive(Debug)]
 pub enum Policy {
@@ -201,6 +206,9 @@ impl Sac {
         };
         // Each agent's values in the order one agent creates them, from its seed.
         let (mut actor_values, mut critic_values) = (Vec::new(), Vec::new());
+        // libtorch has one generator per process: held while it is seeded and drawn
+        // from, so that learners made on several threads at once get their own values.
+        let _generator = GENERATOR.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         for &seed in seeds {
             tch::manual_seed(stream_seed(seed, "init", 0) as i64);
             let (a, c) = (Builder::record(device), Builder::record(device));
@@ -272,6 +280,7 @@ impl Sac {
     /// rows are drawn, in order, from the stream `stream`, draw `index`, of its seed.
     pub fn noise(&self, stream: &str, index: u64, rows: i64, draws: usize) -> Vec<Tensor> {
         let opts = (Kind::Float, self.device);
+        let _generator = GENERATOR.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         let per_agent: Vec<Vec<Tensor>> = self
             .seeds
             .iter()
