@@ -257,7 +257,7 @@ pub struct SurfaceSummary {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SurfaceDeployment {
-    /// `fixed` (the run's own `W`), `cycle` or `sample` ([`PlaneSchedule`]).
+    /// `fixed` (the run's own `W`), `cycle` or `sample` (the plane schedules of `experiments::surface`).
     pub planes: String,
     /// The metrics on the level sphere.
     pub summary: SurfaceSummary,
