@@ -17,7 +17,7 @@ use oracle::Oracle;
 use rand::{Rng, RngExt};
 use shaping::Shaping;
 
-use super::{Envs, EpisodeStats, Model, any_set, clear_finished};
+use super::{Envs, Model, autoreset, clear_finished};
 use crate::noise::{Draw, standard_normals};
 use crate::rng::LANES;
 use crate::{Dynamics, Rotation};
@@ -227,24 +227,6 @@ impl Model<'_> {
         e.obs.copy_from_slice(e.final_obs);
         // … then the environments whose episode ended start the next one (same-step
         // autoreset; `final_obs` keeps where they ended).
-        for block in 0..n.div_ceil(8) {
-            let (lo, hi) = (8 * block, (8 * block + 8).min(n));
-            if !any_set(&e.terminated[lo..hi], &e.truncated[lo..hi]) {
-                continue;
-            }
-            for k in lo..hi {
-                if e.terminated[k] | e.truncated[k] {
-                    e.episodes[k] = Some(EpisodeStats {
-                        base_return: e.sums.base_return[k],
-                        shaping_return: e.sums.shaping_return[k],
-                        length: e.t[k],
-                        unsafe_transitions: e.sums.unsafe_transitions[k],
-                        band_transitions: e.sums.band_transitions[k],
-                        terminated: e.terminated[k],
-                    });
-                    self.start_general(&mut e, k, None);
-                }
-            }
-        }
+        autoreset(&mut e, |e, k| self.start_general(e, k, None));
     }
 }

@@ -517,25 +517,7 @@ impl<'a> Model<'a> {
         // … then the environments whose episode ended start the next one (same-step
         // autoreset); `final_obs` keeps where they ended. About one in `H` ends per
         // step, so the flags are scanned eight at a time and most blocks skipped.
-        for block in 0..n.div_ceil(8) {
-            let (lo, hi) = (8 * block, (8 * block + 8).min(n));
-            if !any_set(&e.terminated[lo..hi], &e.truncated[lo..hi]) {
-                continue;
-            }
-            for k in lo..hi {
-                if e.terminated[k] | e.truncated[k] {
-                    e.episodes[k] = Some(EpisodeStats {
-                        base_return: e.sums.base_return[k],
-                        shaping_return: e.sums.shaping_return[k],
-                        length: e.t[k],
-                        unsafe_transitions: e.sums.unsafe_transitions[k],
-                        band_transitions: e.sums.band_transitions[k],
-                        terminated: e.terminated[k],
-                    });
-                    self.start(&mut e, k, None);
-                }
-            }
-        }
+        autoreset(&mut e, |e, k| self.start(e, k, None));
     }
 
     /// Runs the reward loop with the shaping kernel, chosen once per chunk
@@ -612,6 +594,33 @@ fn step_chunks(model: &Model<'_>, e: Envs<'_>, actions: &[f32], kernel: Kernel, 
         || step_chunks(model, first, a_first, kernel, layout),
         || step_chunks(model, second, a_second, kernel, layout),
     );
+}
+
+/// Reports the episodes that ended in this step and starts the next one in their
+/// environments with `start` (same-step autoreset). About one in `H` ends per
+/// step, so the flags are scanned eight at a time and most blocks skipped.
+#[inline(always)]
+fn autoreset(e: &mut Envs<'_>, mut start: impl FnMut(&mut Envs<'_>, usize)) {
+    let n = e.u.len();
+    for block in 0..n.div_ceil(8) {
+        let (lo, hi) = (8 * block, (8 * block + 8).min(n));
+        if !any_set(&e.terminated[lo..hi], &e.truncated[lo..hi]) {
+            continue;
+        }
+        for k in lo..hi {
+            if e.terminated[k] | e.truncated[k] {
+                e.episodes[k] = Some(EpisodeStats {
+                    base_return: e.sums.base_return[k],
+                    shaping_return: e.sums.shaping_return[k],
+                    length: e.t[k],
+                    unsafe_transitions: e.sums.unsafe_transitions[k],
+                    band_transitions: e.sums.band_transitions[k],
+                    terminated: e.terminated[k],
+                });
+                start(e, k);
+            }
+        }
+    }
 }
 
 /// Whether every value is finite, checked 256 at a time without early exits so that
