@@ -1,0 +1,455 @@
+//! `frontier._native`: the compiled half of the Python package `frontier`.
+//!
+//! It holds the Rust oracles, rewards and box world behind a small surface that
+//! the package's Python modules (`frontier/*.py`) wrap with the user-facing
+//! classes, docstrings and argument checks. Arrays cross as C-contiguous
+//! `float32` numpy arrays: an input that already is one is read in place, and
+//! every output is a new array that takes over the Rust buffer it was computed
+//! in. Work on a batch releases the GIL and runs on rayon's threads. Every error
+//! is a `ValueError` naming the argument or field, never a panic.
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use boxworld::{Batch, BoxWorldConfig};
+use oracle::{AnyOracle, GpConfig, GpOracle, GridOracle, LevelSetGrid, Oracle, OracleConfig};
+use shaping::{Shaping, ShapingConfig};
+
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Reads a JSON document into `T`, the error naming the field (`what.field`).
+fn from_json<T: serde::de::DeserializeOwned>(what: &str, json: &str) -> PyResult<T> {
+    serde_json::from_str(json).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
+}
+
+/// The rows of a C-contiguous `(N, d)` array with `d` columns and only finite
+/// entries, borrowed in place; the error names `name` and the first bad entry.
+fn rows<'a>(name: &str, array: &'a PyReadonlyArray2<'_, f32>, d: usize) -> PyResult<&'a [f32]> {
+    let shape = array.shape();
+    if shape[1] != d {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected an array of shape (N, {d}), got shape ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    let values =
+        array.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: expected a C-contiguous array")))?;
+    if let Some(k) = values.iter().position(|x| !x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}[{}, {}]: expected a finite number, got {}",
+            k / d.max(1),
+            k % d.max(1),
+            values[k]
+        )));
+    }
+    Ok(values)
+}
+
+/// A `(N,)` array of `f32`.
+type Vector<'py> = Bound<'py, PyArray1<f32>>;
+
+/// An `(N, d)` array of `f32`.
+type Matrix<'py> = Bound<'py, PyArray2<f32>>;
+
+/// A new `(n, d)` array that owns `values`.
+fn matrix(py: Python<'_>, values: Vec<f32>, n: usize, d: usize) -> PyResult<Bound<'_, PyArray2<f32>>> {
+    PyArray1::from_vec(py, values).reshape([n, d])
+}
+
+/// The oracle behind a Python `frontier.oracle.Oracle`.
+enum Inner {
+    /// One the box world can step with.
+    Analytic(AnyOracle),
+    /// A Gaussian process fitted on a dataset (sample it on a grid for the box world).
+    Gp(GpOracle),
+}
+
+/// An uncertainty oracle `U`.
+#[pyclass(module = "frontier._native", frozen)]
+struct NativeOracle {
+    inner: Inner,
+}
+
+impl NativeOracle {
+    fn get(&self) -> &dyn Oracle {
+        match &self.inner {
+            Inner::Analytic(o) => o,
+            Inner::Gp(o) => o,
+        }
+    }
+}
+
+#[pymethods]
+impl NativeOracle {
+    /// An analytic oracle from its JSON configuration
+    /// (`{"kind": "gaussian", …}` or `{"kind": "sum_of_bumps", …}`).
+    #[staticmethod]
+    fn from_config(config: &str) -> PyResult<Self> {
+        let config: OracleConfig = from_json("oracle", config)?;
+        Ok(Self { inner: Inner::Analytic(config.build().map_err(value_error)?) })
+    }
+
+    /// A Gaussian process fitted on the rows of `states`, with the hyperparameters
+    /// of a JSON `GpConfig`.
+    #[staticmethod]
+    fn fit_gp(config: &str, states: PyReadonlyArray2<'_, f32>) -> PyResult<Self> {
+        let config: GpConfig = from_json("gaussian process", config)?;
+        let d = states.shape()[1];
+        if !(1..=oracle::MAX_DIM).contains(&d) {
+            return Err(PyValueError::new_err(format!(
+                "states: expected 1 to {} columns (the state's dimension), got {d}",
+                oracle::MAX_DIM
+            )));
+        }
+        if states.shape()[0] == 0 {
+            return Err(PyValueError::new_err("states: expected at least one row, got none"));
+        }
+        let s = rows("states", &states, d)?;
+        Ok(Self { inner: Inner::Gp(GpOracle::fit(config, d, s).map_err(value_error)?) })
+    }
+
+    /// A 2-D table of `source` on `(cells[0] + 1) × (cells[1] + 1)` points of the box
+    /// `[lo, hi]`, read by bicubic interpolation.
+    #[staticmethod]
+    fn grid(source: &NativeOracle, lo: [f32; 2], hi: [f32; 2], cells: [usize; 2]) -> PyResult<Self> {
+        if source.get().dim() != 2 {
+            return Err(PyValueError::new_err(format!(
+                "oracle: expected a 2-D oracle to tabulate, got one of dimension {}",
+                source.get().dim()
+            )));
+        }
+        let o = source.get();
+        let grid = GridOracle::sample(lo, hi, cells, |p| o.value(&p.to_array())).map_err(value_error)?;
+        Ok(Self { inner: Inner::Analytic(AnyOracle::Grid(grid)) })
+    }
+
+    /// The state's dimension `d`.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.get().dim()
+    }
+
+    /// `U`'s typical magnitude (the prior's standard deviation of a Gaussian process).
+    #[getter]
+    fn scale(&self) -> f32 {
+        self.get().scale()
+    }
+
+    /// The number of inducing points of a Gaussian process (`None` otherwise).
+    #[getter]
+    fn inducing(&self) -> Option<usize> {
+        match &self.inner {
+            Inner::Gp(gp) => Some(gp.inducing()),
+            Inner::Analytic(_) => None,
+        }
+    }
+
+    /// An interval that holds every value of `U`: `(low, high, high_attained)`.
+    /// A level `U = u` can exist only for `low < u < high`.
+    fn bounds(&self) -> (f32, f32, bool) {
+        match &self.inner {
+            Inner::Analytic(AnyOracle::Gaussian(b)) => (0.0, b.amplitude(), true),
+            Inner::Analytic(AnyOracle::SumOfBumps(s)) => (0.0, s.bumps().iter().map(|b| b.amplitude()).sum(), false),
+            Inner::Analytic(AnyOracle::Grid(g)) => (-g.scale(), g.scale(), false),
+            Inner::Gp(gp) => (0.0, gp.config().prior_std, false),
+        }
+    }
+
+    /// `U` at each row of `states` (`(N, d)`).
+    fn value<'py>(&self, py: Python<'py>, states: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let o = self.get();
+        let s = rows("states", &states, o.dim())?;
+        let mut u = vec![0.0_f32; states.shape()[0]];
+        py.detach(|| o.value_batch(s, &mut u)).map_err(value_error)?;
+        Ok(PyArray1::from_vec(py, u))
+    }
+
+    /// `U` and `∇U` at each row of `states`: arrays `(N,)` and `(N, d)`.
+    fn value_grad<'py>(
+        &self,
+        py: Python<'py>,
+        states: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<(Vector<'py>, Matrix<'py>)> {
+        let o = self.get();
+        let d = o.dim();
+        let s = rows("states", &states, d)?;
+        let n = states.shape()[0];
+        let (mut u, mut g) = (vec![0.0_f32; n], vec![0.0_f32; n * d]);
+        py.detach(|| o.value_grad_batch(s, &mut u, &mut g)).map_err(value_error)?;
+        Ok((PyArray1::from_vec(py, u), matrix(py, g, n, d)?))
+    }
+
+    /// The level set `U = level` of a 2-D oracle over the box `[lo, hi]`, by marching
+    /// squares on `resolution` cells per axis: one `(K, 2)` array per connected
+    /// piece, and whether it is a closed loop.
+    fn level_set<'py>(
+        &self,
+        py: Python<'py>,
+        level: f32,
+        lo: [f32; 2],
+        hi: [f32; 2],
+        resolution: usize,
+    ) -> PyResult<Vec<(Bound<'py, PyArray2<f32>>, bool)>> {
+        let grid = LevelSetGrid { lo, hi, resolution };
+        let pieces = oracle::extract_level_set(self.get(), level, &grid).map_err(value_error)?;
+        pieces
+            .into_iter()
+            .map(|p| {
+                let k = p.points.len();
+                Ok((matrix(py, p.points.iter().flat_map(|q| q.to_array()).collect(), k, 2)?, p.closed))
+            })
+            .collect()
+    }
+}
+
+/// A reward `r'(s, s')` of the shaping crate.
+#[pyclass(module = "frontier._native", frozen)]
+struct NativeShaping {
+    shaping: Shaping,
+    config: ShapingConfig,
+    dim: usize,
+}
+
+#[pymethods]
+impl NativeShaping {
+    /// The reward of a JSON `ShapingConfig` for states of dimension `dim`.
+    #[new]
+    fn new(config: &str, dim: usize) -> PyResult<Self> {
+        let config: ShapingConfig = from_json("shaping", config)?;
+        let shaping = config.build(dim).map_err(value_error)?;
+        Ok(Self { shaping, config, dim })
+    }
+
+    /// The state's dimension.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Its configuration, as JSON.
+    fn config(&self) -> PyResult<String> {
+        serde_json::to_string(&self.config).map_err(value_error)
+    }
+
+    /// `r'` of each transition `states[k] → next_states[k]` under `oracle`.
+    fn reward<'py>(
+        &self,
+        py: Python<'py>,
+        oracle: &NativeOracle,
+        states: PyReadonlyArray2<'py, f32>,
+        next_states: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let (o, s, sn) = self.transitions(oracle, &states, &next_states)?;
+        let mut r = vec![0.0_f32; states.shape()[0]];
+        py.detach(|| self.shaping.fill(o, s, sn, &mut r)).map_err(value_error)?;
+        Ok(PyArray1::from_vec(py, r))
+    }
+
+    /// The two terms of each transition's reward (the vector field: alignment and
+    /// rotation; the state-intrinsic baseline: `U(s')` and the unsafe penalty).
+    fn terms<'py>(
+        &self,
+        py: Python<'py>,
+        oracle: &NativeOracle,
+        states: PyReadonlyArray2<'py, f32>,
+        next_states: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<(Vector<'py>, Vector<'py>)> {
+        let (o, s, sn) = self.transitions(oracle, &states, &next_states)?;
+        let n = states.shape()[0];
+        let (mut a, mut b) = (vec![0.0_f32; n], vec![0.0_f32; n]);
+        py.detach(|| self.shaping.fill_terms(o, s, sn, &mut a, &mut b)).map_err(value_error)?;
+        Ok((PyArray1::from_vec(py, a), PyArray1::from_vec(py, b)))
+    }
+}
+
+impl NativeShaping {
+    /// The oracle and the two batches of states, checked against each other.
+    fn transitions<'a>(
+        &self,
+        oracle: &'a NativeOracle,
+        states: &'a PyReadonlyArray2<'_, f32>,
+        next_states: &'a PyReadonlyArray2<'_, f32>,
+    ) -> PyResult<(&'a dyn Oracle, &'a [f32], &'a [f32])> {
+        let o = oracle.get();
+        if o.dim() != self.dim {
+            return Err(PyValueError::new_err(format!(
+                "oracle: expected an oracle of dimension {} (the reward's), got {}",
+                self.dim,
+                o.dim()
+            )));
+        }
+        let s = rows("states", states, self.dim)?;
+        let sn = rows("next_states", next_states, self.dim)?;
+        if states.shape()[0] != next_states.shape()[0] {
+            return Err(PyValueError::new_err(format!(
+                "next_states: expected {} rows (as many as states), got {}",
+                states.shape()[0],
+                next_states.shape()[0]
+            )));
+        }
+        Ok((o, s, sn))
+    }
+}
+
+/// `n` box-world environments stepped together (the Rust `boxworld::Batch`).
+#[pyclass(module = "frontier._native")]
+struct NativeBoxWorld {
+    batch: Batch,
+}
+
+/// The arrays one step leaves: observations, final observations, rewards (total,
+/// base, shaping), `terminated`, `truncated`.
+type StepArrays<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// Finished episodes' statistics: which environment finished one, and its base
+/// return, shaping return, length, unsafe and in-band transitions, and whether it
+/// ended at the goal.
+type EpisodeArrays<'py> = (
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<u32>>,
+    Bound<'py, PyArray1<u32>>,
+    Bound<'py, PyArray1<u32>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+#[pymethods]
+impl NativeBoxWorld {
+    /// `n` environments of the JSON `BoxWorldConfig` `config`, with random streams
+    /// from `seed`, reset.
+    #[new]
+    fn new(config: &str, oracle: &NativeOracle, shaping: &NativeShaping, n: usize, seed: u64) -> PyResult<Self> {
+        let config: BoxWorldConfig = from_json("config", config)?;
+        let Inner::Analytic(o) = &oracle.inner else {
+            return Err(PyValueError::new_err(
+                "oracle: expected a Gaussian bump, a sum of bumps or a grid; tabulate a Gaussian process with \
+                 `frontier.oracle.Grid` first",
+            ));
+        };
+        let batch = Batch::new(config, o.clone(), shaping.shaping.clone(), n, seed).map_err(value_error)?;
+        Ok(Self { batch })
+    }
+
+    /// Number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+
+    /// The state's dimension.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.batch.dim()
+    }
+
+    /// Length of one observation.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.batch.obs_dim()
+    }
+
+    /// The action bound `a_max`: actions are clipped to `[−a_max, a_max]^d`.
+    #[getter]
+    fn action_limit(&self) -> f32 {
+        self.batch.config().action_limit
+    }
+
+    /// The configuration, as JSON.
+    fn config(&self) -> PyResult<String> {
+        serde_json::to_string(self.batch.config()).map_err(value_error)
+    }
+
+    /// The current observations.
+    fn obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        matrix(py, self.batch.obs().to_vec(), self.batch.len(), self.batch.obs_dim())
+    }
+
+    /// Starts a new episode everywhere (continuing each random stream); the
+    /// observations.
+    fn reset<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let obs = self.batch.reset().to_vec();
+        matrix(py, obs, self.batch.len(), self.batch.obs_dim())
+    }
+
+    /// Starts a new episode everywhere at `positions` (`(n, d)`, in the box).
+    fn reset_to<'py>(
+        &mut self,
+        py: Python<'py>,
+        positions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let p = rows("positions", &positions, self.batch.dim())?;
+        let obs = self.batch.reset_to(p).map_err(value_error)?.to_vec();
+        matrix(py, obs, self.batch.len(), self.batch.obs_dim())
+    }
+
+    /// One step of every environment under `actions` (`(n, d)`), with the same-step
+    /// autoreset: an environment whose episode ended starts its next one at once,
+    /// its observation is the new episode's first, and its last one is among the
+    /// final observations.
+    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, f32>) -> PyResult<StepArrays<'py>> {
+        let (n, d, od) = (self.batch.len(), self.batch.dim(), self.batch.obs_dim());
+        if actions.shape()[0] != n {
+            return Err(PyValueError::new_err(format!(
+                "actions: expected an array of shape ({n}, {d}), got shape ({}, {})",
+                actions.shape()[0],
+                actions.shape()[1]
+            )));
+        }
+        let a = rows("actions", &actions, d)?;
+        let batch = &mut self.batch;
+        py.detach(|| batch.step(a)).map_err(value_error)?;
+        let b = &self.batch;
+        Ok((
+            matrix(py, b.obs().to_vec(), n, od)?,
+            matrix(py, b.final_obs().to_vec(), n, od)?,
+            PyArray1::from_slice(py, b.rewards()),
+            PyArray1::from_slice(py, b.base_rewards()),
+            PyArray1::from_slice(py, b.shaping_rewards()),
+            PyArray1::from_slice(py, b.terminated()),
+            PyArray1::from_slice(py, b.truncated()),
+        ))
+    }
+
+    /// The episodes the last step finished.
+    fn episodes<'py>(&self, py: Python<'py>) -> EpisodeArrays<'py> {
+        let eps = self.batch.episodes();
+        let get = |f: &dyn Fn(&boxworld::EpisodeStats) -> f32| eps.iter().map(|e| e.as_ref().map_or(0.0, f)).collect();
+        let count = |f: &dyn Fn(&boxworld::EpisodeStats) -> u32| eps.iter().map(|e| e.as_ref().map_or(0, f)).collect();
+        (
+            PyArray1::from_vec(py, eps.iter().map(Option::is_some).collect()),
+            PyArray1::from_vec(py, get(&|e| e.base_return)),
+            PyArray1::from_vec(py, get(&|e| e.shaping_return)),
+            PyArray1::from_vec(py, count(&|e| e.length)),
+            PyArray1::from_vec(py, count(&|e| e.unsafe_transitions)),
+            PyArray1::from_vec(py, count(&|e| e.band_transitions)),
+            PyArray1::from_vec(py, eps.iter().map(|e| e.is_some_and(|e| e.terminated)).collect()),
+        )
+    }
+
+    /// Every environment's position (`(n, d)`).
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        matrix(py, self.batch.positions().to_vec(), self.batch.len(), self.batch.dim())
+    }
+}
+
+/// The compiled half of `frontier`.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<NativeOracle>()?;
+    m.add_class::<NativeShaping>()?;
+    m.add_class::<NativeBoxWorld>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
