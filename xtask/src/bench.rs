@@ -12,6 +12,9 @@ use crate::{Suite, cargo, cargo_with_libtorch, libtorch, python, root, run};
 /// The numpy the box-world peer is measured with.
 const NUMPY: &str = "numpy==2.4.6";
 pub fn main(suite: Suite, args: &[String]) -> Result<()> {
+    if suite == Suite::Python {
+        return python_suite();
+    }
     let mut cmd = if matches!(suite, Suite::Sac | Suite::All) { cargo_with_libtorch()? } else { cargo() };
     cmd.args(["bench", "--locked"]);
     match suite {
@@ -19,6 +22,7 @@ pub fn main(suite: Suite, args: &[String]) -> Result<()> {
         Suite::Boxworld => cmd.args(["--package", "frontier-boxworld", "--bench", "step"]),
         Suite::Sac => cmd.args(["--package", "frontier-sac-flow", "--bench", "update"]),
         Suite::All => cmd.arg("--workspace"),
+        Suite::Python => unreachable!("run above"),
     };
     if !args.is_empty() {
         cmd.arg("--").args(args);
@@ -51,7 +55,83 @@ pub fn main(suite: Suite, args: &[String]) -> Result<()> {
         let after = gemm_ceiling(venv)?;
         eprintln!("\n{}", ceiling_drift(&[*before, between, after]));
     }
+    if suite == Suite::All {
+        python_suite()?;
+    }
     Ok(())
+}
+
+/// The batch size the Python suite compares at.
+const PYTHON_N: u64 = 65_536;
+
+/// The Python package's reward and step (`python/benches/bench.py`, built in
+/// release mode), after the Rust benchmarks of the same work, and the ratios.
+fn python_suite() -> Result<()> {
+    let started = std::time::SystemTime::now();
+    let venv = python::package(true)?;
+    let n = PYTHON_N;
+    for (package, bench, filter) in [
+        ("frontier-shaping", "shaping", format!("^vector_field_fill/vector_field/one_bump/{n}$")),
+        ("frontier-boxworld", "step", format!("^boxworld_step/[^/]+/{n}$")),
+    ] {
+        let mut cmd = cargo();
+        cmd.args(["bench", "--locked", "--package", package, "--bench", bench, "--", &filter]);
+        run(cmd)?;
+    }
+    let criterion = crate::target_dir().join("criterion");
+    let rust_reward =
+        criterion_rate(&criterion.join(format!("vector_field_fill/vector_field_one_bump/{n}")), n, started)?;
+    // The step at its fastest kernel (the package steps with the preferred one).
+    let mut rust_step = 0.0_f64;
+    for kernel in std::fs::read_dir(criterion.join("boxworld_step")).context("no box-world step was measured")? {
+        let dir = kernel?.path().join(n.to_string());
+        if dir.is_dir() {
+            rust_step = rust_step.max(criterion_rate(&dir, n, started)?);
+        }
+    }
+    eprintln!("\nThe same work from Python (the package, in release mode) and in numpy, in one process:");
+    let mut peer = Command::new(venv.python());
+    peer.arg(root().join("python/benches/bench.py")).arg("--sizes").arg(n.to_string()).env("OMP_NUM_THREADS", "2");
+    let rows = output_of(peer)?;
+    let rate = |what: &str, implementation: &str| -> Result<f64> {
+        rows.lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .find(|v| v["what"] == what && v["impl"] == implementation)
+            .and_then(|v| v["per_s"].as_f64())
+            .with_context(|| format!("python/benches/bench.py printed no {what} rate of {implementation}"))
+    };
+    let (py_reward, np_reward) = (rate("reward", "frontier")?, rate("reward", "numpy")?);
+    let (py_step, np_step) = (rate("step", "frontier")?, rate("step", "numpy")?);
+    let m = |x: f64| x / 1e6;
+    eprintln!(
+        "\nN = {n}, M items/s:\n  reward: Rust kernel {:.1}, from Python {:.1} ({:.2}x the kernel's time), numpy {:.1} \
+         (Python {:.1}x numpy)\n  step:   Rust kernel {:.1}, from Python {:.1} ({:.2}x the kernel's time), numpy {:.1} \
+         (Python {:.1}x numpy)",
+        m(rust_reward),
+        m(py_reward),
+        rust_reward / py_reward,
+        m(np_reward),
+        py_reward / np_reward,
+        m(rust_step),
+        m(py_step),
+        rust_step / py_step,
+        m(np_step),
+        py_step / np_step,
+    );
+    Ok(())
+}
+
+/// Items per second of a criterion benchmark of `n` items measured in this run
+/// (its estimates written after `since`; an older file means the filter missed).
+fn criterion_rate(dir: &std::path::Path, n: u64, since: std::time::SystemTime) -> Result<f64> {
+    let file = dir.join("new").join("estimates.json");
+    let fresh = std::fs::metadata(&file).and_then(|m| m.modified()).is_ok_and(|t| t >= since);
+    if !fresh {
+        bail!("{} was not written by this run: the benchmark's filter matched nothing", file.display());
+    }
+    let v = crate::read_json(&file)?;
+    let ns = v["mean"]["point_estimate"].as_f64().with_context(|| format!("{} has no mean", file.display()))?;
+    Ok(n as f64 / (ns * 1e-9))
 }
 /// Runs a command to completion, its standard output shown as it is and
 /// returned, failing with the command line if it fails.

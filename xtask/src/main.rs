@@ -184,6 +184,10 @@ enum Suite {
     /// SAC updates at batch 256 (`crates/sac-flow/benches/update.rs`) and the same
     /// update in PyTorch (`crates/sac-flow/benches/sac_update.py`), in the same run.
     Sac,
+    /// The Python package's batched reward and box-world step
+    /// (`python/benches/bench.py`), against the Rust kernels and numpy, in the
+    /// same run.
+    Python,
     /// Every suite.
     All,
 }

@@ -26,6 +26,36 @@ pub fn cache_dir() -> Result<PathBuf> {
     Ok(PathBuf::from(home).join(".cache").join("frontier"))
 }
 
+/// The environment the Python package is built, tested and measured in: the
+/// build tool, the versions of its dependencies it is tested against, and
+/// `PointMaze` (gymnasium-robotics on MuJoCo), an environment of someone else's.
+pub const PACKAGE_ENV: [&str; 6] = [
+    "maturin==1.16.0",
+    "numpy==2.4.6",
+    "gymnasium==1.4.0",
+    "gymnasium-robotics==1.4.2",
+    "mujoco==4.2.0",
+    "pytest==9.2.0",
+];
+
+/// The Python package `frontier` (`python/`) built by `maturin develop` (in
+/// release mode if `release`) from the workspace's build folder and installed,
+/// editable, into its environment ([`PACKAGE_ENV`]), which is returned.
+pub fn package(release: bool) -> Result<Venv> {
+    let venv = ensure("python-package", &PACKAGE_ENV)?;
+    let bin = venv.root().join("bin");
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    let path = std::env::join_paths(std::iter::once(bin.clone()).chain(std::env::split_paths(&path)))?;
+    let mut build = Command::new(bin.join("maturin"));
+    build.args(["develop", "--locked", "--manifest-path"]).arg(crate::root().join("python").join("Cargo.toml"));
+    if release {
+        build.arg("--release");
+    }
+    build.env("VIRTUAL_ENV", venv.root()).env("PATH", &path).env("CARGO_TARGET_DIR", crate::target_dir());
+    crate::run(build).context("the Python package did not build (`maturin develop`)")?;
+    Ok(venv)
+}
+
 /// A ready virtual environment.
 pub struct Venv {
     root: PathBuf,

@@ -206,35 +206,10 @@ fn statistics_tests() -> Result<()> {
         .env("FRONTIER_RLIABLE_PYTHON", venv.python());
     run(cmd)
 }
-/// What the Python package's tests run with: the build tool, the versions of its
-/// dependencies it is tested against, and `PointMaze` (gymnasium-robotics on
-/// MuJoCo) for the wrapper on an environment of someone else's.
-pub const PYTHON_TEST: [&str; 6] = [
-    "maturin==1.16.0",
-    "numpy==2.4.6",
-    "gymnasium==1.4.0",
-    "gymnasium-robotics==1.4.2",
-    "mujoco==4.2.0",
-    "pytest==9.2.0",
-];
-
-/// The Python package `frontier` (`python/`): built by `maturin develop` into a
-/// pinned environment of the per-user cache, from this build folder, and tested
-/// with `pytest` (`python/tests`).
+/// The Python package `frontier` (`python/`), built into its environment of the
+/// per-user cache from this build folder, tested with `pytest` (`python/tests`).
 fn python_tests() -> Result<()> {
-    let venv = crate::python::ensure("python-test", &PYTHON_TEST)?;
-    let bin = venv.root().join("bin");
-    let path = std::env::join_paths(
-        std::iter::once(bin.clone()).chain(std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default())),
-    )?;
-    let mut build = Command::new(bin.join("maturin"));
-    build
-        .args(["develop", "--locked", "--manifest-path"])
-        .arg(crate::root().join("python").join("Cargo.toml"))
-        .env("VIRTUAL_ENV", venv.root())
-        .env("PATH", &path)
-        .env("CARGO_TARGET_DIR", target_dir());
-    run(build).context("the Python package did not build (`maturin develop`)")?;
+    let venv = crate::python::package(false)?;
     let mut test = Command::new(venv.python());
     test.args(["-m", "pytest", "-q", "-p", "no:cacheprovider"]).arg(crate::root().join("python").join("tests"));
     run(test).context("the Python package's tests failed")
