@@ -41,7 +41,6 @@ import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
-
 from frontier.gym import StateIntrinsicShaping, VectorFieldShaping
 from frontier.oracle import GaussianProcess
 
@@ -143,7 +142,10 @@ def train(env: gym.Env, steps: int, seed: int, learning_starts: int, log_every: 
     log_alpha = torch.zeros(1, requires_grad=True)
     a_opt = torch.optim.Adam([log_alpha], lr=1e-3)
     target_entropy = -float(act_dim)
-    buf = {k: np.zeros((steps, d), np.float32) for k, d in (("o", obs_dim), ("a", act_dim), ("r", 1), ("o2", obs_dim), ("d", 1))}
+    buf = {
+        k: np.zeros((steps, d), np.float32)
+        for k, d in (("o", obs_dim), ("a", act_dim), ("r", 1), ("o2", obs_dim), ("d", 1))
+    }
     obs, _ = env.reset(seed=seed, options={"reset_cell": CENTRE_CELL})
     start, episode_return, returns = time.time(), 0.0, []
     for step in range(steps):
@@ -195,7 +197,10 @@ def train(env: gym.Env, steps: int, seed: int, learning_starts: int, log_every: 
             rate = (step + 1) / (time.time() - start)
             recent = np.mean(returns[-10:]) if returns else float("nan")
             eta = (steps - step - 1) / rate
-            print(f"  {label}: step {step + 1}/{steps} ({rate:.0f} steps/s, ETA {eta:.0f} s), return {recent:.2f}", flush=True)
+            print(
+                f"  {label}: step {step + 1}/{steps} ({rate:.0f} steps/s, ETA {eta:.0f} s), return {recent:.2f}",
+                flush=True,
+            )
     return actor
 
 
@@ -252,7 +257,10 @@ def figure(out: pathlib.Path, data, curve, runs):
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
-    fig.suptitle(f"{ENV_ID}: evaluation positions (colour), data (grey),\nthe level U = {U_MID} inside the arena (black)", fontsize=9)
+    fig.suptitle(
+        f"{ENV_ID}: evaluation positions (colour), data (grey),\nthe level U = {U_MID} inside the arena (black)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(out, dpi=110)
 
@@ -261,7 +269,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/pointmaze"))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--designs", nargs="+", default=["vector-field", "state-intrinsic"], choices=["vector-field", "state-intrinsic"])
+    parser.add_argument(
+        "--designs", nargs="+", default=["vector-field", "state-intrinsic"], choices=["vector-field", "state-intrinsic"]
+    )
     parser.add_argument("--steps", type=int, default=40_000, help="environment steps (= updates) per run")
     parser.add_argument("--horizon", type=int, default=300, help="steps per episode")
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes")
@@ -274,7 +284,9 @@ def main():
     data = dataset(episodes=80, length=40, seed=12_345)
     oracle = GaussianProcess(data, length_scale=0.3, prior_std=1.0, noise_std=0.05)
     curve = level_curve(oracle)
-    print(f"{len(data)} data positions, {oracle.inducing} inducing points, {len(curve)} points on U = {U_MID}", flush=True)
+    print(
+        f"{len(data)} data positions, {oracle.inducing} inducing points, {len(curve)} points on U = {U_MID}", flush=True
+    )
     runs = {}
     for design in args.designs:
         for seed in args.seeds:
@@ -293,7 +305,9 @@ def main():
             else:
                 env = StateIntrinsicShaping(env, epsilon=UNSAFE_MARGIN, **shaping)
             start = time.time()
-            actor = train(env, args.steps, seed, min(2000, args.steps // 4), max(1, args.steps // 10), f"{design} seed {seed}")
+            actor = train(
+                env, args.steps, seed, min(2000, args.steps // 4), max(1, args.steps // 10), f"{design} seed {seed}"
+            )
             summary, p = evaluate(actor, oracle, curve, args.horizon, args.episodes, seed)
             summary.update(design=design, seed=seed, steps=args.steps, wall_s=time.time() - start, env=ENV_ID)
             tmp = folder.with_name(folder.name + ".partial")

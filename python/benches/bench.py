@@ -20,9 +20,8 @@ import json
 import pathlib
 import time
 
-import numpy as np
-
 import frontier
+import numpy as np
 from frontier.oracle import GaussianBump
 from frontier.shaping import VectorField
 

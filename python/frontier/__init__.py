@@ -13,11 +13,8 @@ project's Rust implementation for Python:
   environment (and :mod:`frontier.gym.vector` for vector envs).
 """
 
-from . import oracle, shaping
+from . import gym, oracle, shaping
 from ._native import __version__
 from .boxworld import BoxWorld
-
-# After BoxWorld: `frontier.gym` imports Gymnasium's wrappers.
-from . import gym  # noqa: E402
 
 __all__ = ["oracle", "shaping", "gym", "BoxWorld", "__version__"]

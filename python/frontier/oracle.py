@@ -9,7 +9,7 @@ A ``float32`` C-contiguous input is read in place; anything else is converted on
 from __future__ import annotations
 
 import json
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -85,7 +85,9 @@ def _w_config(w, dim: int):
         return {"kind": "plane", "i": int(w[0]), "j": int(w[1])}
     m = np.asarray(w, dtype=np.float64)
     if m.shape != (dim, dim):
-        raise ValueError(f"w: expected None, a plane (i, j), a ({dim}, {dim}) skew matrix or a dict, got shape {m.shape}")
+        raise ValueError(
+            f"w: expected None, a plane (i, j), a ({dim}, {dim}) skew matrix or a dict, got shape {m.shape}"
+        )
     return {"kind": "matrix", "rows": m.tolist()}
 
 

@@ -1,10 +1,9 @@
 """The box world as a Gymnasium vector env, bit for bit the Rust batch."""
 
+import frontier
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import frontier
 from frontier.oracle import BumpSum, GaussianBump, GaussianProcess
 from frontier.shaping import StateIntrinsic, VectorField
 

@@ -1,10 +1,9 @@
 """The Gymnasium wrappers on environments this package did not make."""
 
+import frontier
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import frontier
 from frontier.gym import StateIntrinsicShaping, VectorFieldShaping
 from frontier.gym import vector as gv
 from frontier.oracle import GaussianBump
@@ -83,7 +82,7 @@ def test_the_vector_wrapper_shapes_every_transition_and_no_reset(mode):
                 states[i] = position(t.reset()[0])
                 pending_reset[i] = False
                 continue
-            o, *_ , tr, _ = t.step(a[i])
+            o, *_, tr, _ = t.step(a[i])
             want = vf.reward(BUMP, states[i], position(o))
             assert info["shaping_reward"][i] == pytest.approx(want, abs=1e-6)
             assert r[i] == pytest.approx(1.0 + want, abs=1e-6)

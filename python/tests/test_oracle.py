@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from frontier.oracle import BumpSum, GaussianBump, GaussianProcess, Grid
 
 
@@ -56,6 +55,7 @@ def test_a_gaussian_process_is_low_on_its_data_and_high_far_from_it():
     assert gp.value([0.25, 0.25]) < 0.2
     assert gp.value([0.9, 0.9]) > 0.99
     u, g = gp.value_grad(rng.uniform(0, 1, (50, 2)))
+    assert u.shape == (50,) and g.shape == (50, 2) and ((u >= 0) & (u <= 1)).all()
     h = 1e-3
     s = np.array([0.45, 0.3])
     fd = [(gp.value(s + h * e) - gp.value(s - h * e)) / (2 * h) for e in np.eye(2)]

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from frontier.oracle import GaussianBump
 from frontier.shaping import Pessimistic, StateIntrinsic, VectorField
 

@@ -12,14 +12,15 @@ For vector environments use :mod:`frontier.gym.vector`.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 
 from ..oracle import Oracle
 from ..shaping import Shaping
 from . import vector
-from ._common import checked, state_intrinsic, states, vector_field
+from ._common import StateIntrinsicInit, VectorFieldInit, checked, states
 
 __all__ = ["ShapedReward", "VectorFieldShaping", "StateIntrinsicShaping", "vector"]
 
@@ -59,46 +60,13 @@ class ShapedReward(gym.Wrapper):
         return obs, total, terminated, truncated, info
 
 
-class VectorFieldShaping(ShapedReward):
+class VectorFieldShaping(VectorFieldInit, ShapedReward):
     """The vector-field reward around ``U = u_mid`` (the paper's Eq. 1) added to
     ``env``: it pulls the agent onto the level set and pays it for moving along it.
     ``w``, ``reverse`` and ``alignment`` as in :class:`frontier.shaping.VectorField`.
     A ``u_mid`` the oracle never reaches is refused."""
 
-    def __init__(
-        self,
-        env: gym.Env,
-        oracle: Oracle,
-        state_of: Callable[[Any], Any] | None = None,
-        u_mid: float = 0.5,
-        k_align: float = 1.0,
-        k_rot: float = 1.0,
-        w=None,
-        *,
-        reverse: bool = False,
-        alignment: str = "gradient",
-        scale: float = 1.0,
-        replace: bool = False,
-    ):
-        shaping = vector_field(oracle, u_mid, k_align, k_rot, w, reverse, alignment)
-        super().__init__(env, oracle, shaping, state_of, scale=scale, replace=replace)
 
-
-class StateIntrinsicShaping(ShapedReward):
+class StateIntrinsicShaping(StateIntrinsicInit, ShapedReward):
     """The state-intrinsic baseline ``U(s') − lambda_unsafe·1{U(s') > u_mid + epsilon}``
     added to ``env``."""
-
-    def __init__(
-        self,
-        env: gym.Env,
-        oracle: Oracle,
-        state_of: Callable[[Any], Any] | None = None,
-        u_mid: float = 0.5,
-        lambda_unsafe: float = 10.0,
-        epsilon: float = 0.1,
-        *,
-        scale: float = 1.0,
-        replace: bool = False,
-    ):
-        shaping = state_intrinsic(oracle, u_mid, lambda_unsafe, epsilon)
-        super().__init__(env, oracle, shaping, state_of, scale=scale, replace=replace)

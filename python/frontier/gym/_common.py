@@ -26,20 +26,54 @@ def checked(oracle, shaping, scale):
     return oracle, shaping, scale
 
 
-def vector_field(oracle, u_mid, k_align, k_rot, w, reverse, alignment):
-    """The vector-field reward in the oracle's dimension, its level checked first."""
+def _level(oracle, u_mid):
     if not isinstance(oracle, Oracle):
         raise TypeError(f"oracle: expected a frontier.oracle.Oracle, got {type(oracle).__name__}")
-    oracle.check_level(u_mid)
-    return VectorField(u_mid, k_align, k_rot, w, dim=oracle.dim, reverse=reverse, alignment=alignment)
+    return oracle.check_level(u_mid)
 
 
-def state_intrinsic(oracle, u_mid, lambda_unsafe, epsilon):
-    """The state-intrinsic reward in the oracle's dimension, its level checked first."""
-    if not isinstance(oracle, Oracle):
-        raise TypeError(f"oracle: expected a frontier.oracle.Oracle, got {type(oracle).__name__}")
-    oracle.check_level(u_mid)
-    return StateIntrinsic(u_mid, lambda_unsafe, epsilon, dim=oracle.dim)
+class VectorFieldInit:
+    """The constructor of both ``VectorFieldShaping`` wrappers (single and vector):
+    the reward in the oracle's dimension, its level checked first."""
+
+    def __init__(
+        self,
+        env,
+        oracle: Oracle,
+        state_of=None,
+        u_mid: float = 0.5,
+        k_align: float = 1.0,
+        k_rot: float = 1.0,
+        w=None,
+        *,
+        reverse: bool = False,
+        alignment: str = "gradient",
+        scale: float = 1.0,
+        replace: bool = False,
+    ):
+        shaping = VectorField(
+            _level(oracle, u_mid), k_align, k_rot, w, dim=oracle.dim, reverse=reverse, alignment=alignment
+        )
+        super().__init__(env, oracle, shaping, state_of, scale=scale, replace=replace)
+
+
+class StateIntrinsicInit:
+    """The constructor of both ``StateIntrinsicShaping`` wrappers."""
+
+    def __init__(
+        self,
+        env,
+        oracle: Oracle,
+        state_of=None,
+        u_mid: float = 0.5,
+        lambda_unsafe: float = 10.0,
+        epsilon: float = 0.1,
+        *,
+        scale: float = 1.0,
+        replace: bool = False,
+    ):
+        shaping = StateIntrinsic(_level(oracle, u_mid), lambda_unsafe, epsilon, dim=oracle.dim)
+        super().__init__(env, oracle, shaping, state_of, scale=scale, replace=replace)
 
 
 def states(state_of, obs, d: int, n: int | None):

@@ -9,7 +9,8 @@ for the whole batch at once, in Rust.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -18,7 +19,7 @@ from gymnasium.vector.utils import concatenate, create_empty_array
 
 from ..oracle import Oracle
 from ..shaping import Shaping
-from ._common import checked, state_intrinsic, states, vector_field
+from ._common import StateIntrinsicInit, VectorFieldInit, checked, states
 
 __all__ = ["ShapedReward", "VectorFieldShaping", "StateIntrinsicShaping"]
 
@@ -102,44 +103,11 @@ def _row(space, obs, i):
     return obs[i]
 
 
-class VectorFieldShaping(ShapedReward):
+class VectorFieldShaping(VectorFieldInit, ShapedReward):
     """The vector-field reward around ``U = u_mid`` added to a vector env (see
     :class:`frontier.gym.VectorFieldShaping`)."""
 
-    def __init__(
-        self,
-        env: gym.vector.VectorEnv,
-        oracle: Oracle,
-        state_of: Callable[[Any], Any] | None = None,
-        u_mid: float = 0.5,
-        k_align: float = 1.0,
-        k_rot: float = 1.0,
-        w=None,
-        *,
-        reverse: bool = False,
-        alignment: str = "gradient",
-        scale: float = 1.0,
-        replace: bool = False,
-    ):
-        shaping = vector_field(oracle, u_mid, k_align, k_rot, w, reverse, alignment)
-        super().__init__(env, oracle, shaping, state_of, scale=scale, replace=replace)
 
-
-class StateIntrinsicShaping(ShapedReward):
+class StateIntrinsicShaping(StateIntrinsicInit, ShapedReward):
     """The state-intrinsic baseline added to a vector env (see
     :class:`frontier.gym.StateIntrinsicShaping`)."""
-
-    def __init__(
-        self,
-        env: gym.vector.VectorEnv,
-        oracle: Oracle,
-        state_of: Callable[[Any], Any] | None = None,
-        u_mid: float = 0.5,
-        lambda_unsafe: float = 10.0,
-        epsilon: float = 0.1,
-        *,
-        scale: float = 1.0,
-        replace: bool = False,
-    ):
-        shaping = state_intrinsic(oracle, u_mid, lambda_unsafe, epsilon)
-        super().__init__(env, oracle, shaping, state_of, scale=scale, replace=replace)
