@@ -282,6 +282,7 @@ mod packages;
 mod python;
 mod reproduce;
 mod results;
+mod surface_results;
 mod sweep;
 mod test;
 mod viewer;

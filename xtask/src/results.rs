@@ -24,6 +24,7 @@ use metrics::{Dynamics, Metric, Policy, RunSummary, Scenario, SummaryFile, VECTO
 use serde_json::Value;
 
 use crate::loop_results::{self, LoopRun};
+use crate::surface_results::{self, SurfaceRun};
 /// The line that opens a generated block; the set and scenario follow it.
 pub const BLOCK_START: &str = "<!-- cargo xtask results: ";
 /// The line that closes a generated block.
@@ -64,7 +65,7 @@ impl Run {
 /// returned apart, as paths, so that a table never mixes them in silently.
 /// The frontier loop's runs (a `summary.json` with `rounds`) are returned apart too
 /// ([`crate::loop_results`]); the surface scenario's (with `deployments`) are left
-/// out.
+/// out ([`collect_surfaces`]).
 pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)> {
     if !dir.is_dir() {
         bail!(
@@ -80,9 +81,9 @@ pub fn collect_all(dir: &Path) -> Result<(Vec<Run>, Vec<LoopRun>, Vec<PathBuf>)>
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
         let summary: Value =
             serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
-        // The surface scenario's runs (a `summary.json` with `deployments`) are judged
-        // on their level sphere, by `frontier-surface`, whose table the docs hold.
-        if summary["deployments"].is_array() {
+        // The surface scenario's runs are judged on their level sphere: their
+        // tables are `surface_results`'.
+        if surface_results::is_surface(&summary) {
             continue;
         }
         if loop_results::is_loop(&summary) {
@@ -419,6 +420,22 @@ pub fn block(runs: &[Run], set: &str, scenario: Scenario) -> Result<String> {
     Ok(out)
 }
 
+/// Every surface run under `dir` ([`crate::surface_results`]).
+pub fn collect_surfaces(dir: &Path) -> Result<Vec<SurfaceRun>> {
+    let mut summaries = Vec::new();
+    find_summaries(dir, &mut summaries)?;
+    let mut runs = Vec::new();
+    for path in summaries {
+        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let summary: Value =
+            serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+        if surface_results::is_surface(&summary) {
+            runs.push(surface_results::from_summary(path.strip_prefix(dir).expect("found under dir"), &text)?);
+        }
+    }
+    Ok(runs)
+}
+
 /// Every set and scenario of `runs`, as `(set, scenario)`.
 pub fn groups(runs: &[Run]) -> Vec<(String, Scenario)> {
     runs.iter().map(|r| (r.set.clone(), r.scenario)).collect::<BTreeSet<_>>().into_iter().collect()
@@ -426,7 +443,7 @@ pub fn groups(runs: &[Run]) -> Vec<(String, Scenario)> {
 
 /// `text` with every generated block replaced by the block of its set and
 /// scenario from `runs`.
-pub fn regenerate(text: &str, runs: &[Run], loops: &[LoopRun]) -> Result<String> {
+pub fn regenerate(text: &str, runs: &[Run], loops: &[LoopRun], surfaces: &[SurfaceRun]) -> Result<String> {
     let mut out = String::with_capacity(text.len());
     let mut lines = text.lines().enumerate();
     while let Some((n, line)) = lines.next() {
@@ -439,6 +456,8 @@ pub fn regenerate(text: &str, runs: &[Run], loops: &[LoopRun]) -> Result<String>
         let (set, scenario) = name.rsplit_once('/').unwrap_or(("", name));
         let generated = if loop_results::has_block(loops, set, scenario) {
             loop_results::block(loops, set, scenario)
+        } else if surface_results::has_block(surfaces, set, scenario) {
+            surface_results::block(surfaces, set, scenario)
         } else {
             match Scenario::from_name(scenario) {
                 Some(s) => block(runs, set, s),
@@ -480,13 +499,20 @@ pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
                 let title = if set.is_empty() { task.clone() } else { format!("{set}/{task}") };
                 println!("## {title} (frontier loop)\n\n{}", loop_results::block(&loops, &set, &task)?);
             }
+            let surfaces = collect_surfaces(dir)?;
+            let surface_groups: BTreeSet<(String, String)> =
+                surfaces.iter().map(|r| (r.set.clone(), r.scenario.clone())).collect();
+            for (set, scenario) in surface_groups {
+                let title = if set.is_empty() { scenario.clone() } else { format!("{set}/{scenario}") };
+                println!("## {title}\n\n{}", surface_results::block(&surfaces, &set, &scenario)?);
+            }
         }
         Some(file) => {
             let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
             if !text.lines().any(|l| l.starts_with(BLOCK_START)) {
                 bail!("{}: no generated block (a line `{BLOCK_START}<set>/<scenario> -->`) to fill", file.display());
             }
-            let new = regenerate(&text, &runs, &loops)?;
+            let new = regenerate(&text, &runs, &loops, &collect_surfaces(dir)?)?;
             metrics::files::write_atomic(file, new.as_bytes())?;
             eprintln!("{}: {} generated blocks rewritten", file.display(), new.matches(BLOCK_START).count());
         }
@@ -655,17 +681,17 @@ mod tests {
         let (runs, _, _) = collect_all(tmp.path()).unwrap();
         let text =
             format!("# Title\n\nprose\n{BLOCK_START}default/goal-directed -->\nold table\n{BLOCK_END}\nmore prose\n");
-        let new = regenerate(&text, &runs, &[]).unwrap();
+        let new = regenerate(&text, &runs, &[], &[]).unwrap();
         assert!(new.starts_with("# Title\n\nprose\n<!-- cargo xtask results: default/goal-directed -->\nRuns: "));
         assert!(new.ends_with(&format!("{BLOCK_END}\nmore prose\n")) && !new.contains("old table"));
-        assert_eq!(regenerate(&new, &runs, &[]).unwrap(), new, "regenerating is stable");
+        assert_eq!(regenerate(&new, &runs, &[], &[]).unwrap(), new, "regenerating is stable");
         let unclosed = format!("{BLOCK_START}default/goal-directed -->\nold\n");
         assert!(
-            format!("{:#}", regenerate(&unclosed, &runs, &[]).unwrap_err())
+            format!("{:#}", regenerate(&unclosed, &runs, &[], &[]).unwrap_err())
                 .contains("no `<!-- end of generated tables -->`")
         );
         let unknown = format!("{BLOCK_START}ablation/goal-directed -->\n{BLOCK_END}\n");
-        assert!(format!("{:#}", regenerate(&unknown, &runs, &[]).unwrap_err()).contains("line 1"));
+        assert!(format!("{:#}", regenerate(&unknown, &runs, &[], &[]).unwrap_err()).contains("line 1"));
     }
 
     /// Every published table, current or archived, is what the committed runs give.
@@ -673,12 +699,13 @@ mod tests {
     fn docs_results_md_is_generated_from_docs_results() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
         let (runs, loops, interrupted) = collect_all(&root.join("docs/results")).unwrap();
+        let surfaces = collect_surfaces(&root.join("docs/results")).unwrap();
         assert!(interrupted.is_empty(), "{interrupted:?}");
         for page in ["docs/results.md", "docs/results/archive.md"] {
             let text = std::fs::read_to_string(root.join(page)).unwrap();
             assert!(text.contains(BLOCK_START), "{page}");
             assert!(
-                regenerate(&text, &runs, &loops).unwrap() == text,
+                regenerate(&text, &runs, &loops, &surfaces).unwrap() == text,
                 "{page} is out of date: run `cargo xtask results --write {page}`"
             );
         }
