@@ -33,7 +33,8 @@ class BoxWorld(gym.vector.VectorEnv):
     its fields: ``dim``, ``task``, ``horizon``, ``start_lo``/``start_hi``,
     ``action_limit``, ``noise_std``, ``dynamics``, ``time_embedding``,
     ``rotation``, …); ``oracle`` defaults to the pure-exploration bump
-    (centre 0.5, σ = 0.12) and ``shaping`` to the vector field around ``U = 0.5``.
+    (centre 0.5, σ = 0.12) and ``shaping`` to the vector field around ``U = 0.5``
+    rotating in the plane of the first two axes.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
@@ -56,7 +57,8 @@ class BoxWorld(gym.vector.VectorEnv):
         if not isinstance(oracle, Oracle):
             raise TypeError(f"oracle: expected a frontier.oracle.Oracle, got {type(oracle).__name__}")
         if shaping is None:
-            shaping = VectorField(dim=oracle.dim)
+            # The plane of the first two axes: in 2-D the paper's W, in any d a rotation.
+            shaping = VectorField(w=(0, 1), dim=oracle.dim)
         if not isinstance(shaping, Shaping):
             raise TypeError(f"shaping: expected a frontier.shaping.Shaping, got {type(shaping).__name__}")
         self._parts = (json.dumps(config), oracle, shaping, int(num_envs))

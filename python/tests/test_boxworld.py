@@ -136,6 +136,13 @@ def test_spaces_follow_the_config():
     assert obs.shape == (3, 6)
 
 
+def test_the_defaults_serve_every_dimension():
+    for d in (2, 3, 4):
+        env = frontier.BoxWorld(2, config={"dim": d, "start_lo": [0.1] * d, "start_hi": [0.2] * d}, seed=0)
+        obs, _ = env.reset()
+        assert obs.shape == (2, d) and env.oracle.dim == d
+
+
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="horizon"):
         frontier.BoxWorld(2, config={"horizon": 0})
