@@ -481,10 +481,11 @@ pub fn regenerate(text: &str, runs: &[Run], loops: &[LoopRun], surfaces: &[Surfa
 /// `cargo xtask results`: prints every set's tables, or rewrites `write`'s blocks.
 pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
     let (runs, loops, interrupted) = collect_all(dir)?;
+    let surfaces = collect_surfaces(dir)?;
     for p in &interrupted {
         eprintln!("left out, interrupted: {}", p.display());
     }
-    if runs.is_empty() && loops.is_empty() {
+    if runs.is_empty() && loops.is_empty() && surfaces.is_empty() {
         bail!("no finished runs under {} (expected [<set>/]<scenario>/<design>/seed-<k>/summary.json)", dir.display());
     }
     match write {
@@ -499,7 +500,6 @@ pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
                 let title = if set.is_empty() { task.clone() } else { format!("{set}/{task}") };
                 println!("## {title} (frontier loop)\n\n{}", loop_results::block(&loops, &set, &task)?);
             }
-            let surfaces = collect_surfaces(dir)?;
             let surface_groups: BTreeSet<(String, String)> =
                 surfaces.iter().map(|r| (r.set.clone(), r.scenario.clone())).collect();
             for (set, scenario) in surface_groups {
@@ -512,7 +512,7 @@ pub fn main(dir: &Path, write: Option<&Path>) -> Result<()> {
             if !text.lines().any(|l| l.starts_with(BLOCK_START)) {
                 bail!("{}: no generated block (a line `{BLOCK_START}<set>/<scenario> -->`) to fill", file.display());
             }
-            let new = regenerate(&text, &runs, &loops, &collect_surfaces(dir)?)?;
+            let new = regenerate(&text, &runs, &loops, &surfaces)?;
             metrics::files::write_atomic(file, new.as_bytes())?;
             eprintln!("{}: {} generated blocks rewritten", file.display(), new.matches(BLOCK_START).count());
         }
