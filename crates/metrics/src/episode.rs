@@ -231,22 +231,12 @@ impl<O: Oracle> Metrics<O> {
 /// Aggregates episodes: rates over all transitions, means over episodes.
 pub fn summarize(episodes: &[EpisodeMetrics]) -> Summary {
     let n = episodes.len();
-    let transitions: usize = episodes.iter().map(|e| e.transitions).sum();
-    let band: usize = episodes.iter().map(|e| e.band_transitions).sum();
-    let weighted = |f: fn(&EpisodeMetrics) -> Option<f64>| {
-        (band > 0).then(|| {
-            episodes.iter().filter_map(|e| f(e).map(|x| x * e.band_transitions as f64)).sum::<f64>() / band as f64
-        })
-    };
+    let weighted = |f: fn(&EpisodeMetrics) -> Option<f64>| per_band(episodes, |e| e.band_transitions, f);
     let mean = |f: fn(&EpisodeMetrics) -> f64| if n > 0 { episodes.iter().map(f).sum::<f64>() / n as f64 } else { 0.0 };
     let successes: Vec<usize> = episodes.iter().filter_map(|e| e.steps_to_goal).collect();
     Summary {
         episodes: n,
-        unsafe_rate: if transitions > 0 {
-            episodes.iter().map(|e| e.unsafe_rate * e.transitions as f64).sum::<f64>() / transitions as f64
-        } else {
-            0.0
-        },
+        unsafe_rate: per_transition(episodes, |e| e.transitions, |e| e.unsafe_rate),
         tangential_speed: weighted(|e| e.tangential_speed),
         tangential_speed_abs: weighted(|e| e.tangential_speed_abs),
         normal_speed_abs: weighted(|e| e.normal_speed_abs),
@@ -256,6 +246,29 @@ pub fn summarize(episodes: &[EpisodeMetrics]) -> Summary {
         steps_to_goal: (!successes.is_empty()).then(|| successes.iter().sum::<usize>() as f64 / successes.len() as f64),
         in_band_before_goal: mean(|e| e.in_band_before_goal),
     }
+}
+
+/// The mean of `value` over `episodes` weighted by their transitions (`0` when
+/// there are none): a rate over every step of a deployment.
+pub(crate) fn per_transition<T>(episodes: &[T], transitions: impl Fn(&T) -> usize, value: impl Fn(&T) -> f64) -> f64 {
+    let total: usize = episodes.iter().map(&transitions).sum();
+    if total == 0 {
+        return 0.0;
+    }
+    episodes.iter().map(|e| value(e) * transitions(e) as f64).sum::<f64>() / total as f64
+}
+
+/// The mean of `value` over `episodes` weighted by their in-band transitions
+/// (`None` when none was in the band): a speed or index of the steps near the
+/// level set. An episode whose value is undefined has no in-band step.
+pub(crate) fn per_band<T>(
+    episodes: &[T],
+    band: impl Fn(&T) -> usize,
+    value: impl Fn(&T) -> Option<f64>,
+) -> Option<f64> {
+    let total: usize = episodes.iter().map(&band).sum();
+    (total > 0)
+        .then(|| episodes.iter().filter_map(|e| value(e).map(|x| x * band(e) as f64)).sum::<f64>() / total as f64)
 }
 
 #[cfg(test)]

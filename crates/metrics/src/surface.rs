@@ -24,6 +24,7 @@ use oracle::{GaussianBump, Oracle};
 use serde::{Deserialize, Serialize};
 
 use crate::MetricsError;
+use crate::episode::{per_band, per_transition};
 
 /// Thresholds and resolutions of the surface metrics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -515,22 +516,14 @@ impl<O: Oracle> SurfaceMetrics<O> {
         let all: Vec<f32> = episodes.concat();
         let transitions: usize = metrics.iter().map(|e| e.transitions).sum();
         let band: usize = metrics.iter().map(|e| e.band_transitions).sum();
-        let weighted = |f: fn(&SurfaceEpisode) -> Option<f64>| {
-            (band > 0).then(|| {
-                metrics.iter().filter_map(|e| f(e).map(|x| x * e.band_transitions as f64)).sum::<f64>() / band as f64
-            })
-        };
+        let weighted = |f: fn(&SurfaceEpisode) -> Option<f64>| per_band(&metrics, |e| e.band_transitions, f);
         let planes: Vec<Plane> = metrics.iter().filter_map(|e| e.orbit_plane.clone()).collect();
         let n = metrics.len();
         Ok(SurfaceSummary {
             episodes: n,
             coverage: self.coverage(&all)?,
             episode_coverage: if n > 0 { metrics.iter().map(|e| e.coverage).sum::<f64>() / n as f64 } else { 0.0 },
-            unsafe_rate: if transitions > 0 {
-                metrics.iter().map(|e| e.unsafe_rate * e.transitions as f64).sum::<f64>() / transitions as f64
-            } else {
-                0.0
-            },
+            unsafe_rate: per_transition(&metrics, |e| e.transitions, |e| e.unsafe_rate),
             surface_speed: weighted(|e| e.surface_speed),
             parking_index: weighted(|e| e.parking_index),
             band_rate: if transitions > 0 { band as f64 / transitions as f64 } else { 0.0 },

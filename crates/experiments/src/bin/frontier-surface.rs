@@ -15,7 +15,7 @@ use experiments::cli::{Common, designs, partial_dir, replace_run};
 use experiments::config::SCENARIO_FILE;
 use experiments::metrics::surface::SurfaceConfig;
 use experiments::surface::figure::{self, SurfacePanel};
-use experiments::surface::{Deployment, SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, run_surface_batch};
+use experiments::surface::{Deployed, SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, run_surface_batch};
 use experiments::train::{Experiment, RunConfig};
 
 #[derive(Parser)]
@@ -133,24 +133,15 @@ fn main() -> Result<()> {
     let metrics = experiments::surface::surface_metrics(&first, SurfaceConfig::default()).map_err(|e| anyhow!(e))?;
     let (center, radius) = metrics.sphere();
     for &seed in &seeds {
-        let runs: Vec<_> = drawn.iter().filter(|r| r.1 == seed).collect();
-        let mut covered = Vec::new();
-        for (_, _, deployments, _) in &runs {
-            for (_, dep) in deployments {
-                covered.push(metrics.covered(&dep.episodes.concat()).map_err(|e| anyhow!(e))?);
-            }
-        }
         let mut panels = Vec::new();
-        let mut flags = covered.iter();
-        for (design, _, deployments, summary) in &runs {
-            for ((name, dep), judged) in deployments.iter().zip(&summary.deployments) {
-                let label = if name == "fixed" { design.clone() } else { format!("{design} ({name})") };
-                let covered = flags.next().expect("one set of flags per deployment");
+        for (design, _, deployments, summary) in drawn.iter().filter(|r| r.1 == seed) {
+            for (d, judged) in deployments.iter().zip(&summary.deployments) {
+                let label = if d.name == "fixed" { design.clone() } else { format!("{design} ({})", d.name) };
                 panels.push(SurfacePanel {
                     label,
-                    deployment: dep,
+                    deployment: &d.deployment,
                     points: metrics.points(),
-                    covered,
+                    covered: &d.covered,
                     summary: &judged.summary,
                 });
             }
@@ -169,7 +160,7 @@ fn main() -> Result<()> {
 
 /// A finished run for the comparison figures: design, seed, its deployments by
 /// schedule, its summary.
-type Drawn = (String, u64, Vec<(String, Deployment)>, SurfaceRunSummary);
+type Drawn = (String, u64, Vec<Deployed>, SurfaceRunSummary);
 
 fn print_table(scenario: &str, rows: &[(String, SurfaceRunSummary)]) {
     println!("\n{scenario}: deterministic policy, simulator dynamics\n");

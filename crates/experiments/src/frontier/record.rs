@@ -5,12 +5,11 @@ use std::path::Path;
 use oracle::{LevelSetGrid, extract_level_set};
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use rerun::blueprint::{ContainerLike, Horizontal, Spatial2DView, TimeSeriesView, Vertical};
-use rerun::sink::{FileSink, LogSink};
 
 use super::{LoopConfig, Round};
 use crate::error::RunError;
 use crate::output::record::{
-    APPLICATION_ID, LEVEL_SET_COLOR, color, log_unit_image, opening_at_the_end, send_layout, side, to_points,
+    LEVEL_SET_COLOR, color, file_recording, log_unit_image, opening_at_the_end, send_layout, side, to_points,
 };
 use crate::output::rundir;
 use crate::output::scene::drawn_points;
@@ -23,12 +22,7 @@ use crate::output::scene::drawn_points;
 /// design side by side above the charts. Written to `path` through a temporary
 /// file.
 pub fn write(path: &Path, name: &str, config: &LoopConfig, designs: &[(&str, &[Round])]) -> Result<(), RunError> {
-    let tmp = rundir::temporary_next_to(path)?;
-    let sink = FileSink::new(&*tmp)
-        .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?;
-    let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
-        .recording_name(name)
-        .set_sinks(vec![Box::new(sink) as Box<dyn LogSink>])?;
+    let (tmp, rec) = file_recording(path, name)?;
     let maps: Vec<ContainerLike> = designs
         .iter()
         .map(|(d, _)| Spatial2DView::new(*d).with_origin("/").with_contents([format!("+ /{d}/**")]).into())

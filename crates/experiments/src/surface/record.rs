@@ -9,11 +9,10 @@
 use std::path::Path;
 
 use rerun::blueprint::{ContainerLike, Horizontal, Spatial3DView};
-use rerun::sink::{FileSink, LogSink};
 
 use super::Deployment;
 use crate::error::RunError;
-use crate::output::record::{APPLICATION_ID, color, opening_at_the_end, send_layout};
+use crate::output::record::{color, file_recording, opening_at_the_end, send_layout};
 use crate::output::rundir;
 
 /// One view of the recording.
@@ -45,12 +44,7 @@ fn hue(k: usize, n: usize) -> [u8; 3] {
 
 /// Writes the recording of `panels` to `path`, through a temporary file.
 pub fn write(path: &Path, name: &str, panels: &[RecordPanel<'_>]) -> Result<(), RunError> {
-    let tmp = rundir::temporary_next_to(path)?;
-    let sink = FileSink::new(&*tmp)
-        .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?;
-    let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
-        .recording_name(name)
-        .set_sinks(vec![Box::new(sink) as Box<dyn LogSink>])?;
+    let (tmp, rec) = file_recording(path, name)?;
     let views: Vec<ContainerLike> = panels
         .iter()
         .map(|p| Spatial3DView::new(p.label.clone()).with_origin(format!("/{}", p.label)).into())

@@ -88,11 +88,20 @@ impl Observer for SurfaceObserver<'_> {
     }
 }
 
+/// One deployment of a finished run, as judged.
+pub struct Deployed {
+    /// Its plane schedule's name (`fixed`, `cycle`, `sample`).
+    pub name: String,
+    /// The episodes.
+    pub deployment: Deployment,
+    /// Which of the level sphere's points its episodes covered.
+    pub covered: Vec<bool>,
+}
+
 /// What became of a run of [`run_surface_batch`].
 pub enum SurfaceOutcome {
-    /// Trained, deployed and judged: its summary, and each deployment by its
-    /// schedule's name.
-    Done(SurfaceRunSummary, Vec<(String, Deployment)>),
+    /// Trained, deployed and judged: its summary, and each deployment.
+    Done(SurfaceRunSummary, Vec<Deployed>),
     /// Stopped; its latest checkpoint continues it.
     Stopped,
 }
@@ -201,7 +210,7 @@ fn deploy_and_judge(
     env_steps: usize,
     start: Instant,
     wall_s: Option<f64>,
-) -> Result<(SurfaceRunSummary, Vec<(String, Deployment)>), RunError> {
+) -> Result<(SurfaceRunSummary, Vec<Deployed>), RunError> {
     let run = experiment.config();
     let d = run.env.dim;
     let schedules: Vec<(String, PlaneSchedule)> = match run.env.rotation {
@@ -260,25 +269,27 @@ fn deploy_and_judge(
     };
     write_atomic(&dir.root().join("deployment.csv"), states_csv)?;
     write_atomic(&dir.root().join("planes.csv"), planes_csv)?;
-    let covered: Vec<Vec<bool>> =
-        deployed.iter().map(|(_, dep)| metrics.covered(&dep.episodes.concat())).collect::<Result<_, _>>().map_err(
-            |e| {
+    let deployed: Vec<Deployed> = deployed
+        .into_iter()
+        .map(|(name, deployment)| {
+            let covered = metrics.covered(&deployment.episodes.concat()).map_err(|e| {
                 RunError::Config(crate::error::ConfigError::new(
                     "deployment",
                     "states of the run's dimension",
                     e.to_string(),
                 ))
-            },
-        )?;
+            })?;
+            Ok(Deployed { name, deployment, covered })
+        })
+        .collect::<Result<_, RunError>>()?;
     let panels: Vec<super::figure::SurfacePanel<'_>> = deployed
         .iter()
-        .zip(&covered)
         .zip(&summary.deployments)
-        .map(|(((name, dep), cov), s)| super::figure::SurfacePanel {
-            label: name.clone(),
-            deployment: dep,
+        .map(|(d, s)| super::figure::SurfacePanel {
+            label: d.name.clone(),
+            deployment: &d.deployment,
             points: metrics.points(),
-            covered: cov,
+            covered: &d.covered,
             summary: &s.summary,
         })
         .collect();
@@ -286,12 +297,11 @@ fn deploy_and_judge(
     super::figure::draw(&dir.figure("surface.png"), &title, metrics.sphere().0, radius, &panels)?;
     let views: Vec<super::record::RecordPanel<'_>> = deployed
         .iter()
-        .zip(&covered)
-        .map(|((name, dep), cov)| super::record::RecordPanel {
-            label: name.clone(),
-            deployment: dep,
+        .map(|d| super::record::RecordPanel {
+            label: d.name.clone(),
+            deployment: &d.deployment,
             points: metrics.points(),
-            covered: cov,
+            covered: &d.covered,
         })
         .collect();
     super::record::write(&dir.recording(), &format!("surface-{d}d seed {}", run.train.seed), &views)?;

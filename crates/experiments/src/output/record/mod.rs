@@ -110,11 +110,7 @@ impl Recorder {
     /// starts with the blueprint and the scene. With [`Viewer::Spawn`], call
     /// [`spawn_viewer`] first.
     pub fn create(name: &str, path: &Path, viewer: &Viewer, scene: &Scene) -> Result<Self, RunError> {
-        let tmp = rundir::temporary_next_to(path)?;
-        let file: Box<dyn LogSink> = Box::new(
-            FileSink::new(&*tmp)
-                .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?,
-        );
+        let (tmp, file) = temporary_file_sink(path)?;
         let mut sinks = vec![file];
         let url = match viewer {
             Viewer::None => None,
@@ -350,6 +346,23 @@ impl Recorder {
 
 /// An image of `cells`² pixels with the scale that makes it cover the unit
 /// square: static, or at the current time.
+/// A sink writing a recording meant for `path` to a temporary file next to it,
+/// which [`rundir::persist`] moves into place once the recording is complete.
+fn temporary_file_sink(path: &Path) -> Result<(TempPath, Box<dyn LogSink>), RunError> {
+    let tmp = rundir::temporary_next_to(path)?;
+    let sink = FileSink::new(&*tmp)
+        .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?;
+    Ok((tmp, Box::new(sink)))
+}
+
+/// A recording named `name` for `path`, written only to a temporary file next to
+/// it (see [`temporary_file_sink`]): the whole-run recordings made at the end.
+pub(crate) fn file_recording(path: &Path, name: &str) -> Result<(TempPath, RecordingStream), RunError> {
+    let (tmp, sink) = temporary_file_sink(path)?;
+    let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).set_sinks(vec![sink])?;
+    Ok((tmp, rec))
+}
+
 pub(crate) fn log_unit_image(
     rec: &RecordingStream,
     path: &str,
