@@ -117,10 +117,11 @@ class BoxWorld(gym.vector.VectorEnv):
         ``base_return``, ``shaping_return``, ``unsafe``, ``in_band``, ``at_goal``)
         with its mask ``_episode`` for the episodes that just ended."""
         a, _ = batch("actions", actions, self._native.dim)
-        obs, final_obs, rewards, base, shaped, terminated, truncated = self._native.step(a)
+        obs, rewards, base, shaped, terminated, truncated = self._native.step(a)
         done = terminated | truncated
         infos = {"base_reward": base, "shaping_reward": shaped}
         if done.any():
+            final_obs = self._native.final_obs()
             ended, base_return, shaping_return, length, unsafe, band, at_goal = self._native.episodes()
             infos.update(
                 final_obs=final_obs,

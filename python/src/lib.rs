@@ -25,9 +25,9 @@ fn from_json<T: serde::de::DeserializeOwned>(what: &str, json: &str) -> PyResult
     serde_json::from_str(json).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
 }
 
-/// The rows of a C-contiguous `(N, d)` array with `d` columns and only finite
-/// entries, borrowed in place; the error names `name` and the first bad entry.
-fn rows<'a>(name: &str, array: &'a PyReadonlyArray2<'_, f32>, d: usize) -> PyResult<&'a [f32]> {
+/// The rows of a C-contiguous `(N, d)` array with `d` columns, borrowed in place;
+/// the error names `name`.
+fn layout<'a>(name: &str, array: &'a PyReadonlyArray2<'_, f32>, d: usize) -> PyResult<&'a [f32]> {
     let shape = array.shape();
     if shape[1] != d {
         return Err(PyValueError::new_err(format!(
@@ -35,9 +35,15 @@ fn rows<'a>(name: &str, array: &'a PyReadonlyArray2<'_, f32>, d: usize) -> PyRes
             shape[0], shape[1]
         )));
     }
-    let values =
-        array.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: expected a C-contiguous array")))?;
-    if let Some(k) = values.iter().position(|x| !x.is_finite()) {
+    array.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: expected a C-contiguous array")))
+}
+
+/// [`layout`], with only finite entries: the error names the first bad one.
+fn rows<'a>(name: &str, array: &'a PyReadonlyArray2<'_, f32>, d: usize) -> PyResult<&'a [f32]> {
+    let values = layout(name, array, d)?;
+    // A branch-free pass first (it vectorises); the position only on failure.
+    let finite = values.chunks(1024).all(|c| c.iter().fold(true, |ok, x| ok & x.is_finite()));
+    if !finite && let Some(k) = values.iter().position(|x| !x.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "{name}[{}, {}]: expected a finite number, got {}",
             k / d.max(1),
@@ -300,10 +306,9 @@ struct NativeBoxWorld {
     batch: Batch,
 }
 
-/// The arrays one step leaves: observations, final observations, rewards (total,
-/// base, shaping), `terminated`, `truncated`.
+/// The arrays one step leaves: observations, rewards (total, base, shaping),
+/// `terminated`, `truncated`.
 type StepArrays<'py> = (
-    Bound<'py, PyArray2<f32>>,
     Bound<'py, PyArray2<f32>>,
     Bound<'py, PyArray1<f32>>,
     Bound<'py, PyArray1<f32>>,
@@ -396,8 +401,8 @@ impl NativeBoxWorld {
 
     /// One step of every environment under `actions` (`(n, d)`), with the same-step
     /// autoreset: an environment whose episode ended starts its next one at once,
-    /// its observation is the new episode's first, and its last one is among the
-    /// final observations.
+    /// its observation is the new episode's first, and its last one is in
+    /// [`NativeBoxWorld::final_obs`].
     fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, f32>) -> PyResult<StepArrays<'py>> {
         let (n, d, od) = (self.batch.len(), self.batch.dim(), self.batch.obs_dim());
         if actions.shape()[0] != n {
@@ -407,19 +412,30 @@ impl NativeBoxWorld {
                 actions.shape()[1]
             )));
         }
-        let a = rows("actions", &actions, d)?;
+        // The step checks that every action is finite (in parallel) before it moves.
+        let a = layout("actions", &actions, d)?;
         let batch = &mut self.batch;
-        py.detach(|| batch.step(a)).map_err(value_error)?;
+        py.detach(|| batch.step(a)).map_err(|e| match e {
+            boxworld::BoxWorldError::InvalidAction { env, component, value } => {
+                PyValueError::new_err(format!("actions[{env}, {component}]: expected a finite number, got {value}"))
+            }
+            other => value_error(other),
+        })?;
         let b = &self.batch;
         Ok((
             matrix(py, b.obs().to_vec(), n, od)?,
-            matrix(py, b.final_obs().to_vec(), n, od)?,
             PyArray1::from_slice(py, b.rewards()),
             PyArray1::from_slice(py, b.base_rewards()),
             PyArray1::from_slice(py, b.shaping_rewards()),
             PyArray1::from_slice(py, b.terminated()),
             PyArray1::from_slice(py, b.truncated()),
         ))
+    }
+
+    /// The last step's final observations: where an episode ended, its last
+    /// observation (elsewhere what the buffer held before).
+    fn final_obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        matrix(py, self.batch.final_obs().to_vec(), self.batch.len(), self.batch.obs_dim())
     }
 
     /// The episodes the last step finished.

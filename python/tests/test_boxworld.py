@@ -46,7 +46,8 @@ def pinned_words(task: str, dynamics: str, time_embedding: str) -> np.ndarray:
     native = world(task, dynamics, time_embedding, n, seed=5).native
     words = []
     for step in range(130):
-        obs, final, rewards, _, _, terminated, truncated = native.step(actions(n, step))
+        obs, rewards, _, _, terminated, truncated = native.step(actions(n, step))
+        final = native.final_obs()
         words += [bits(obs), bits(final), bits(rewards), np.concatenate([terminated, truncated]).astype(np.uint32)]
         ended, base, shaped, length, unsafe, band, at_goal = native.episodes()
         stats = [bits(base[ended]), bits(shaped[ended]), length[ended], unsafe[ended], band[ended], at_goal[ended]]
@@ -76,7 +77,8 @@ def test_the_vector_env_returns_what_the_batch_computed():
     np.testing.assert_array_equal(obs, twin.native.obs())
     for step in range(130):
         obs, rewards, terminated, truncated, infos = env.step(actions(n, step))
-        t_obs, t_final, t_rewards, t_base, t_shaped, t_term, t_trunc = twin.native.step(actions(n, step))
+        t_obs, t_rewards, t_base, t_shaped, t_term, t_trunc = twin.native.step(actions(n, step))
+        t_final = twin.native.final_obs()
         np.testing.assert_array_equal(obs, t_obs)
         np.testing.assert_array_equal(rewards, t_rewards)
         np.testing.assert_array_equal(infos["base_reward"], t_base)
