@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use metrics::surface::SurfaceRunSummary;
+use metrics::surface::{self, SurfaceRunSummary};
 
 /// One surface run.
 #[derive(Debug, Clone)]
@@ -81,28 +81,10 @@ pub fn block(runs: &[SurfaceRun], set: &str, scenario: &str) -> Result<String> {
     let seeds: std::collections::BTreeSet<u64> = these.iter().map(|r| r.summary.seed).collect();
     let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
     writeln!(out, "Runs: {} (seeds {}), deterministic policy, simulator dynamics.\n", these.len(), seeds.join(", "))?;
-    writeln!(
-        out,
-        "| design | planes | seed | coverage | coverage per episode | parking index | unsafe rate | speed along | orbit planes |"
-    )?;
-    writeln!(out, "|---|---|---|---|---|---|---|---|---|")?;
-    let opt = |x: Option<f64>| x.map_or_else(|| "—".to_string(), |x| format!("{x:.3}"));
+    writeln!(out, "{}", surface::TABLE_HEADER)?;
     for r in &these {
-        for d in &r.summary.deployments {
-            let m = &d.summary;
-            writeln!(
-                out,
-                "| {} | {} | {} | {:.3} | {:.3} | {} | {:.3} | {} | {} |",
-                r.design,
-                d.planes,
-                r.summary.seed,
-                m.coverage,
-                m.episode_coverage,
-                opt(m.parking_index),
-                m.unsafe_rate,
-                opt(m.surface_speed),
-                m.distinct_planes
-            )?;
+        for row in surface::table_rows(&r.design, &r.summary) {
+            writeln!(out, "{row}")?;
         }
     }
     writeln!(out)?;

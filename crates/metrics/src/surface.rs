@@ -286,6 +286,33 @@ pub struct SurfaceRunSummary {
     pub deployments: Vec<SurfaceDeployment>,
 }
 
+/// The header of the surface scenario's table (Markdown), one row per design,
+/// plane schedule and seed: what `frontier-surface` prints and `docs/results.md` holds.
+pub const TABLE_HEADER: &str = "| design | planes | seed | coverage | coverage per episode | parking index | unsafe rate | speed along | orbit planes |\n|---|---|---|---|---|---|---|---|---|";
+
+/// The table's rows of one run of `design`, one per deployment (`—` where a
+/// metric is undefined).
+pub fn table_rows(design: &str, run: &SurfaceRunSummary) -> Vec<String> {
+    let opt = |x: Option<f64>| x.map_or_else(|| "—".to_string(), |x| format!("{x:.3}"));
+    run.deployments
+        .iter()
+        .map(|d| {
+            let m = &d.summary;
+            format!(
+                "| {design} | {} | {} | {:.3} | {:.3} | {} | {:.3} | {} | {} |",
+                d.planes,
+                run.seed,
+                m.coverage,
+                m.episode_coverage,
+                opt(m.parking_index),
+                m.unsafe_rate,
+                opt(m.surface_speed),
+                m.distinct_planes
+            )
+        })
+        .collect()
+}
+
 /// The surface metrics for one oracle and target level, whose level set is a sphere.
 #[derive(Debug, Clone)]
 pub struct SurfaceMetrics<O: Oracle> {

@@ -13,7 +13,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
 use experiments::cli::{Common, designs, partial_dir, replace_run};
 use experiments::config::SCENARIO_FILE;
-use experiments::metrics::surface::SurfaceConfig;
+use experiments::metrics::surface::{self, SurfaceConfig};
 use experiments::surface::figure::{self, SurfacePanel};
 use experiments::surface::{Deployed, SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, run_surface_batch};
 use experiments::train::{Experiment, RunConfig};
@@ -164,25 +164,10 @@ type Drawn = (String, u64, Vec<Deployed>, SurfaceRunSummary);
 
 fn print_table(scenario: &str, rows: &[(String, SurfaceRunSummary)]) {
     println!("\n{scenario}: deterministic policy, simulator dynamics\n");
-    println!(
-        "| design | planes | seed | coverage | coverage per episode | parking index | unsafe rate | speed along | orbit planes |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("{}", surface::TABLE_HEADER);
     for (design, s) in rows {
-        for d in &s.deployments {
-            let m = &d.summary;
-            let opt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
-            println!(
-                "| {design} | {} | {} | {:.3} | {:.3} | {} | {:.3} | {} | {} |",
-                d.planes,
-                s.seed,
-                m.coverage,
-                m.episode_coverage,
-                opt(m.parking_index),
-                m.unsafe_rate,
-                opt(m.surface_speed),
-                m.distinct_planes
-            );
+        for row in surface::table_rows(design, s) {
+            println!("{row}");
         }
     }
 }
