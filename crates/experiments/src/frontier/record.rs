@@ -11,7 +11,6 @@ use crate::error::RunError;
 use crate::output::record::{
     LEVEL_SET_COLOR, color, file_recording, log_unit_image, opening_at_the_end, send_layout, side, to_points,
 };
-use crate::output::rundir;
 use crate::output::scene::drawn_points;
 
 /// The frontier loop's recording (`docs/frontier-loop.md`): on the `round`
@@ -22,7 +21,7 @@ use crate::output::scene::drawn_points;
 /// design side by side above the charts. Written to `path` through a temporary
 /// file.
 pub fn write(path: &Path, name: &str, config: &LoopConfig, designs: &[(&str, &[Round])]) -> Result<(), RunError> {
-    let (tmp, rec) = file_recording(path, name)?;
+    let (file, rec) = file_recording(path, name)?;
     let maps: Vec<ContainerLike> = designs
         .iter()
         .map(|(d, _)| Spatial2DView::new(*d).with_origin("/").with_contents([format!("+ /{d}/**")]).into())
@@ -108,7 +107,5 @@ pub fn write(path: &Path, name: &str, config: &LoopConfig, designs: &[(&str, &[R
             }
         }
     }
-    rec.flush_blocking().map_err(|e| RunError::Record(e.to_string()))?;
-    drop(rec);
-    Ok(rundir::persist(tmp, path)?)
+    file.write(rec)
 }

@@ -13,7 +13,6 @@ use rerun::blueprint::{ContainerLike, Horizontal, Spatial3DView};
 use super::Deployment;
 use crate::error::RunError;
 use crate::output::record::{color, file_recording, opening_at_the_end, send_layout};
-use crate::output::rundir;
 
 /// One view of the recording.
 pub struct RecordPanel<'a> {
@@ -44,7 +43,7 @@ fn hue(k: usize, n: usize) -> [u8; 3] {
 
 /// Writes the recording of `panels` to `path`, through a temporary file.
 pub fn write(path: &Path, name: &str, panels: &[RecordPanel<'_>]) -> Result<(), RunError> {
-    let (tmp, rec) = file_recording(path, name)?;
+    let (file, rec) = file_recording(path, name)?;
     let views: Vec<ContainerLike> = panels
         .iter()
         .map(|p| Spatial3DView::new(p.label.clone()).with_origin(format!("/{}", p.label)).into())
@@ -85,7 +84,5 @@ pub fn write(path: &Path, name: &str, panels: &[RecordPanel<'_>]) -> Result<(), 
                 .with_radii([0.0015]),
         )?;
     }
-    rec.flush_blocking().map_err(|e| RunError::Record(e.to_string()))?;
-    drop(rec);
-    Ok(rundir::persist(tmp, path)?)
+    file.write(rec)
 }

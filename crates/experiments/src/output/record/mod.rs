@@ -30,10 +30,11 @@
 //! | `train/<scalar>` | `Scalars`: `critic_loss`, `actor_loss`, `alpha`, `entropy`, `q_mean` | `update` |
 //! | `eval/<metric>` | `Scalars`: the scenario's metrics at each training evaluation | `update` |
 //!
-//! A recording always goes to a file, written under a temporary name next to it
-//! and moved into place when [`Recorder::finish`] has flushed it (an interrupted
-//! run leaves no file that looks complete); it can stream to a viewer at the same
-//! time. A viewer that goes away mid-run costs only its own stream: training
+//! A recording always goes to a file: it is kept in memory while the run logs
+//! into it and written by [`Recorder::finish`], under a temporary name next to the
+//! file and moved into place once complete (an interrupted run leaves no file that
+//! looks complete, and a full disk is an error naming the file, where a background
+//! writer thread could only log it); it can stream to a viewer at the same time. A viewer that goes away mid-run costs only its own stream: training
 //! goes on and the file keeps everything. All logging happens on the caller's
 //! thread (`set_time` is per thread).
 //!
@@ -46,10 +47,9 @@ use std::path::{Path, PathBuf};
 use glam::Vec2;
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use rerun::RecordingStream;
-use rerun::sink::{FileSink, GrpcSink, LogSink};
+use rerun::sink::{GrpcSink, LogSink, MemorySink, MemorySinkStorage};
 use sac_flow::UpdateStats;
 use serde::{Deserialize, Serialize};
-use tempfile::TempPath;
 
 use crate::error::RunError;
 use crate::metrics::{Scenario, Summary};
@@ -96,8 +96,8 @@ pub struct RecordHistory {
 /// Writes a run's recording.
 pub struct Recorder {
     rec: RecordingStream,
-    /// `(temporary file, final file)` for file-backed recordings.
-    file: Option<(TempPath, PathBuf)>,
+    /// The file the recording is for, if any.
+    file: Option<RecordingFile>,
     /// Whether a viewer receives the stream too.
     streaming: bool,
     /// The scenario: which metrics it charts.
@@ -106,12 +106,12 @@ pub struct Recorder {
 
 impl Recorder {
     /// A recording named `name` of a run whose static picture is `scene`, saved to
-    /// `path` (through a temporary file next to it) and streamed to `viewer`. It
-    /// starts with the blueprint and the scene. With [`Viewer::Spawn`], call
-    /// [`spawn_viewer`] first.
+    /// `path` by [`Recorder::finish`] and streamed to `viewer`. It starts with the
+    /// blueprint and the scene. With [`Viewer::Spawn`], call [`spawn_viewer`] first.
     pub fn create(name: &str, path: &Path, viewer: &Viewer, scene: &Scene) -> Result<Self, RunError> {
-        let (tmp, file) = temporary_file_sink(path)?;
-        let mut sinks = vec![file];
+        let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).buffered()?;
+        let (file, sink) = RecordingFile::new(&rec, path);
+        let mut sinks = vec![sink];
         let url = match viewer {
             Viewer::None => None,
             Viewer::Spawn => Some(DEFAULT_VIEWER_URL.to_string()),
@@ -126,8 +126,8 @@ impl Recorder {
             sinks.push(Box::new(GrpcSink::new(uri)));
         }
         let streaming = sinks.len() > 1;
-        let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).set_sinks(sinks)?;
-        let recorder = Self { rec, file: Some((tmp, path.to_path_buf())), streaming, scenario: scene.scenario };
+        rec.set_sinks(sinks);
+        let recorder = Self { rec, file: Some(file), streaming, scenario: scene.scenario };
         recorder.start(scene)
     }
 
@@ -318,49 +318,61 @@ impl Recorder {
         log_unit_image(&self.rec, &format!("visitation/{dynamics}"), n, image, true)
     }
 
-    /// Flushes the recording and, for a file, moves it into place. A failed flush
-    /// is an error and the file stays unfinished (under its temporary name, which
-    /// is removed), unless a viewer was attached too: then the failure may be the
-    /// viewer's having gone away, and the recording is kept. Returns the warning
-    /// for the caller to show, if there is one.
+    /// Flushes the recording and, for a file, writes it (see [`RecordingFile::write`]).
+    /// A failed flush with a viewer attached may be the viewer's having gone away:
+    /// the file is written all the same, and the warning returned for the caller to
+    /// show.
     pub fn finish(self) -> Result<Option<String>, RunError> {
         let mut warning = None;
-        if let Err(e) = self.rec.flush_blocking() {
-            if !self.streaming {
-                let path = self.file.as_ref().map_or_else(|| "the recording".into(), |(_, p)| p.display().to_string());
-                return Err(RunError::Record(format!(
-                    "{path}: the recording could not be written to its file ({e}; is the disk full?)"
-                )));
-            }
+        if let Err(e) = self.rec.flush_blocking()
+            && self.streaming
+        {
             warning = Some(format!("the Rerun viewer may have missed part of the recording ({e})"));
         }
         let Self { rec, file, .. } = self;
-        // The file's footer is written when the last handle to the stream goes.
-        drop(rec);
-        if let Some((tmp, path)) = file {
-            rundir::persist(tmp, &path)?;
+        if let Some(file) = file {
+            file.write(rec)?;
         }
         Ok(warning)
     }
 }
 
-/// An image of `cells`² pixels with the scale that makes it cover the unit
-/// square: static, or at the current time.
-/// A sink writing a recording meant for `path` to a temporary file next to it,
-/// which [`rundir::persist`] moves into place once the recording is complete.
-fn temporary_file_sink(path: &Path) -> Result<(TempPath, Box<dyn LogSink>), RunError> {
-    let tmp = rundir::temporary_next_to(path)?;
-    let sink = FileSink::new(&*tmp)
-        .map_err(|e| RunError::Record(format!("cannot write the recording {}: {e}", tmp.display())))?;
-    Ok((tmp, Box::new(sink)))
+/// A recording meant for a file, kept in memory until [`RecordingFile::write`].
+pub(crate) struct RecordingFile {
+    storage: MemorySinkStorage,
+    path: PathBuf,
 }
 
-/// A recording named `name` for `path`, written only to a temporary file next to
-/// it (see [`temporary_file_sink`]): the whole-run recordings made at the end.
-pub(crate) fn file_recording(path: &Path, name: &str) -> Result<(TempPath, RecordingStream), RunError> {
-    let (tmp, sink) = temporary_file_sink(path)?;
-    let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).set_sinks(vec![sink])?;
-    Ok((tmp, rec))
+impl RecordingFile {
+    /// The file `path` of `rec`, and the sink that `rec` must log into for it.
+    fn new(rec: &RecordingStream, path: &Path) -> (Self, Box<dyn LogSink>) {
+        let sink = MemorySink::new(rec.clone());
+        (Self { storage: sink.buffer(), path: path.to_path_buf() }, Box::new(sink))
+    }
+
+    /// Encodes everything `rec` logged and writes it to the file, atomically
+    /// (through a temporary file next to it): an error names the file and the
+    /// operating system's cause, and leaves no file behind.
+    pub(crate) fn write(self, rec: RecordingStream) -> Result<(), RunError> {
+        let Self { storage, path } = self;
+        let bytes = storage
+            .drain_as_bytes()
+            .map_err(|e| RunError::Record(format!("{}: the recording could not be encoded: {e}", path.display())))?;
+        drop(rec);
+        drop(storage);
+        Ok(rundir::write_atomic(&path, bytes)?)
+    }
+}
+
+/// An image of `cells`² pixels with the scale that makes it cover the unit
+/// square: static, or at the current time.
+/// A recording named `name` for the file `path` only, written by
+/// [`RecordingFile::write`]: the whole-run recordings made at the end.
+pub(crate) fn file_recording(path: &Path, name: &str) -> Result<(RecordingFile, RecordingStream), RunError> {
+    let rec = rerun::RecordingStreamBuilder::new(APPLICATION_ID).recording_name(name).buffered()?;
+    let (file, sink) = RecordingFile::new(&rec, path);
+    rec.set_sinks(vec![sink]);
+    Ok((file, rec))
 }
 
 pub(crate) fn log_unit_image(
