@@ -318,10 +318,10 @@ impl Recorder {
         log_unit_image(&self.rec, &format!("visitation/{dynamics}"), n, image, true)
     }
 
-    /// Flushes the recording and, for a file, writes it (see [`RecordingFile::write`]).
-    /// A failed flush with a viewer attached may be the viewer's having gone away:
-    /// the file is written all the same, and the warning returned for the caller to
-    /// show.
+    /// Flushes the recording and, for a file, writes it (atomically; an error names
+    /// the file and its cause). A failed flush with a viewer attached may be the
+    /// viewer's having gone away: the file is written all the same, and the warning
+    /// returned for the caller to show.
     pub fn finish(self) -> Result<Option<String>, RunError> {
         let mut warning = None;
         if let Err(e) = self.rec.flush_blocking()
