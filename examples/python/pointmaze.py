@@ -238,7 +238,7 @@ def figure(out: pathlib.Path, data, curve, runs):
 
     designs = sorted({d for d, _ in runs})
     seeds = sorted({s for _, s in runs})
-    fig, axes = plt.subplots(len(designs), len(seeds), figsize=(4.2 * len(seeds), 2.9 * len(designs)), squeeze=False)
+    fig, axes = plt.subplots(len(designs), len(seeds), figsize=(4.2 * len(seeds), 3.2 * len(designs)), squeeze=False)
     for i, d in enumerate(designs):
         for j, s in enumerate(seeds):
             ax = axes[i][j]
