@@ -5,9 +5,10 @@
 //! the tools that read and write results without the learner (`cargo xtask`).
 //!
 //! A file is written under a temporary name in its own folder (`.<stem>.XXXXXX.<ext>`,
-//! so that the PNG encoder, which goes by the extension, accepts it), synced to disk, renamed into place, and the folder synced. So a file
-//! that exists under its own name is complete, and a kill at any instant leaves the
-//! previous version or the new one, never neither.
+//! so that the PNG encoder, which goes by the extension, accepts it), synced to
+//! disk, renamed into place, and the folder synced. So a file that exists under
+//! its own name is complete, and a kill at any instant leaves the previous
+//! version or the new one, never neither.
 //!
 //! ```
 //! let dir = tempfile::tempdir().unwrap();

@@ -34,8 +34,9 @@
 //! into it and written by [`Recorder::finish`], under a temporary name next to the
 //! file and moved into place once complete (an interrupted run leaves no file that
 //! looks complete, and a full disk is an error naming the file, where a background
-//! writer thread could only log it); it can stream to a viewer at the same time. A viewer that goes away mid-run costs only its own stream: training
-//! goes on and the file keeps everything. All logging happens on the caller's
+//! writer thread could only log it); it can stream to a viewer at the same time.
+//! A viewer that goes away mid-run costs only its own stream: training goes on
+//! and the file keeps everything. All logging happens on the caller's
 //! thread (`set_time` is per thread).
 //!
 //! The layout is built in `blueprint`, the viewer is started or probed in
@@ -364,8 +365,6 @@ impl RecordingFile {
     }
 }
 
-/// An image of `cells`² pixels with the scale that makes it cover the unit
-/// square: static, or at the current time.
 /// A recording named `name` for the file `path` only, written by
 /// [`RecordingFile::write`]: the whole-run recordings made at the end.
 pub(crate) fn file_recording(path: &Path, name: &str) -> Result<(RecordingFile, RecordingStream), RunError> {
@@ -375,6 +374,8 @@ pub(crate) fn file_recording(path: &Path, name: &str) -> Result<(RecordingFile, 
     Ok((file, rec))
 }
 
+/// Logs `image` (`cells`² pixels) at `path` with the scale that makes it cover
+/// the unit square: static, or at the current time.
 pub(crate) fn log_unit_image(
     rec: &RecordingStream,
     path: &str,
