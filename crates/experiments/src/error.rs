@@ -113,6 +113,14 @@ pub enum RunError {
         /// Why not.
         problem: String,
     },
+    /// A file a finished run wrote that does not read back as written.
+    #[error("{}: {problem}", path.display())]
+    RunFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it (line and field where there is one).
+        problem: String,
+    },
     /// A frontier loop stopped (`Ctrl-C`) during a round: the finished rounds
     /// are kept, the round in progress is not.
     #[error(

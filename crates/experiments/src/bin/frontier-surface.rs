@@ -15,7 +15,7 @@ use experiments::cli::{Common, designs, partial_dir, replace_run};
 use experiments::config::SCENARIO_FILE;
 use experiments::metrics::surface::{self, SurfaceConfig};
 use experiments::surface::figure::{self, SurfacePanel};
-use experiments::surface::{Deployed, SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, run_surface_batch};
+use experiments::surface::{SurfaceOptions, SurfaceOutcome, SurfaceRunSummary, read_finished, run_surface_batch};
 use experiments::train::{Experiment, RunConfig};
 
 #[derive(Parser)]
@@ -92,8 +92,6 @@ fn main() -> Result<()> {
         stop: &STOP,
     };
     let mut table: Vec<(String, SurfaceRunSummary)> = Vec::new();
-    // Every design's deployments by seed, for the comparison figures.
-    let mut drawn: Vec<Drawn> = Vec::new();
     for (design, runs) in plan {
         eprintln!("{scenario} / {design}: seeds {:?}", seeds);
         // With --force, each run is made beside the one it replaces.
@@ -113,11 +111,10 @@ fn main() -> Result<()> {
         let outcomes = run_surface_batch(&batch, &opts).map_err(|e| anyhow!("{design}: {e}"))?;
         for ((_, made, target), outcome) in runs.iter().zip(outcomes) {
             match outcome {
-                SurfaceOutcome::Done(summary, deployments) => {
+                SurfaceOutcome::Done(summary, _) => {
                     if made != target {
                         replace_run(made, target)?;
                     }
-                    drawn.push((design.clone(), summary.seed, deployments, summary.clone()));
                     table.push((design.clone(), summary));
                 }
                 SurfaceOutcome::Stopped => {
@@ -128,15 +125,25 @@ fn main() -> Result<()> {
         }
     }
     print_table(&scenario, &table);
-    // One comparison figure per seed: every design's deployments side by side.
+    // One comparison figure per seed, of every design's finished run in the
+    // scenario's folder (read back from its files), so a batch of one design does
+    // not replace the other designs' columns.
     let first = plan_experiment.ok_or_else(|| anyhow!("no design ran"))?;
     let metrics = experiments::surface::surface_metrics(&first, SurfaceConfig::default()).map_err(|e| anyhow!(e))?;
     let (center, radius) = metrics.sphere();
+    let every_design = experiments::cli::designs(&dir, SCENARIO_FILE, None)?;
     for &seed in &seeds {
+        let mut finished = Vec::new();
+        for design in &every_design {
+            let run = args.common.out.join(&scenario).join(design).join(format!("seed-{seed}"));
+            if let Some((summary, deployments)) = read_finished(&run, &metrics).map_err(|e| anyhow!(e))? {
+                finished.push((design, summary, deployments));
+            }
+        }
         let mut panels = Vec::new();
-        for (design, _, deployments, summary) in drawn.iter().filter(|r| r.1 == seed) {
+        for (design, summary, deployments) in &finished {
             for (d, judged) in deployments.iter().zip(&summary.deployments) {
-                let label = if d.name == "fixed" { design.clone() } else { format!("{design} ({})", d.name) };
+                let label = if d.name == "fixed" { design.to_string() } else { format!("{design} ({})", d.name) };
                 panels.push(SurfacePanel {
                     label,
                     deployment: &d.deployment,
@@ -157,10 +164,6 @@ fn main() -> Result<()> {
     }
     Ok(())
 }
-
-/// A finished run for the comparison figures: design, seed, its deployments by
-/// schedule, its summary.
-type Drawn = (String, u64, Vec<Deployed>, SurfaceRunSummary);
 
 fn print_table(scenario: &str, rows: &[(String, SurfaceRunSummary)]) {
     println!("\n{scenario}: deterministic policy, simulator dynamics\n");

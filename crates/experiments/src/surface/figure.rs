@@ -69,14 +69,34 @@ pub fn draw(
         let root = BitMapBackend::new(tmp, (width, height)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let (head, body) = root.split_vertically(40);
-        // A title that fits a single column too.
-        head.titled(title, ("sans-serif", if panels.len() > 2 { 22 } else { 14 })).map_err(err)?;
+        // A title that fits a single column too: smaller, and on two lines there.
+        let size = if panels.len() > 2 { 22 } else { 14 };
+        let lines = wrap(title, (width as f32 / (0.55 * size as f32)) as usize);
+        for (line, area) in lines.iter().zip(head.split_evenly((lines.len(), 1))) {
+            area.titled(line, ("sans-serif", size)).map_err(err)?;
+        }
         let columns = body.split_evenly((1, panels.len().max(1)));
         for (panel, area) in panels.iter().zip(&columns) {
             draw_column(area, panel, center, radius, d)?;
         }
         root.present().map_err(err)
     })
+}
+
+/// `text` in lines of at most `width` characters, broken at spaces (a longer word
+/// gets a line of its own).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split(' ') {
+        match lines.last_mut() {
+            Some(line) if line.chars().count() + 1 + word.chars().count() <= width => {
+                line.push(' ');
+                line.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
 }
 
 fn draw_column(
@@ -155,4 +175,18 @@ fn draw_column(
         }))
         .map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap;
+
+    #[test]
+    fn a_title_is_wrapped_at_spaces_within_the_width() {
+        let lines = wrap("surface-4d, seed 0: 64 deployment episodes per design, deterministic policy", 41);
+        assert_eq!(lines, ["surface-4d, seed 0: 64 deployment", "episodes per design, deterministic policy"]);
+        assert!(lines.iter().all(|l| l.chars().count() <= 41));
+        assert_eq!(wrap("short", 41), ["short"]);
+        assert_eq!(wrap("a verylongword b", 4), ["a", "verylongword", "b"]);
+    }
 }

@@ -163,7 +163,7 @@ pub mod figure;
 pub mod record;
 mod run;
 pub use crate::metrics::surface::{SurfaceDeployment, SurfaceRunSummary};
-pub use run::{Deployed, SurfaceOptions, SurfaceOutcome, run_surface_batch};
+pub use run::{Deployed, SurfaceOptions, SurfaceOutcome, read_finished, run_surface_batch};
 
 #[cfg(test)]
 mod tests;

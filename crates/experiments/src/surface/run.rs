@@ -219,31 +219,12 @@ fn deploy_and_judge(
     };
     let mut deployments = Vec::new();
     let mut deployed = Vec::new();
-    let mut states_csv = String::from("planes,episode,step");
-    (0..d).for_each(|i| states_csv.push_str(&format!(",s{i}")));
-    states_csv.push('\n');
-    let mut planes_csv = String::from("planes,episode");
-    (0..d).for_each(|i| planes_csv.push_str(&format!(",u{i}")));
-    (0..d).for_each(|i| planes_csv.push_str(&format!(",v{i}")));
-    planes_csv.push('\n');
     for (name, schedule) in schedules {
         let seed = sac_flow::stream_seed(run.train.seed, "surface-deploy", 0);
         let mut act =
             |obs: &[f32]| -> Result<Vec<f32>, RunError> { Ok(sac_flow::guarded("acting", || sac.act(obs, true))?) };
         let deployment: Deployment = deploy(experiment, opts.episodes, schedule, seed, &mut act)?;
         let summary = judge(experiment, &deployment, opts.metrics)?;
-        for (e, states) in deployment.episodes.iter().enumerate() {
-            for (t, s) in states.chunks(d).enumerate() {
-                states_csv.push_str(&format!("{name},{e},{t}"));
-                s.iter().for_each(|x| states_csv.push_str(&format!(",{x}")));
-                states_csv.push('\n');
-            }
-        }
-        for (e, p) in deployment.planes.iter().enumerate() {
-            planes_csv.push_str(&format!("{name},{e}"));
-            p.iter().for_each(|x| planes_csv.push_str(&format!(",{x}")));
-            planes_csv.push('\n');
-        }
         (opts.report)(&format!(
             "   seed {}: {name} planes: coverage {:.3} (an episode {:.3}), parking {}, unsafe {:.3}, {} orbit planes",
             run.train.seed,
@@ -267,18 +248,13 @@ fn deploy_and_judge(
         radius,
         deployments,
     };
+    let (states_csv, planes_csv) = deployment_csv(d, &deployed);
     write_atomic(&dir.root().join("deployment.csv"), states_csv)?;
     write_atomic(&dir.root().join("planes.csv"), planes_csv)?;
     let deployed: Vec<Deployed> = deployed
         .into_iter()
         .map(|(name, deployment)| {
-            let covered = metrics.covered(&deployment.episodes.concat()).map_err(|e| {
-                RunError::Config(crate::error::ConfigError::new(
-                    "deployment",
-                    "states of the run's dimension",
-                    e.to_string(),
-                ))
-            })?;
+            let covered = metrics.covered(&deployment.episodes.concat())?;
             Ok(Deployed { name, deployment, covered })
         })
         .collect::<Result<_, RunError>>()?;
@@ -308,4 +284,115 @@ fn deploy_and_judge(
     // The summary last: a run with one is whole.
     write_atomic(&dir.summary(), serde_json::to_string_pretty(&summary)?)?;
     Ok((summary, deployed))
+}
+
+/// A finished run read back from its folder: its summary and each deployment
+/// (states from `deployment.csv`, planes from `planes.csv`, the covered points
+/// computed again with `metrics`), as [`run_surface_batch`] returned them when it
+/// ran. `None` when the folder holds no `summary.json` (not run, or not finished).
+pub fn read_finished(
+    dir: &std::path::Path,
+    metrics: &crate::metrics::surface::SurfaceMetrics<oracle::GaussianBump>,
+) -> Result<Option<(SurfaceRunSummary, Vec<Deployed>)>, RunError> {
+    let summary_path = dir.join("summary.json");
+    let text = match std::fs::read_to_string(&summary_path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(error) => return Err(RunError::Io { path: summary_path, error }),
+    };
+    let summary: SurfaceRunSummary = serde_json::from_str(&text)
+        .map_err(|e| RunError::RunFile { path: summary_path.clone(), problem: e.to_string() })?;
+    let d = summary.dim;
+    let states = read_csv(&dir.join("deployment.csv"), 2, d)?;
+    let planes = read_csv(&dir.join("planes.csv"), 1, 2 * d)?;
+    let mut deployed = Vec::new();
+    for judged in &summary.deployments {
+        let name = &judged.planes;
+        let mut deployment = Deployment { dim: d, episodes: Vec::new(), planes: Vec::new() };
+        for (_, keys, values) in states.iter().filter(|r| &r.0 == name) {
+            let episode = keys[0];
+            if episode == deployment.episodes.len() {
+                deployment.episodes.push(Vec::new());
+            }
+            let last = deployment.episodes.len().checked_sub(1);
+            match deployment.episodes.last_mut() {
+                Some(states) if last == Some(episode) => states.extend(values),
+                _ => {
+                    return Err(RunError::RunFile {
+                        path: dir.join("deployment.csv"),
+                        problem: format!("the {name} deployment's episodes are not in order (episode {episode})"),
+                    });
+                }
+            }
+        }
+        deployment.planes = planes.iter().filter(|r| &r.0 == name).map(|r| r.2.clone()).collect();
+        if deployment.episodes.is_empty() {
+            return Err(RunError::RunFile {
+                path: dir.join("deployment.csv"),
+                problem: format!("no states of the {name} deployment that summary.json names"),
+            });
+        }
+        let covered = metrics.covered(&deployment.episodes.concat())?;
+        deployed.push(Deployed { name: name.clone(), deployment, covered });
+    }
+    Ok(Some((summary, deployed)))
+}
+
+/// The text of `deployment.csv` (every state: `planes,episode,step,s0,…`) and of
+/// `planes.csv` (each episode's plane: `planes,episode,u0,…,v0,…`) for the
+/// deployments of a `d`-dimensional world, each under its schedule's name. Numbers
+/// are written in their shortest form that reads back to the same `f32`.
+pub(crate) fn deployment_csv(d: usize, deployed: &[(String, Deployment)]) -> (String, String) {
+    let mut states_csv = String::from("planes,episode,step");
+    (0..d).for_each(|i| states_csv.push_str(&format!(",s{i}")));
+    states_csv.push('\n');
+    let mut planes_csv = String::from("planes,episode");
+    (0..d).for_each(|i| planes_csv.push_str(&format!(",u{i}")));
+    (0..d).for_each(|i| planes_csv.push_str(&format!(",v{i}")));
+    planes_csv.push('\n');
+    for (name, deployment) in deployed {
+        for (e, states) in deployment.episodes.iter().enumerate() {
+            for (t, s) in states.chunks(d).enumerate() {
+                states_csv.push_str(&format!("{name},{e},{t}"));
+                s.iter().for_each(|x| states_csv.push_str(&format!(",{x}")));
+                states_csv.push('\n');
+            }
+        }
+        for (e, p) in deployment.planes.iter().enumerate() {
+            planes_csv.push_str(&format!("{name},{e}"));
+            p.iter().for_each(|x| planes_csv.push_str(&format!(",{x}")));
+            planes_csv.push('\n');
+        }
+    }
+    (states_csv, planes_csv)
+}
+
+/// One row of [`read_csv`]: the schedule's name, the whole numbers, the numbers.
+type CsvRow = (String, Vec<usize>, Vec<f32>);
+
+/// The rows of a CSV file that [`deployment_csv`] wrote: a name, `keys` whole
+/// numbers and `values` numbers per row, under a header line.
+fn read_csv(path: &std::path::Path, keys: usize, values: usize) -> Result<Vec<CsvRow>, RunError> {
+    let text = std::fs::read_to_string(path).map_err(|error| RunError::Io { path: path.to_path_buf(), error })?;
+    let bad = |line: usize, problem: String| RunError::RunFile {
+        path: path.to_path_buf(),
+        problem: format!("line {line}: {problem}"),
+    };
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != 1 + keys + values {
+            return Err(bad(i + 1, format!("expected {} fields, got {}", 1 + keys + values, fields.len())));
+        }
+        let whole = fields[1..1 + keys]
+            .iter()
+            .map(|f| f.parse::<usize>().map_err(|_| bad(i + 1, format!("expected a whole number, got {f:?}"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        let numbers = fields[1 + keys..]
+            .iter()
+            .map(|f| f.parse::<f32>().map_err(|_| bad(i + 1, format!("expected a number, got {f:?}"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        rows.push((fields[0].to_string(), whole, numbers));
+    }
+    Ok(rows)
 }

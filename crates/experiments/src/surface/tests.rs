@@ -116,3 +116,47 @@ fn a_world_beyond_the_plane_refuses_what_only_the_plane_has() {
     let e = Experiment::new(&c).unwrap_err().to_string();
     assert!(e.contains("oracle"), "{e}");
 }
+
+#[test]
+fn a_finished_run_reads_back_as_it_was_deployed_and_judged() {
+    let conditioned = Experiment::new(&config("per_episode")).unwrap();
+    let cfg = SurfaceConfig::default();
+    let metrics = surface_metrics(&conditioned, cfg).unwrap();
+    let mut deployed = Vec::new();
+    let mut judged = Vec::new();
+    for schedule in PlaneSchedule::ALL {
+        let deployment = deploy(&conditioned, 6, schedule, 5, &mut controller(&conditioned)).unwrap();
+        let summary = judge(&conditioned, &deployment, cfg).unwrap();
+        judged.push(SurfaceDeployment { planes: schedule.name().into(), summary });
+        deployed.push((schedule.name().to_string(), deployment));
+    }
+    let summary = SurfaceRunSummary {
+        dim: 3,
+        seed: 5,
+        updates: 0,
+        env_steps: 0,
+        wall_s: 0.0,
+        radius: metrics.sphere().1,
+        deployments: judged,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    assert!(read_finished(dir.path(), &metrics).unwrap().is_none(), "a folder without a summary is not finished");
+    let (states, planes) = run::deployment_csv(3, &deployed);
+    std::fs::write(dir.path().join("deployment.csv"), &states).unwrap();
+    std::fs::write(dir.path().join("planes.csv"), &planes).unwrap();
+    std::fs::write(dir.path().join("summary.json"), serde_json::to_string(&summary).unwrap()).unwrap();
+    let (read, runs) = read_finished(dir.path(), &metrics).unwrap().unwrap();
+    assert_eq!(read, summary);
+    assert_eq!(runs.len(), 2);
+    for (run, (name, deployment)) in runs.iter().zip(&deployed) {
+        assert_eq!(&run.name, name);
+        assert_eq!(&run.deployment, deployment, "{name}: the states and planes read back bit for bit");
+        assert_eq!(run.covered, metrics.covered(&deployment.episodes.concat()).unwrap());
+    }
+    // A line with a field missing names the file and the line.
+    let cut = &states[..states.trim_end().rfind(',').unwrap()];
+    std::fs::write(dir.path().join("deployment.csv"), cut).unwrap();
+    let e = read_finished(dir.path(), &metrics).err().expect("a cut file is refused").to_string();
+    let last = cut.lines().count();
+    assert!(e.contains("deployment.csv") && e.contains(&format!("line {last}")), "{e}");
+}
