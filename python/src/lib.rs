@@ -308,6 +308,34 @@ struct NativeBoxWorld {
 
 /// The arrays one step leaves: observations, rewards (total, base, shaping),
 /// `terminated`, `truncated`.
+/// The arrays a step fills, as Python will own them.
+struct StepOutputs<'a> {
+    obs: &'a mut [f32],
+    rewards: &'a mut [f32],
+    base: &'a mut [f32],
+    shaped: &'a mut [f32],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+}
+
+impl StepOutputs<'_> {
+    /// Copies the batch's outputs of its last step, in parallel chunks.
+    fn fill_from(self, batch: &Batch) {
+        copy(self.obs, batch.obs());
+        copy(self.rewards, batch.rewards());
+        copy(self.base, batch.base_rewards());
+        copy(self.shaped, batch.shaping_rewards());
+        copy(self.terminated, batch.terminated());
+        copy(self.truncated, batch.truncated());
+    }
+}
+
+/// `dst.copy_from_slice(src)`, split over the thread pool in chunks of 16 384.
+fn copy<T: Copy + Send + Sync>(dst: &mut [T], src: &[T]) {
+    use rayon::prelude::*;
+    dst.par_chunks_mut(1 << 14).zip(src.par_chunks(1 << 14)).for_each(|(d, s)| d.copy_from_slice(s));
+}
+
 type StepArrays<'py> = (
     Bound<'py, PyArray2<f32>>,
     Bound<'py, PyArray1<f32>>,
@@ -414,22 +442,49 @@ impl NativeBoxWorld {
         }
         // The step checks that every action is finite (in parallel) before it moves.
         let a = layout("actions", &actions, d)?;
-        let batch = &mut self.batch;
-        py.detach(|| batch.step(a)).map_err(|e| match e {
-            boxworld::BoxWorldError::InvalidAction { env, component, value } => {
-                PyValueError::new_err(format!("actions[{env}, {component}]: expected a finite number, got {value}"))
-            }
-            other => value_error(other),
-        })?;
-        let b = &self.batch;
-        Ok((
-            matrix(py, b.obs().to_vec(), n, od)?,
-            PyArray1::from_slice(py, b.rewards()),
-            PyArray1::from_slice(py, b.base_rewards()),
-            PyArray1::from_slice(py, b.shaping_rewards()),
-            PyArray1::from_slice(py, b.terminated()),
-            PyArray1::from_slice(py, b.truncated()),
-        ))
+        // The arrays handed back are made here, left unwritten, and filled in the
+        // thread pool right after the step (in the same entry into the pool): the
+        // copy out of the batch is then spread over its threads too.
+        // SAFETY: every element of the six arrays is written below before they are
+        // returned; on an error they are dropped unread.
+        let (obs, rewards, base, shaped, terminated, truncated) = unsafe {
+            (
+                PyArray2::<f32>::new(py, [n, od], false),
+                PyArray1::<f32>::new(py, [n], false),
+                PyArray1::<f32>::new(py, [n], false),
+                PyArray1::<f32>::new(py, [n], false),
+                PyArray1::<bool>::new(py, [n], false),
+                PyArray1::<bool>::new(py, [n], false),
+            )
+        };
+        {
+            let (mut o, mut r, mut b, mut s) =
+                (obs.readwrite(), rewards.readwrite(), base.readwrite(), shaped.readwrite());
+            let (mut te, mut tr) = (terminated.readwrite(), truncated.readwrite());
+            let outputs = StepOutputs {
+                obs: o.as_slice_mut()?,
+                rewards: r.as_slice_mut()?,
+                base: b.as_slice_mut()?,
+                shaped: s.as_slice_mut()?,
+                terminated: te.as_slice_mut()?,
+                truncated: tr.as_slice_mut()?,
+            };
+            let batch = &mut self.batch;
+            py.detach(|| {
+                rayon::scope(|_| {
+                    batch.step(a)?;
+                    outputs.fill_from(batch);
+                    Ok(())
+                })
+            })
+            .map_err(|e| match e {
+                boxworld::BoxWorldError::InvalidAction { env, component, value } => {
+                    PyValueError::new_err(format!("actions[{env}, {component}]: expected a finite number, got {value}"))
+                }
+                other => value_error(other),
+            })?;
+        }
+        Ok((obs, rewards, base, shaped, terminated, truncated))
     }
 
     /// The last step's final observations: where an episode ended, its last
