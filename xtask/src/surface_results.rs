@@ -80,7 +80,12 @@ pub fn block(runs: &[SurfaceRun], set: &str, scenario: &str) -> Result<String> {
     let mut out = String::new();
     let seeds: std::collections::BTreeSet<u64> = these.iter().map(|r| r.summary.seed).collect();
     let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
-    writeln!(out, "Runs: {} (seeds {}), deterministic policy, simulator dynamics.\n", these.len(), seeds.join(", "))?;
+    writeln!(
+        out,
+        "Runs: {} (seeds {}), simulator dynamics; each deployment with the policy's mean action (the targets are read from it) and with its sampled actions where measured.\n",
+        these.len(),
+        seeds.join(", ")
+    )?;
     writeln!(out, "{}", surface::TABLE_HEADER)?;
     for r in &these {
         for row in surface::table_rows(&r.design, &r.summary) {
@@ -143,8 +148,8 @@ mod tests {
         assert!(text.contains("planes drawn: 1 of 2 seeds\n- … planes cycled: 1 of 2 seeds"), "{text}");
         // Fixed-w before w-conditioned, seeds in order.
         let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| design")).collect();
-        assert!(rows[0].starts_with("| fixed-w | fixed | 0 | 0.250"), "{rows:?}");
-        assert!(rows[2].starts_with("| w-conditioned | cycle | 0 | 0.500"), "{rows:?}");
+        assert!(rows[0].starts_with("| fixed-w | fixed | mean | 0 | 0.250"), "{rows:?}");
+        assert!(rows[2].starts_with("| w-conditioned | cycle | mean | 0 | 0.500"), "{rows:?}");
         assert!(!has_block(&runs, "", "surface-4d"));
     }
 

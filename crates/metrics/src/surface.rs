@@ -260,8 +260,13 @@ pub struct SurfaceSummary {
 pub struct SurfaceDeployment {
     /// `fixed` (the run's own `W`), `cycle` or `sample` (the plane schedules of `experiments::surface`).
     pub planes: String,
-    /// The metrics on the level sphere.
+    /// The metrics on the level sphere, of the policy's mean action (the
+    /// deterministic policy the targets are read from).
     pub summary: SurfaceSummary,
+    /// The same deployment with the policy's sampled actions (same episodes'
+    /// starts and planes), where it was measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampled: Option<SurfaceSummary>,
 }
 
 /// A finished surface run's `summary.json` (what `frontier-surface` writes).
@@ -288,27 +293,30 @@ pub struct SurfaceRunSummary {
 
 /// The header of the surface scenario's table (Markdown), one row per design,
 /// plane schedule and seed: what `frontier-surface` prints and `docs/results.md` holds.
-pub const TABLE_HEADER: &str = "| design | planes | seed | coverage | coverage per episode | parking index | unsafe rate | speed along | orbit planes |\n|---|---|---|---|---|---|---|---|---|";
+pub const TABLE_HEADER: &str = "| design | planes | actions | seed | coverage | coverage per episode | parking index | unsafe rate | speed along | orbit planes |\n|---|---|---|---|---|---|---|---|---|---|";
 
-/// The table's rows of one run of `design`, one per deployment (`—` where a
-/// metric is undefined).
+/// The table's rows of one run of `design`, one per deployment and kind of action
+/// (the mean, then the sampled actions where measured; `—` where a metric is
+/// undefined).
 pub fn table_rows(design: &str, run: &SurfaceRunSummary) -> Vec<String> {
     let opt = |x: Option<f64>| x.map_or_else(|| "—".to_string(), |x| format!("{x:.3}"));
+    let row = |planes: &str, actions: &str, m: &SurfaceSummary| {
+        format!(
+            "| {design} | {planes} | {actions} | {} | {:.3} | {:.3} | {} | {:.3} | {} | {} |",
+            run.seed,
+            m.coverage,
+            m.episode_coverage,
+            opt(m.parking_index),
+            m.unsafe_rate,
+            opt(m.surface_speed),
+            m.distinct_planes
+        )
+    };
     run.deployments
         .iter()
-        .map(|d| {
-            let m = &d.summary;
-            format!(
-                "| {design} | {} | {} | {:.3} | {:.3} | {} | {:.3} | {} | {} |",
-                d.planes,
-                run.seed,
-                m.coverage,
-                m.episode_coverage,
-                opt(m.parking_index),
-                m.unsafe_rate,
-                opt(m.surface_speed),
-                m.distinct_planes
-            )
+        .flat_map(|d| {
+            std::iter::once(row(&d.planes, "mean", &d.summary))
+                .chain(d.sampled.as_ref().map(|m| row(&d.planes, "sampled", m)))
         })
         .collect()
 }

@@ -166,7 +166,7 @@ fn main() -> Result<()> {
 }
 
 fn print_table(scenario: &str, rows: &[(String, SurfaceRunSummary)]) {
-    println!("\n{scenario}: deterministic policy, simulator dynamics\n");
+    println!("\n{scenario}: the policy's mean action and its sampled actions, simulator dynamics\n");
     println!("{}", surface::TABLE_HEADER);
     for (design, s) in rows {
         for row in surface::table_rows(design, s) {

@@ -7,8 +7,10 @@
 //! - `config.json`: the resolved config;
 //! - `checkpoints/final/`: the trained agent, replay buffer and driver state
 //!   (`checkpoints/latest/` while training);
-//! - `summary.json`: the deployments' surface metrics ([`SurfaceRunSummary`]);
-//! - `deployment.csv`: every deployed state (`planes,episode,step,s0,…`), and
+//! - `summary.json`: the deployments' surface metrics ([`SurfaceRunSummary`]), of
+//!   the policy's mean action and of its sampled actions;
+//! - `deployment.csv`: every state of the mean action's deployments
+//!   (`planes,episode,step,s0,…`), and
 //!   `planes.csv` each episode's rotation plane (`planes,episode,u0,…,v0,…`);
 //! - `figures/surface.png`: the deployments drawn ([`super::figure`]);
 //! - `recording.rrd`: the deployments in 3-D for Rerun ([`super::record`]).
@@ -199,9 +201,10 @@ pub fn run_surface_batch(
     Ok(outcomes)
 }
 
-/// Deploys the trained agent under each schedule its world allows, judges it, and
-/// writes `summary.json`, `deployment.csv`, `planes.csv`, `figures/surface.png` and
-/// `recording.rrd`.
+/// Deploys the trained agent under each schedule its world allows, with its mean
+/// action and with sampled actions, judges each, and writes `summary.json` (both),
+/// `deployment.csv`, `planes.csv`, `figures/surface.png` and `recording.rrd` (the
+/// mean action's deployments, the ones the targets are read from).
 fn deploy_and_judge(
     experiment: &Experiment,
     sac: &mut sac_flow::Sac,
@@ -219,22 +222,31 @@ fn deploy_and_judge(
     };
     let mut deployments = Vec::new();
     let mut deployed = Vec::new();
+    let line = |name: &str, actions: &str, s: &crate::metrics::surface::SurfaceSummary| {
+        (opts.report)(&format!(
+            "   seed {}: {name} planes, {actions} actions: coverage {:.3} (an episode {:.3}), parking {}, unsafe {:.3}, {} orbit planes",
+            run.train.seed,
+            s.coverage,
+            s.episode_coverage,
+            s.parking_index.map_or("-".into(), |p| format!("{p:.3}")),
+            s.unsafe_rate,
+            s.distinct_planes
+        ))
+    };
     for (name, schedule) in schedules {
+        // The same episodes' starts and planes for the mean and the sampled actions.
         let seed = sac_flow::stream_seed(run.train.seed, "surface-deploy", 0);
         let mut act =
             |obs: &[f32]| -> Result<Vec<f32>, RunError> { Ok(sac_flow::guarded("acting", || sac.act(obs, true))?) };
         let deployment: Deployment = deploy(experiment, opts.episodes, schedule, seed, &mut act)?;
         let summary = judge(experiment, &deployment, opts.metrics)?;
-        (opts.report)(&format!(
-            "   seed {}: {name} planes: coverage {:.3} (an episode {:.3}), parking {}, unsafe {:.3}, {} orbit planes",
-            run.train.seed,
-            summary.coverage,
-            summary.episode_coverage,
-            summary.parking_index.map_or("-".into(), |p| format!("{p:.3}")),
-            summary.unsafe_rate,
-            summary.distinct_planes
-        ));
-        deployments.push(SurfaceDeployment { planes: name.clone(), summary });
+        line(&name, "mean", &summary);
+        let mut sample =
+            |obs: &[f32]| -> Result<Vec<f32>, RunError> { Ok(sac_flow::guarded("acting", || sac.act(obs, false))?) };
+        let sampled =
+            judge(experiment, &deploy(experiment, opts.episodes, schedule, seed, &mut sample)?, opts.metrics)?;
+        line(&name, "sampled", &sampled);
+        deployments.push(SurfaceDeployment { planes: name.clone(), summary, sampled: Some(sampled) });
         deployed.push((name, deployment));
     }
     let metrics = super::surface_metrics(experiment, opts.metrics)?;

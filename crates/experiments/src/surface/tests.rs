@@ -127,7 +127,7 @@ fn a_finished_run_reads_back_as_it_was_deployed_and_judged() {
     for schedule in PlaneSchedule::ALL {
         let deployment = deploy(&conditioned, 6, schedule, 5, &mut controller(&conditioned)).unwrap();
         let summary = judge(&conditioned, &deployment, cfg).unwrap();
-        judged.push(SurfaceDeployment { planes: schedule.name().into(), summary });
+        judged.push(SurfaceDeployment { planes: schedule.name().into(), summary, sampled: None });
         deployed.push((schedule.name().to_string(), deployment));
     }
     let summary = SurfaceRunSummary {

@@ -185,3 +185,45 @@ fn bad_arguments_are_errors_that_name_them() {
     assert_eq!(name(SurfaceMetrics::new(b, 0.5, vec![0.5; 3], R as f32, bad).unwrap_err()), "coverage_radius");
     assert_eq!(name(metrics(3).coverage(&[0.5; 4]).unwrap_err()), "states");
 }
+
+#[test]
+fn a_deployment_has_a_row_per_kind_of_action_and_old_summaries_still_read() {
+    let m = |coverage: f64| SurfaceSummary {
+        episodes: 4,
+        coverage,
+        episode_coverage: 0.1,
+        unsafe_rate: 0.02,
+        surface_speed: None,
+        parking_index: Some(0.5),
+        band_rate: 0.3,
+        distinct_planes: 1,
+    };
+    let run = SurfaceRunSummary {
+        dim: 3,
+        seed: 7,
+        updates: 1,
+        env_steps: 2,
+        wall_s: 3.0,
+        radius: 0.14,
+        deployments: vec![
+            SurfaceDeployment { planes: "cycle".into(), summary: m(0.9), sampled: Some(m(0.4)) },
+            SurfaceDeployment { planes: "sample".into(), summary: m(0.8), sampled: None },
+        ],
+    };
+    let rows = table_rows("w-conditioned", &run);
+    assert_eq!(
+        rows,
+        [
+            "| w-conditioned | cycle | mean | 7 | 0.900 | 0.100 | 0.500 | 0.020 | — | 1 |",
+            "| w-conditioned | cycle | sampled | 7 | 0.400 | 0.100 | 0.500 | 0.020 | — | 1 |",
+            "| w-conditioned | sample | mean | 7 | 0.800 | 0.100 | 0.500 | 0.020 | — | 1 |",
+        ]
+    );
+    assert_eq!(TABLE_HEADER.lines().next().unwrap().matches('|').count(), rows[0].matches('|').count());
+    // A summary written before sampled actions were measured reads as one without.
+    let mut json = serde_json::to_value(&run).unwrap();
+    assert!(json["deployments"][1].get("sampled").is_none(), "an absent measurement is left out");
+    json["deployments"][0].as_object_mut().unwrap().remove("sampled");
+    let old: SurfaceRunSummary = serde_json::from_value(json).unwrap();
+    assert!(old.deployments.iter().all(|d| d.sampled.is_none()));
+}
