@@ -51,10 +51,10 @@ pub fn has_block(runs: &[SurfaceRun], set: &str, scenario: &str) -> bool {
     runs.iter().any(|r| r.set == set && r.scenario == scenario)
 }
 
-/// The order designs are shown in: the baseline, one fixed plane, the same with
+/// The order designs are shown in: the baselines, one fixed plane, the same with
 /// more entropy, the conditioned policy, then any other by name.
 fn order(design: &str) -> (usize, &str) {
-    let known = ["state-intrinsic", "fixed-w", "zig-zag", "w-conditioned"];
+    let known = ["state-intrinsic", "smm", "fixed-w", "zig-zag", "w-conditioned"];
     (known.iter().position(|d| *d == design).unwrap_or(known.len()), design)
 }
 

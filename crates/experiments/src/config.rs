@@ -387,12 +387,9 @@ impl RunConfig {
         self.env.validate().map_err(ConfigError::of)?;
         self.learner.validate().map_err(ConfigError::of)?;
         if self.env.dim != 2 {
-            // Beyond the plane the exploration bonuses and the constraint, built on
-            // grids over [0, 1]², do not apply, and the evaluation is the surface's
-            // at deployment.
-            if !self.bonus.is_none() {
-                return Err(ConfigError::new("bonus", "none in a world of env.dim ≠ 2", self.env.dim));
-            }
+            // Beyond the plane the constraint, built on a grid over [0, 1]², does
+            // not apply (the bonuses say which of them do when they are built), and
+            // the evaluation is the surface's at deployment.
             if !self.constraint.is_none() {
                 return Err(ConfigError::new("constraint", "none in a world of env.dim ≠ 2", self.env.dim));
             }

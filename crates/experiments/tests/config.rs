@@ -172,7 +172,7 @@ fn every_shipped_surface_config_resolves() {
     for d in [3, 4] {
         let dir = root.join(format!("surface-{d}d"));
         let designs = experiments::cli::designs(&dir, experiments::config::SCENARIO_FILE, None).unwrap();
-        assert_eq!(designs.len(), 4, "{}: {designs:?}", dir.display());
+        assert_eq!(designs.len(), 5, "{}: {designs:?}", dir.display());
         for design in &designs {
             let run = RunConfig::from_profile(&dir, design).unwrap_or_else(|e| panic!("{e}"));
             let e =

@@ -1,7 +1,7 @@
 //! `frontier-surface`: the scenario beyond the plane. Trains every design of
 //! `configs/<profile>/surface-<d>d/` (one fixed rotation plane, the same with a
 //! higher entropy target, a policy conditioned on a rotation plane drawn per
-//! episode, the state-intrinsic baseline), deploys each frozen policy and judges
+//! episode, the state-intrinsic and SMM baselines), deploys each frozen policy and judges
 //! it on the level sphere (`experiments::surface`), one run folder per design and
 //! seed, and prints the table. `cargo xtask reproduce surface` runs it with libtorch
 //! set up.

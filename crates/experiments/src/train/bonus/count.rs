@@ -1,11 +1,10 @@
 //! The pseudo-count bonus `scale / √N(s′)`.
 
-use super::cell_of;
-
-/// Counts each position's visit in `visits` and adds `scale / √N` to its reward.
-pub(super) fn add(cells: usize, scale: f32, visits: &mut [u32], positions: &[[f32; 2]], rewards: &mut [f32]) {
-    for (r, &p) in rewards.iter_mut().zip(positions) {
-        let v = &mut visits[cell_of(p, cells)];
+/// Counts each visit to its cell (`cells`, one per position) in `visits` and adds
+/// `scale / √N` to its reward.
+pub(super) fn add(scale: f32, visits: &mut [u32], cells: &[usize], rewards: &mut [f32]) {
+    for (r, &c) in rewards.iter_mut().zip(cells) {
+        let v = &mut visits[c];
         *v += 1;
         *r += scale / (*v as f32).sqrt();
     }

@@ -5,7 +5,8 @@
 //! of every checkpoint, so a resumed run goes on where it stopped.
 //!
 //! Each is the standard bonus of its paper on the box world's position `s′`
-//! (the first two observation entries), with that paper's hyperparameters
+//! (the first `d` observation entries: two on the plane; the grid bonuses,
+//! counts and SMM, work in any dimension), with that paper's hyperparameters
 //! where it gives them; where this setting differs from the paper's, the
 //! variant says how.
 
@@ -34,7 +35,7 @@ pub enum BonusConfig {
     /// The pseudo-count bonus `scale / √N(s′)` of count-based exploration
     /// (Strehl and Littman 2008; Bellemare et al. 2016 in its pseudo-count
     /// form), with `N(s′)` the visits so far, this one included, of the cell of
-    /// a `cells × cells` grid over `[0, 1]²` that `s′` falls in.
+    /// a grid of `cells` per axis over `[0, 1]^d` that `s′` falls in.
     Count {
         /// Cells per axis.
         #[serde(default = "fifty")]
@@ -73,14 +74,14 @@ pub enum BonusConfig {
     },
     /// State marginal matching (Lee et al. 2019) with one skill: the reward
     /// `scale · (log p*(s′) − log q(s′))`, with both densities on a
-    /// `cells × cells` histogram over `[0, 1]²`. `q` is the density of the
+    /// histogram of `cells` per axis over `[0, 1]^d`. `q` is the density of the
     /// agent's last `window` states (Laplace-smoothed: one pseudo-visit per
     /// cell); the target `p*` is uniform over the band `|U − u_mid| ≤ epsilon`
     /// (the cells whose centre is in it), mixed with a uniform density over the
     /// whole box of weight `floor` so that its logarithm is finite outside the
     /// band. The paper fits `q` with a variational autoencoder on high-
     /// dimensional states; a histogram is the exact density estimate of a
-    /// two-dimensional state. Its historical averaging of policies is not used:
+    /// low-dimensional state. Its historical averaging of policies is not used:
     /// a deployment here is one frozen policy, the thing measured.
     Smm {
         /// The reward's weight.
@@ -159,6 +160,9 @@ fn particles() -> usize {
 
 /// The most cells per axis of a histogram or count grid.
 pub const MAX_CELLS: usize = 1024;
+/// The most cells of a histogram or count grid in all (`cells^d`): 64 MiB of
+/// counts.
+pub const MAX_GRID_CELLS: usize = 1 << 24;
 /// The widest RND network layer: the networks run in plain Rust on the
 /// driver's thread and are checkpointed as numbers (at 256, about half a
 /// million of them with the optimiser's moments).
@@ -216,20 +220,40 @@ impl BonusConfig {
         Ok(())
     }
 
-    /// Checks the bonus and builds what it needs of the oracle (SMM's target
-    /// band); an SMM band that no cell's centre lies in is an error naming
+    /// Checks the bonus for the oracle's dimension `d` and builds what it
+    /// needs of the oracle (SMM's target band). RND and APT are refused beyond
+    /// the plane (their networks and distances take a 2-D position), naming
+    /// `bonus.kind`; a grid of more than [`MAX_GRID_CELLS`] cells names
+    /// `bonus.cells`; an SMM band that no cell's centre lies in names
     /// `bonus.u_mid`.
     pub fn build(&self, oracle: &dyn Oracle) -> Result<Bonus, ConfigError> {
         self.validate()?;
+        let dim = oracle.dim();
+        match self {
+            Self::Rnd { .. } | Self::Apt { .. } if dim != 2 => {
+                return Err(ConfigError::new("bonus.kind", "none, count or smm in a world of env.dim ≠ 2", dim));
+            }
+            Self::Count { cells, .. } | Self::Smm { cells, .. } => {
+                let total = u32::try_from(dim).ok().and_then(|d| cells.checked_pow(d));
+                if total.is_none_or(|t| t > MAX_GRID_CELLS) {
+                    return Err(ConfigError::new(
+                        "bonus.cells",
+                        format!("at most {MAX_GRID_CELLS} cells in all (cells^{dim})"),
+                        cells,
+                    ));
+                }
+            }
+            _ => {}
+        }
         let band = match self {
             Self::Smm { cells, u_mid, epsilon, .. } => {
-                let band = smm::band(oracle, *cells, *u_mid, *epsilon);
+                let band = smm::band(oracle, *cells, dim, *u_mid, *epsilon);
                 if !band.iter().any(|&b| b) {
                     return Err(ConfigError {
                         field: "bonus.u_mid".into(),
                         problem: format!(
-                            "no cell of the {cells}×{cells} histogram has its centre in the band |U − {u_mid}| ≤ \
-                             {epsilon}; choose a level the oracle takes, or a wider bonus.epsilon"
+                            "no cell of the histogram ({cells} per axis) has its centre in the band |U − {u_mid}| \
+                             ≤ {epsilon}; choose a level the oracle takes, or a wider bonus.epsilon"
                         ),
                     });
                 }
@@ -237,7 +261,7 @@ impl BonusConfig {
             }
             _ => Vec::new(),
         };
-        Ok(Bonus { config: self.clone(), band })
+        Ok(Bonus { config: self.clone(), dim, band })
     }
 }
 
@@ -253,7 +277,9 @@ fn in_range(field: &str, value: usize, low: usize, high: usize) -> Result<(), Co
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bonus {
     config: BonusConfig,
-    /// SMM: whether each histogram cell (row by row, `y` major) is in the band.
+    /// The position's dimension `d`.
+    dim: usize,
+    /// SMM: whether each histogram cell ([`cell_of`]'s order) is in the band.
     band: Vec<bool>,
 }
 
@@ -268,7 +294,7 @@ impl Bonus {
         let mut state = BonusState::default();
         match self.config {
             BonusConfig::None => {}
-            BonusConfig::Count { cells, .. } => state.visits = vec![0; cells * cells],
+            BonusConfig::Count { cells, .. } => state.visits = vec![0; cells.pow(self.dim as u32)],
             BonusConfig::Rnd { hidden, features, .. } => state.rnd = Some(RndState::new(hidden, features, seed)),
             BonusConfig::Smm { .. } => state.smm = Some(SmmState::default()),
             BonusConfig::Apt { .. } => state.apt = Some(AptState::default()),
@@ -284,19 +310,24 @@ impl Bonus {
     /// If `state` is not a state of this bonus.
     pub fn add(&self, state: &mut BonusState, next_obs: &[f32], obs_dim: usize, rewards: &mut [f32]) {
         const MISMATCH: &str = "a bonus state of the bonus's own kind";
-        let positions: Vec<[f32; 2]> = next_obs.chunks_exact(obs_dim).map(|s| [s[0], s[1]]).collect();
-        debug_assert_eq!(positions.len(), rewards.len());
+        let d = self.dim;
+        // The grid cell of each position, for the count and SMM bonuses.
+        let cells_of =
+            |cells: usize| -> Vec<usize> { next_obs.chunks_exact(obs_dim).map(|s| cell_of(&s[..d], cells)).collect() };
+        let positions = || -> Vec<[f32; 2]> { next_obs.chunks_exact(obs_dim).map(|s| [s[0], s[1]]).collect() };
+        debug_assert_eq!(next_obs.len() / obs_dim, rewards.len());
         match self.config {
             BonusConfig::None => {}
-            BonusConfig::Count { cells, scale } => count::add(cells, scale, &mut state.visits, &positions, rewards),
+            BonusConfig::Count { cells, scale } => count::add(scale, &mut state.visits, &cells_of(cells), rewards),
             BonusConfig::Rnd { scale, lr, .. } => {
-                state.rnd.as_mut().expect(MISMATCH).add(scale, lr, &positions, rewards);
+                state.rnd.as_mut().expect(MISMATCH).add(scale, lr, &positions(), rewards);
             }
             BonusConfig::Smm { scale, cells, window, floor, .. } => {
-                state.smm.as_mut().expect(MISMATCH).add(scale, cells, window, floor, &self.band, &positions, rewards);
+                let cells = cells_of(cells);
+                state.smm.as_mut().expect(MISMATCH).add(scale, window, floor, &self.band, &cells, rewards);
             }
             BonusConfig::Apt { scale, k, particles } => {
-                state.apt.as_mut().expect(MISMATCH).add(scale, k, particles, &positions, rewards);
+                state.apt.as_mut().expect(MISMATCH).add(scale, k, particles, &positions(), rewards);
             }
         }
     }
@@ -306,7 +337,8 @@ impl Bonus {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BonusState {
-    /// The count bonus: visits per cell, row by row (`y` major).
+    /// The count bonus: visits per cell (the first coordinate's cell varying
+    /// fastest: in 2-D row by row, `y` major).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub visits: Vec<u32>,
     /// RND's networks, the predictor's optimiser and the error's statistics.
@@ -333,9 +365,10 @@ fn cell(x: f32, cells: usize) -> usize {
     ((x.clamp(0.0, 1.0) * cells as f32) as usize).min(cells - 1)
 }
 
-/// The cell index of position `p`, row by row (`y` major).
-fn cell_of(p: [f32; 2], cells: usize) -> usize {
-    cell(p[1], cells) * cells + cell(p[0], cells)
+/// The cell index of position `p` on `cells` per axis: the first coordinate's
+/// cell varies fastest (in 2-D, row by row, `y` major).
+fn cell_of(p: &[f32], cells: usize) -> usize {
+    p.iter().rev().fold(0, |index, &x| index * cells + cell(x, cells))
 }
 
 #[cfg(test)]
@@ -407,5 +440,47 @@ mod tests {
             let back: BonusState = serde_json::from_str(&json).unwrap();
             assert_eq!(back, state, "{kind:?}: a checkpointed state reads back the same");
         }
+    }
+
+    #[test]
+    fn the_grid_bonuses_work_beyond_the_plane_and_the_others_are_refused_by_name() {
+        let oracle = oracle::GaussianBump::new(vec![0.5; 3], 0.12, 1.0).unwrap();
+        // The cell index: the first coordinate fastest, so the 2-D order is kept.
+        assert_eq!(cell_of(&[0.9, 0.1], 4), 3);
+        assert_eq!(cell_of(&[0.1, 0.9], 4), 3 * 4);
+        assert_eq!(cell_of(&[0.1, 0.3, 0.9], 4), 4 + 3 * 16);
+        let count = BonusConfig::Count { cells: 4, scale: 1.0 }.build(&oracle).unwrap();
+        let mut state = count.state(0);
+        assert_eq!(state.visits.len(), 64);
+        // Two 3-D positions (with a fourth observation entry each) in one cell, one elsewhere.
+        let mut r = [0.0; 3];
+        count.add(&mut state, &[0.1, 0.3, 0.9, 7.0, 0.12, 0.26, 0.8, 7.0, 0.1, 0.3, 0.1, 7.0], 4, &mut r);
+        assert_eq!(r, [1.0, 1.0 / 2f32.sqrt(), 1.0]);
+        assert_eq!((state.visits[4 + 3 * 16], state.visits[4]), (2, 1));
+        // SMM's band is the shell |U − ½| ≤ ε around the level sphere, on cells^3 cells.
+        let smm = BonusConfig::Smm { scale: 1.0, cells: 20, window: 100, u_mid: 0.5, epsilon: 0.1, floor: 0.01 };
+        let bonus = smm.build(&oracle).unwrap();
+        assert_eq!(bonus.band.len(), 8000);
+        let radius = |c: usize| {
+            let x = [c % 20, c / 20 % 20, c / 400].map(|i| (i as f32 + 0.5) / 20.0 - 0.5);
+            x.iter().map(|v| v * v).sum::<f32>().sqrt()
+        };
+        let in_band: Vec<f32> = (0..8000).filter(|&c| bonus.band[c]).map(radius).collect();
+        assert!(!in_band.is_empty());
+        // U = ½ at r = 0.141; |U − ½| ≤ 0.1 between r = 0.121 and 0.160.
+        assert!(in_band.iter().all(|&r| (0.118..0.163).contains(&r)), "{in_band:?}");
+        let mut state = bonus.state(0);
+        let (mut on, mut off) = ([0.0], [0.0]);
+        bonus.add(&mut state, &[0.5 + 0.141, 0.5, 0.5], 3, &mut on);
+        bonus.add(&mut state, &[0.05, 0.05, 0.05], 3, &mut off);
+        assert!(on[0] > off[0], "on the shell {on:?}, in a corner {off:?}");
+        for kind in [
+            BonusConfig::Rnd { scale: 1.0, hidden: 4, features: 2, lr: 1e-3 },
+            BonusConfig::Apt { scale: 1.0, k: 2, particles: 8 },
+        ] {
+            assert_eq!(kind.build(&oracle).unwrap_err().field, "bonus.kind", "{kind:?}");
+        }
+        let e = BonusConfig::Count { cells: 1024, scale: 1.0 }.build(&oracle).unwrap_err();
+        assert_eq!(e.field, "bonus.cells", "{e}");
     }
 }

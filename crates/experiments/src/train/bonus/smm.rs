@@ -4,14 +4,20 @@
 use oracle::Oracle;
 use serde::{Deserialize, Serialize};
 
-use super::cell_of;
-
-/// Whether the centre of each cell of a `cells × cells` histogram over
-/// `[0, 1]²` (row by row, `y` major) lies in the band `|U − u_mid| ≤ epsilon`.
-pub(super) fn band(oracle: &dyn Oracle, cells: usize, u_mid: f32, epsilon: f32) -> Vec<bool> {
-    let centre = |i: usize| (i as f32 + 0.5) / cells as f32;
-    (0..cells * cells)
-        .map(|c| (oracle.value(&[centre(c % cells), centre(c / cells)]) - u_mid).abs() <= epsilon)
+/// Whether the centre of each cell of a histogram of `cells` per axis over
+/// `[0, 1]^dim` (in `cell_of`'s order: in 2-D row by row, `y` major) lies in the
+/// band `|U − u_mid| ≤ epsilon`.
+pub(super) fn band(oracle: &dyn Oracle, cells: usize, dim: usize, u_mid: f32, epsilon: f32) -> Vec<bool> {
+    let mut centre = vec![0.0f32; dim];
+    (0..cells.pow(dim as u32))
+        .map(|c| {
+            let mut rest = c;
+            for x in &mut centre {
+                *x = ((rest % cells) as f32 + 0.5) / cells as f32;
+                rest /= cells;
+            }
+            (oracle.value(&centre) - u_mid).abs() <= epsilon
+        })
         .collect()
 }
 
@@ -28,27 +34,24 @@ pub struct SmmState {
 }
 
 impl SmmState {
-    /// For each position in order: enters it into the window of the last
-    /// `window` states (the oldest leaving a full one), then adds
-    /// `scale · (log p* − log q)` of its cell.
-    #[allow(clippy::too_many_arguments)]
+    /// For each state's histogram cell (`cells`) in order: enters it into the
+    /// window of the last `window` states (the oldest leaving a full one), then
+    /// adds `scale · (log p* − log q)` of its cell.
     pub(super) fn add(
         &mut self,
         scale: f32,
-        cells: usize,
         window: usize,
         floor: f32,
         band: &[bool],
-        positions: &[[f32; 2]],
+        cells: &[usize],
         rewards: &mut [f32],
     ) {
-        let n_cells = cells * cells;
+        let n_cells = band.len();
         if self.counts.is_empty() {
             self.counts = vec![0; n_cells];
         }
         let in_band = band.iter().filter(|&&b| b).count() as f64;
-        for (r, &p) in rewards.iter_mut().zip(positions) {
-            let c = cell_of(p, cells);
+        for (r, &c) in rewards.iter_mut().zip(cells) {
             if self.recent.len() < window {
                 self.recent.push(c as u32);
             } else {
