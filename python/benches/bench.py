@@ -8,8 +8,9 @@ same work in plain numpy, measured in one process.
   same-step autoreset), ``frontier.BoxWorld.step`` against the numpy step of
   ``crates/boxworld/benches/numpy_step.py``.
 
-``cargo xtask bench python`` runs it after the Rust benchmarks of the same work and
-prints the ratios. Prints one JSON object per measurement.
+Each pair (ours and its numpy peer) is measured in turns, in the same stretches of
+time, and each side's median over the turns is reported. ``cargo xtask bench
+python`` runs it after the Rust benchmarks of the same work and prints the ratios. Prints one JSON object per measurement.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import argparse
 import importlib.util
 import json
 import pathlib
+import statistics
 import time
 
 import frontier
@@ -30,18 +32,28 @@ SIGMA, U_MID = 0.12, 0.5
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-def rate(work, items: int, seconds: float) -> float:
-    """Items per second of ``work()`` over at least ``seconds`` (after a warm-up)."""
-    for _ in range(3):
-        work()
-    calls, start = 0, time.perf_counter()
-    while True:
-        for _ in range(5):
+def rates(works: dict, items: int, seconds: float, bursts: int = 12) -> dict:
+    """Items per second of each of ``works`` (name to a callable), measured in
+    turns: ``bursts`` rounds, each running every work for ``seconds / bursts``
+    (after a warm-up), and the median of each work's rounds. Taking turns puts
+    each work and its peer in the same stretches of time, so a change in the
+    machine's speed during the run (frequency, a neighbour on a shared host)
+    falls on both alike."""
+    for work in works.values():
+        for _ in range(3):
             work()
-        calls += 5
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            return items * calls / elapsed
+    per = {name: [] for name in works}
+    for _ in range(bursts):
+        for name, work in works.items():
+            calls, start = 0, time.perf_counter()
+            while True:
+                work()
+                calls += 1
+                elapsed = time.perf_counter() - start
+                if elapsed >= seconds / bursts:
+                    break
+            per[name].append(items * calls / elapsed)
+    return {name: statistics.median(r) for name, r in per.items()}
 
 
 def numpy_reward(s: np.ndarray, sn: np.ndarray) -> np.ndarray:
@@ -71,17 +83,15 @@ def measure(n: int, seconds: float) -> list[dict]:
     bump, reward = GaussianBump([0.5, 0.5], SIGMA), VectorField(U_MID)
     ours = reward.reward(bump, s, sn)
     np.testing.assert_allclose(ours, numpy_reward(s, sn), rtol=1e-3, atol=1e-4)
-    out = [
-        {"what": "reward", "impl": "frontier", "n": n, "per_s": rate(lambda: reward.reward(bump, s, sn), n, seconds)},
-        {"what": "reward", "impl": "numpy", "n": n, "per_s": rate(lambda: numpy_reward(s, sn), n, seconds)},
-    ]
+    reward_rates = rates({"frontier": lambda: reward.reward(bump, s, sn), "numpy": lambda: numpy_reward(s, sn)}, n, 2 * seconds)
+    out = [{"what": "reward", "impl": impl, "n": n, "per_s": r} for impl, r in reward_rates.items()]
     env = frontier.BoxWorld(n, seed=0)
     env.reset()
     actions = rng.uniform(-0.1, 0.1, (n, 2)).astype(F)
-    out.append({"what": "step", "impl": "frontier", "n": n, "per_s": rate(lambda: env.step(actions), n, seconds)})
     peer = numpy_step_module().Batch(n, 0)
     ax, ay = np.ascontiguousarray(actions[:, 0]), np.ascontiguousarray(actions[:, 1])
-    out.append({"what": "step", "impl": "numpy", "n": n, "per_s": rate(lambda: peer.step(ax, ay), n, seconds)})
+    step_rates = rates({"frontier": lambda: env.step(actions), "numpy": lambda: peer.step(ax, ay)}, n, 2 * seconds)
+    out += [{"what": "step", "impl": impl, "n": n, "per_s": r} for impl, r in step_rates.items()]
     return out
 
 

@@ -306,8 +306,6 @@ struct NativeBoxWorld {
     batch: Batch,
 }
 
-/// The arrays one step leaves: observations, rewards (total, base, shaping),
-/// `terminated`, `truncated`.
 /// The arrays a step fills, as Python will own them.
 struct StepOutputs<'a> {
     obs: &'a mut [f32],
@@ -336,6 +334,8 @@ fn copy<T: Copy + Send + Sync>(dst: &mut [T], src: &[T]) {
     dst.par_chunks_mut(1 << 14).zip(src.par_chunks(1 << 14)).for_each(|(d, s)| d.copy_from_slice(s));
 }
 
+/// The arrays one step leaves: observations, rewards (total, base, shaping),
+/// `terminated`, `truncated`.
 type StepArrays<'py> = (
     Bound<'py, PyArray2<f32>>,
     Bound<'py, PyArray1<f32>>,

@@ -166,3 +166,22 @@ def test_bad_arguments_are_named():
         env.reset(seed=-1)
     with pytest.raises(ValueError, match="options"):
         env.reset(options={"start": 1})
+
+
+def test_an_array_a_step_returned_is_never_changed_by_a_later_step():
+    """Each step returns new arrays: whatever the caller keeps of an earlier step
+    (the arrays, a view, a buffer) keeps its numbers."""
+    env = frontier.BoxWorld(64, seed=3)
+    env.reset(seed=3)
+    actions = np.full((64, 2), 0.05, np.float32)
+    kept = env.step(actions)
+    copies = [np.copy(a) for a in kept[:4]]
+    view = kept[0][:, 0]
+    buffer = memoryview(kept[1])
+    for _ in range(5):
+        obs, *_ = env.step(actions)
+        assert not np.shares_memory(obs, kept[0])
+    for a, c in zip(kept[:4], copies):
+        np.testing.assert_array_equal(a, c)
+    np.testing.assert_array_equal(view, copies[0][:, 0])
+    np.testing.assert_array_equal(np.frombuffer(buffer, np.float32), copies[1])
