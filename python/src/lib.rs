@@ -306,32 +306,76 @@ struct NativeBoxWorld {
     batch: Batch,
 }
 
-/// The arrays a step fills, as Python will own them.
-struct StepOutputs<'a> {
-    obs: &'a mut [f32],
-    rewards: &'a mut [f32],
-    base: &'a mut [f32],
-    shaped: &'a mut [f32],
-    terminated: &'a mut [bool],
-    truncated: &'a mut [bool],
+/// Where a step's outputs go: the data of six new arrays (observations, the
+/// three rewards, `terminated`, `truncated`), not yet written.
+struct StepOutputs {
+    obs: Out<f32>,
+    rewards: Out<f32>,
+    base: Out<f32>,
+    shaped: Out<f32>,
+    terminated: Out<bool>,
+    truncated: Out<bool>,
 }
 
-impl StepOutputs<'_> {
-    /// Copies the batch's outputs of its last step, in parallel chunks.
-    fn fill_from(self, batch: &Batch) {
-        copy(self.obs, batch.obs());
-        copy(self.rewards, batch.rewards());
-        copy(self.base, batch.base_rewards());
-        copy(self.shaped, batch.shaping_rewards());
-        copy(self.terminated, batch.terminated());
-        copy(self.truncated, batch.truncated());
+/// The data pointer of a new array that only this step writes (the threads of
+/// the pool each write their own chunk of it).
+#[derive(Clone, Copy)]
+struct Out<T>(*mut T);
+
+impl<T> Out<T> {
+    /// The pointer to element `k` (a method, so that a closure takes the whole
+    /// `Out`, which may cross threads, and not its bare pointer).
+    ///
+    /// # Safety
+    ///
+    /// `k` is within the array.
+    unsafe fn at(self, k: usize) -> *mut T {
+        // SAFETY: the caller's contract.
+        unsafe { self.0.add(k) }
     }
 }
 
-/// `dst.copy_from_slice(src)`, split over the thread pool in chunks of 16 384.
-fn copy<T: Copy + Send + Sync>(dst: &mut [T], src: &[T]) {
+// SAFETY: each pointer is to an array the GIL-holding caller made and nothing
+// else has seen yet; [`copy`] writes disjoint chunks of it from the pool's threads.
+unsafe impl<T> Send for Out<T> {}
+// SAFETY: as for `Send`.
+unsafe impl<T> Sync for Out<T> {}
+
+impl StepOutputs {
+    /// Copies the batch's outputs of its last step, in parallel chunks.
+    ///
+    /// # Safety
+    ///
+    /// Each pointer is to the data of a C-contiguous array of as many elements as
+    /// the batch's output it receives, that nothing reads or writes meanwhile.
+    unsafe fn fill_from(self, batch: &Batch) {
+        // SAFETY: the caller's contract.
+        unsafe {
+            copy(self.obs, batch.obs());
+            copy(self.rewards, batch.rewards());
+            copy(self.base, batch.base_rewards());
+            copy(self.shaped, batch.shaping_rewards());
+            copy(self.terminated, batch.terminated());
+            copy(self.truncated, batch.truncated());
+        }
+    }
+}
+
+/// Copies `src` to `dst`, split over the thread pool in chunks of 16 384. It
+/// writes through the pointer only, so `dst` may be uninitialised memory.
+///
+/// # Safety
+///
+/// `dst` points to `src.len()` elements that nothing else reads or writes
+/// meanwhile.
+unsafe fn copy<T: Copy + Send + Sync>(dst: Out<T>, src: &[T]) {
     use rayon::prelude::*;
-    dst.par_chunks_mut(1 << 14).zip(src.par_chunks(1 << 14)).for_each(|(d, s)| d.copy_from_slice(s));
+    const CHUNK: usize = 1 << 14;
+    src.par_chunks(CHUNK).enumerate().for_each(|(i, s)| {
+        // SAFETY: chunk `i` of `dst` is in bounds (the caller's contract) and no
+        // other chunk overlaps it.
+        unsafe { std::ptr::copy_nonoverlapping(s.as_ptr(), dst.at(i * CHUNK), s.len()) }
+    });
 }
 
 /// The arrays one step leaves: observations, rewards (total, base, shaping),
@@ -445,8 +489,9 @@ impl NativeBoxWorld {
         // The arrays handed back are made here, left unwritten, and filled in the
         // thread pool right after the step (in the same entry into the pool): the
         // copy out of the batch is then spread over its threads too.
-        // SAFETY: every element of the six arrays is written below before they are
-        // returned; on an error they are dropped unread.
+        // SAFETY: every element of the six arrays is written below (through
+        // their data pointers, never read) before they are returned; on an error
+        // they are dropped unread.
         let (obs, rewards, base, shaped, terminated, truncated) = unsafe {
             (
                 PyArray2::<f32>::new(py, [n, od], false),
@@ -457,33 +502,30 @@ impl NativeBoxWorld {
                 PyArray1::<bool>::new(py, [n], false),
             )
         };
-        {
-            let (mut o, mut r, mut b, mut s) =
-                (obs.readwrite(), rewards.readwrite(), base.readwrite(), shaped.readwrite());
-            let (mut te, mut tr) = (terminated.readwrite(), truncated.readwrite());
-            let outputs = StepOutputs {
-                obs: o.as_slice_mut()?,
-                rewards: r.as_slice_mut()?,
-                base: b.as_slice_mut()?,
-                shaped: s.as_slice_mut()?,
-                terminated: te.as_slice_mut()?,
-                truncated: tr.as_slice_mut()?,
-            };
-            let batch = &mut self.batch;
-            py.detach(|| {
-                rayon::scope(|_| {
-                    batch.step(a)?;
-                    outputs.fill_from(batch);
-                    Ok(())
-                })
+        let outputs = StepOutputs {
+            obs: Out(obs.data()),
+            rewards: Out(rewards.data()),
+            base: Out(base.data()),
+            shaped: Out(shaped.data()),
+            terminated: Out(terminated.data()),
+            truncated: Out(truncated.data()),
+        };
+        let batch = &mut self.batch;
+        py.detach(|| {
+            rayon::scope(|_| {
+                batch.step(a)?;
+                // SAFETY: the six arrays were made above, C-contiguous, of the
+                // batch's sizes (`n · obs_dim` and `n`), and no one else has them.
+                unsafe { outputs.fill_from(batch) };
+                Ok(())
             })
-            .map_err(|e| match e {
-                boxworld::BoxWorldError::InvalidAction { env, component, value } => {
-                    PyValueError::new_err(format!("actions[{env}, {component}]: expected a finite number, got {value}"))
-                }
-                other => value_error(other),
-            })?;
-        }
+        })
+        .map_err(|e| match e {
+            boxworld::BoxWorldError::InvalidAction { env, component, value } => {
+                PyValueError::new_err(format!("actions[{env}, {component}]: expected a finite number, got {value}"))
+            }
+            other => value_error(other),
+        })?;
         Ok((obs, rewards, base, shaped, terminated, truncated))
     }
 
