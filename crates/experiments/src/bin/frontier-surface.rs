@@ -111,7 +111,7 @@ fn main() -> Result<()> {
         let outcomes = run_surface_batch(&batch, &opts).map_err(|e| anyhow!("{design}: {e}"))?;
         for ((_, made, target), outcome) in runs.iter().zip(outcomes) {
             match outcome {
-                SurfaceOutcome::Done(summary, _) => {
+                SurfaceOutcome::Done(summary) => {
                     if made != target {
                         replace_run(made, target)?;
                     }

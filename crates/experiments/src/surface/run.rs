@@ -102,8 +102,9 @@ pub struct Deployed {
 
 /// What became of a run of [`run_surface_batch`].
 pub enum SurfaceOutcome {
-    /// Trained, deployed and judged: its summary, and each deployment.
-    Done(SurfaceRunSummary, Vec<Deployed>),
+    /// Trained, deployed and judged: its summary (the deployments themselves are
+    /// in its folder; [`read_finished`] reads them back).
+    Done(SurfaceRunSummary),
     /// Stopped; its latest checkpoint continues it.
     Stopped,
 }
@@ -179,9 +180,8 @@ pub fn run_surface_batch(
                 .ok()
                 .and_then(|t| serde_json::from_str::<SurfaceRunSummary>(&t).ok())
                 .map(|s| s.wall_s);
-            let (summary, deployments) =
-                deploy_and_judge(experiment, &mut kept.sac, dir, opts, kept.state.env_steps, start, made_in)?;
-            outcomes.push(SurfaceOutcome::Done(summary, deployments));
+            let summary = deploy_and_judge(experiment, &mut kept.sac, dir, opts, kept.state.env_steps, start, made_in)?;
+            outcomes.push(SurfaceOutcome::Done(summary));
             continue;
         }
         let mut result = trained[i].take().expect("every unfinished run was trained");
@@ -194,9 +194,8 @@ pub fn run_surface_batch(
             std::fs::remove_dir_all(&final_).map_err(|e| RunError::io(&final_, e))?;
         }
         std::fs::rename(&latest, &final_).map_err(|e| RunError::io(&final_, e))?;
-        let (summary, deployments) =
-            deploy_and_judge(experiment, &mut result.sac, dir, opts, result.env_steps, start, None)?;
-        outcomes.push(SurfaceOutcome::Done(summary, deployments));
+        let summary = deploy_and_judge(experiment, &mut result.sac, dir, opts, result.env_steps, start, None)?;
+        outcomes.push(SurfaceOutcome::Done(summary));
     }
     Ok(outcomes)
 }
@@ -213,7 +212,7 @@ fn deploy_and_judge(
     env_steps: usize,
     start: Instant,
     wall_s: Option<f64>,
-) -> Result<(SurfaceRunSummary, Vec<Deployed>), RunError> {
+) -> Result<SurfaceRunSummary, RunError> {
     let run = experiment.config();
     let d = run.env.dim;
     let schedules: Vec<(String, PlaneSchedule)> = match run.env.rotation {
@@ -295,13 +294,14 @@ fn deploy_and_judge(
     super::record::write(&dir.recording(), &format!("surface-{d}d seed {}", run.train.seed), &views)?;
     // The summary last: a run with one is whole.
     write_atomic(&dir.summary(), serde_json::to_string_pretty(&summary)?)?;
-    Ok((summary, deployed))
+    Ok(summary)
 }
 
 /// A finished run read back from its folder: its summary and each deployment
 /// (states from `deployment.csv`, planes from `planes.csv`, the covered points
-/// computed again with `metrics`), as [`run_surface_batch`] returned them when it
-/// ran. `None` when the folder holds no `summary.json` (not run, or not finished).
+/// computed again with `metrics`), as [`run_surface_batch`] judged and drew them
+/// when it ran. `None` when the folder holds no `summary.json` (not run, or not
+/// finished).
 pub fn read_finished(
     dir: &std::path::Path,
     metrics: &crate::metrics::surface::SurfaceMetrics<oracle::GaussianBump>,
