@@ -5,8 +5,9 @@
 //! classes, docstrings and argument checks. Arrays cross as C-contiguous
 //! `float32` numpy arrays: an input that already is one is read in place, and
 //! every output is a new array that takes over the Rust buffer it was computed
-//! in. Work on a batch releases the GIL and runs on rayon's threads. Every error
-//! is a `ValueError` naming the argument or field, never a panic.
+//! in. Work on a batch releases the GIL and runs on the module's thread pool
+//! ([`batch_work`]). Every error is a `ValueError` naming the argument or field,
+//! never a panic.
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -15,6 +16,29 @@ use pyo3::prelude::*;
 use boxworld::{Batch, BoxWorldConfig};
 use oracle::{AnyOracle, GpConfig, GpOracle, GridOracle, LevelSetGrid, Oracle, OracleConfig};
 use shaping::{Shaping, ShapingConfig};
+
+/// The thread pool the module's batches run on: as many threads as rayon's
+/// global pool would have (`RAYON_NUM_THREADS`, else one per CPU), one of them
+/// the Python thread that imported the module (made so at import). That thread
+/// then works on its own batches itself, where a caller outside a pool hands the
+/// work over and sleeps until a worker wakes it. A batch called from another
+/// Python thread still runs on the pool, from outside it. A process forked from
+/// the importing thread (multiprocessing's `fork`) runs its batches on that one
+/// thread, where a pool of threads the child does not have would never answer.
+/// `None` where the pool could not be built (then rayon's global pool runs the
+/// batch).
+fn pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| rayon::ThreadPoolBuilder::new().use_current_thread().build().ok()).as_ref()
+}
+
+/// Runs `work` on a batch with the GIL released, on the module's pool ([`pool`]).
+fn batch_work<R: Send>(py: Python<'_>, work: impl FnOnce() -> R + Send) -> R {
+    py.detach(|| match pool() {
+        Some(pool) => pool.install(work),
+        None => work(),
+    })
+}
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -169,7 +193,7 @@ impl NativeOracle {
         let o = self.get();
         let s = rows("states", &states, o.dim())?;
         let mut u = vec![0.0_f32; states.shape()[0]];
-        py.detach(|| o.value_batch(s, &mut u)).map_err(value_error)?;
+        batch_work(py, || o.value_batch(s, &mut u)).map_err(value_error)?;
         Ok(PyArray1::from_vec(py, u))
     }
 
@@ -184,7 +208,7 @@ impl NativeOracle {
         let s = rows("states", &states, d)?;
         let n = states.shape()[0];
         let (mut u, mut g) = (vec![0.0_f32; n], vec![0.0_f32; n * d]);
-        py.detach(|| o.value_grad_batch(s, &mut u, &mut g)).map_err(value_error)?;
+        batch_work(py, || o.value_grad_batch(s, &mut u, &mut g)).map_err(value_error)?;
         Ok((PyArray1::from_vec(py, u), matrix(py, g, n, d)?))
     }
 
@@ -250,7 +274,7 @@ impl NativeShaping {
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let (o, s, sn) = self.transitions(oracle, &states, &next_states)?;
         let mut r = vec![0.0_f32; states.shape()[0]];
-        py.detach(|| self.shaping.fill(o, s, sn, &mut r)).map_err(value_error)?;
+        batch_work(py, || self.shaping.fill(o, s, sn, &mut r)).map_err(value_error)?;
         Ok(PyArray1::from_vec(py, r))
     }
 
@@ -266,7 +290,7 @@ impl NativeShaping {
         let (o, s, sn) = self.transitions(oracle, &states, &next_states)?;
         let n = states.shape()[0];
         let (mut a, mut b) = (vec![0.0_f32; n], vec![0.0_f32; n]);
-        py.detach(|| self.shaping.fill_terms(o, s, sn, &mut a, &mut b)).map_err(value_error)?;
+        batch_work(py, || self.shaping.fill_terms(o, s, sn, &mut a, &mut b)).map_err(value_error)?;
         Ok((PyArray1::from_vec(py, a), PyArray1::from_vec(py, b)))
     }
 }
@@ -511,14 +535,12 @@ impl NativeBoxWorld {
             truncated: Out(truncated.data()),
         };
         let batch = &mut self.batch;
-        py.detach(|| {
-            rayon::scope(|_| {
-                batch.step(a)?;
-                // SAFETY: the six arrays were made above, C-contiguous, of the
-                // batch's sizes (`n · obs_dim` and `n`), and no one else has them.
-                unsafe { outputs.fill_from(batch) };
-                Ok(())
-            })
+        batch_work(py, || {
+            batch.step(a)?;
+            // SAFETY: the six arrays were made above, C-contiguous, of the
+            // batch's sizes (`n · obs_dim` and `n`), and no one else has them.
+            unsafe { outputs.fill_from(batch) };
+            Ok(())
         })
         .map_err(|e| match e {
             boxworld::BoxWorldError::InvalidAction { env, component, value } => {
@@ -560,6 +582,9 @@ impl NativeBoxWorld {
 /// The compiled half of `frontier`.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The importing thread joins the pool now, not whichever thread runs a
+    // batch first (which may be short-lived).
+    pool();
     m.add_class::<NativeOracle>()?;
     m.add_class::<NativeShaping>()?;
     m.add_class::<NativeBoxWorld>()?;

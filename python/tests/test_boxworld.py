@@ -69,6 +69,58 @@ def test_trajectories_are_the_rust_batchs_bit_for_bit(task, dynamics, time_embed
     assert got == pinned, f"{got:#018x} != {pinned:#018x}"
 
 
+def test_a_batch_stepped_from_other_threads_is_the_same():
+    """The module's thread pool has the thread that imported it as one of its
+    threads; a batch stepped from other threads (outside the pool, two at once)
+    follows the same trajectory bit for bit."""
+    import threading
+
+    got: dict[int, int] = {}
+
+    def run(k: int) -> None:
+        got[k] = fnv1a(pinned_words("pure_exploration", "simulator", "none"))
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    run(2)
+    for t in threads:
+        t.join()
+    assert got == {k: 0x62928919FC00C285 for k in range(3)}, {k: f"{h:#018x}" for k, h in got.items()}
+
+
+def test_a_forked_child_steps_a_batch_its_parent_stepped():
+    """A child forked after the parent's batches ran (multiprocessing's `fork`)
+    steps on its one thread; a pool whose other threads it does not have would
+    leave it waiting forever."""
+    import os
+    import time
+
+    env = frontier.BoxWorld(4 * ENV_CHUNK, seed=0)
+    env.reset()
+    zeros = np.zeros((4 * ENV_CHUNK, 2), np.float32)
+    env.step(zeros)
+    twin = frontier.BoxWorld(4 * ENV_CHUNK, seed=0)
+    twin.reset()
+    twin.step(zeros)
+    twin.step(zeros)
+    expected = twin.native.positions()
+    pid = os.fork()
+    if pid == 0:
+        env.step(zeros)
+        os._exit(0 if np.array_equal(env.native.positions(), expected) else 1)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            assert os.waitstatus_to_exitcode(status) == 0, "the child's step differs from the parent's"
+            return
+        time.sleep(0.05)
+    os.kill(pid, 9)
+    os.waitpid(pid, 0)
+    pytest.fail("the forked child did not finish its step in 30 s")
+
+
 def test_the_vector_env_returns_what_the_batch_computed():
     n = 37
     env, twin = world("goal_directed", "real", "linear", n, 11), world("goal_directed", "real", "linear", n, 11)
