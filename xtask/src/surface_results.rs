@@ -54,7 +54,7 @@ pub fn has_block(runs: &[SurfaceRun], set: &str, scenario: &str) -> bool {
 /// The order designs are shown in: the baselines, one fixed plane, the same with
 /// more entropy, the conditioned policy, then any other by name.
 fn order(design: &str) -> (usize, &str) {
-    let known = ["state-intrinsic", "smm", "fixed-w", "zig-zag", "w-conditioned"];
+    let known = ["state-intrinsic", "smm", "fixed-w", "zig-zag", "w-conditioned", "w-conditioned-align-4"];
     (known.iter().position(|d| *d == design).unwrap_or(known.len()), design)
 }
 
@@ -93,7 +93,7 @@ pub fn block(runs: &[SurfaceRun], set: &str, scenario: &str) -> Result<String> {
         }
     }
     writeln!(out)?;
-    let claims: [Target; 5] = [
+    let claims: [Target; 9] = [
         (
             "the conditioned policy covers the surface (coverage ≥ 0.6), planes cycled",
             "w-conditioned",
@@ -104,6 +104,15 @@ pub fn block(runs: &[SurfaceRun], set: &str, scenario: &str) -> Result<String> {
         ("one fixed plane collapses (coverage ≤ 0.3)", "fixed-w", "fixed", |c, _| c <= 0.3),
         ("the conditioned policy is safe (unsafe ≤ 0.05), planes drawn", "w-conditioned", "sample", |_, u| u <= 0.05),
         ("… planes cycled", "w-conditioned", "cycle", |_, u| u <= 0.05),
+        (
+            "the conditioned policy with the alignment weight 4 covers the surface, planes cycled",
+            "w-conditioned-align-4",
+            "cycle",
+            |c, _| c >= 0.6,
+        ),
+        ("… planes drawn", "w-conditioned-align-4", "sample", |c, _| c >= 0.6),
+        ("… is safe, planes drawn", "w-conditioned-align-4", "sample", |_, u| u <= 0.05),
+        ("… is safe, planes cycled", "w-conditioned-align-4", "cycle", |_, u| u <= 0.05),
     ];
     for (claim, design, planes, pass) in claims {
         if let Some((k, n)) = count(&these, design, planes, pass) {
@@ -139,9 +148,15 @@ mod tests {
             run("w-conditioned", 0, &[("cycle", 0.5, 0.01), ("sample", 0.7, 0.1)]),
             run("fixed-w", 0, &[("fixed", 0.25, 0.0)]),
             run("fixed-w", 1, &[("fixed", 0.45, 0.0)]),
+            run("w-conditioned-align-4", 0, &[("cycle", 0.9, 0.08), ("sample", 0.95, 0.03)]),
         ];
         let text = block(&runs, "", "surface-3d").unwrap();
-        assert!(text.contains("Runs: 4 (seeds 0, 1)"), "{text}");
+        assert!(text.contains("Runs: 5 (seeds 0, 1)"), "{text}");
+        assert!(text.contains("weight 4 covers the surface, planes cycled: 1 of 1 seeds"), "{text}");
+        assert!(
+            text.contains("- … is safe, planes drawn: 1 of 1 seeds\n- … is safe, planes cycled: 0 of 1 seeds"),
+            "{text}"
+        );
         assert!(text.contains("planes cycled: 1 of 2 seeds"), "{text}");
         assert!(text.contains("… planes drawn: 2 of 2 seeds"), "{text}");
         assert!(text.contains("(coverage ≤ 0.3): 1 of 2 seeds"), "{text}");
