@@ -72,7 +72,8 @@ fn python_suite() -> Result<()> {
     let n = PYTHON_N;
     for (package, bench, filter) in [
         ("frontier-shaping", "shaping", format!("^vector_field_fill/vector_field/one_bump/{n}$")),
-        ("frontier-boxworld", "step", format!("^boxworld_step/[^/]+/{n}$")),
+        // The package's caller is one of its pool's threads: the in-pool step.
+        ("frontier-boxworld", "step", format!("^boxworld_step_in_pool/[^/]+/{n}$")),
     ] {
         let mut cmd = cargo();
         cmd.args(["bench", "--locked", "--package", package, "--bench", bench, "--", &filter]);
@@ -83,7 +84,9 @@ fn python_suite() -> Result<()> {
         criterion_rate(&criterion.join(format!("vector_field_fill/vector_field_one_bump/{n}")), n, started)?;
     // The step at its fastest kernel (the package steps with the preferred one).
     let mut rust_step = 0.0_f64;
-    for kernel in std::fs::read_dir(criterion.join("boxworld_step")).context("no box-world step was measured")? {
+    for kernel in
+        std::fs::read_dir(criterion.join("boxworld_step_in_pool")).context("no box-world step was measured")?
+    {
         let dir = kernel?.path().join(n.to_string());
         if dir.is_dir() {
             rust_step = rust_step.max(criterion_rate(&dir, n, started)?);
