@@ -44,12 +44,14 @@ def read_safetensors(path: pathlib.Path) -> dict[str, np.ndarray]:
 def reach(run: pathlib.Path, within: float, parts: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """Per part of training (in order), the share of states within `within` of
     the bump centre and the mean reward."""
+    final = run / "checkpoints" / "final"
+    if not (final / "replay.json").is_file():
+        raise ValueError(f"{run}: no final checkpoint with a replay buffer ({final}/replay.json): is the run finished?")
     config = json.loads((run / "config.json").read_text())
     oracle = config["oracle"]
     if oracle.get("kind") != "gaussian":
         raise ValueError(f"{run}/config.json: oracle.kind: expected gaussian (one bump), got {oracle.get('kind')}")
     centre = np.asarray(oracle["center"], dtype=np.float32)
-    final = run / "checkpoints" / "final"
     meta = json.loads((final / "replay.json").read_text())
     if meta["len"] != meta["head"]:
         raise ValueError(f"{final}/replay.json: the buffer wrapped round (len {meta['len']}, head {meta['head']})")
@@ -70,7 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     if not args.within > 0:
         parser.error(f"--within: expected a positive distance, got {args.within}")
     for run in args.runs:
-        near, rewards = reach(run, args.within)
+        try:
+            near, rewards = reach(run, args.within)
+        except ValueError as e:
+            parser.error(str(e))
         print(f"{run}")
         print("  near the bump, by tenth of training: " + " ".join(f"{x:.2f}" for x in near))
         print("  mean reward, by tenth of training:   " + " ".join(f"{x:+.3f}" for x in rewards))

@@ -58,3 +58,11 @@ def test_a_wrapped_buffer_and_a_bad_distance_are_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         replay_reach.main([str(tmp_path / "run"), "--within", "0"])
     assert "--within: expected a positive distance, got 0.0" in capsys.readouterr().err
+
+
+def test_an_unfinished_run_is_named(tmp_path, capsys):
+    run = tmp_path / "unfinished"
+    run.mkdir()
+    with pytest.raises(SystemExit):
+        replay_reach.main([str(run)])
+    assert f"{run}: no final checkpoint with a replay buffer" in capsys.readouterr().err
