@@ -6,7 +6,7 @@
 //! `float32` numpy arrays: an input that already is one is read in place, and
 //! every output is a new array that takes over the Rust buffer it was computed
 //! in. Work on a batch releases the GIL and runs on the module's thread pool
-//! ([`batch_work`]). Every error is a `ValueError` naming the argument or field,
+//! (`batch_work`). Every error is a `ValueError` naming the argument or field,
 //! never a panic.
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
