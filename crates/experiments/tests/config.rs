@@ -171,8 +171,15 @@ fn every_shipped_surface_config_resolves() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default");
     for d in [3, 4] {
         let dir = root.join(format!("surface-{d}d"));
-        let designs = experiments::cli::designs(&dir, experiments::config::SCENARIO_FILE, None).unwrap();
-        assert_eq!(designs.len(), 5, "{}: {designs:?}", dir.display());
+        let mut designs = experiments::cli::designs(&dir, experiments::config::SCENARIO_FILE, None).unwrap();
+        designs.sort();
+        let mut expected = vec!["fixed-w", "smm", "state-intrinsic", "w-conditioned", "zig-zag"];
+        if d == 3 {
+            // The conditioned policy with its alignment weight chosen on seeds 20-21.
+            expected.push("w-conditioned-align-4");
+        }
+        expected.sort();
+        assert_eq!(designs, expected, "{}", dir.display());
         for design in &designs {
             let run = RunConfig::from_profile(&dir, design).unwrap_or_else(|e| panic!("{e}"));
             let e =
