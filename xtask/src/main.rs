@@ -67,7 +67,8 @@ enum Task {
     /// Print the tables of `docs/results.md` from the runs under `DIR` (their
     /// `summary.json` files): every seed and the mean, both dynamics, deterministic
     /// and sampled actions, and each claim marked met or missed against its
-    /// threshold. `--write docs/results.md` regenerates that file's tables instead.
+    /// threshold. `--write docs/results.md` regenerates that file's tables instead;
+    /// `RUNS --publish SET` copies finished runs into `docs/results/SET/`.
     Results {
         /// Runs as `[<set>/]<scenario>/<design>/seed-<k>/` (a `runs/` folder, or
         /// `docs/results`, which holds the published ones).
@@ -75,8 +76,17 @@ enum Task {
         dir: PathBuf,
         /// Rewrite this file's generated blocks (between `<!-- cargo xtask results:
         /// <set>/<scenario> -->` and `<!-- end of generated tables -->`).
-        #[arg(long, value_name = "FILE")]
+        #[arg(long, value_name = "FILE", conflicts_with = "publish")]
         write: Option<PathBuf>,
+        /// Copy the finished runs under `DIR` (a `runs/` folder) into
+        /// `docs/results/SET/`, keeping their layout and only the files the tables
+        /// and the comparison read; unfinished runs are left out and named.
+        #[arg(long, value_name = "SET")]
+        publish: Option<String>,
+        /// With `--publish`: replace seeds the set already has (each only once its
+        /// new copy is complete).
+        #[arg(long, requires = "publish")]
+        force: bool,
     },
     /// Run one of the library crates' examples in release mode, by name (`level_set`,
     /// `field`, `random_policy`, `collect`, `one_step`), installing libtorch first when its
@@ -217,7 +227,11 @@ fn main() -> Result<()> {
             }
         }
         Task::Bench { suite, args } => bench::main(suite, &args),
-        Task::Results { dir, write } => results::main(&dir, write.as_deref()),
+        Task::Results { dir, write, publish: Some(set), force } => {
+            debug_assert!(write.is_none(), "clap refuses --write with --publish");
+            publish::main(&dir, &set, force)
+        }
+        Task::Results { dir, write, publish: None, .. } => results::main(&dir, write.as_deref()),
     }
 }
 
@@ -279,6 +293,7 @@ mod example;
 mod libtorch;
 mod loop_results;
 mod packages;
+mod publish;
 mod python;
 mod reproduce;
 mod results;
