@@ -6,10 +6,12 @@
 //! stay in `runs/`: they are large and can be made again from the run.
 //!
 //! A run still training (no `summary.json`) or interrupted (`"interrupted": true`)
-//! is left out and named. A seed already published in the set is refused, all of
-//! them named before anything is copied, unless `--force`; then each one is
-//! replaced only once its new copy is complete, so a crash leaves either the old
-//! run or the new one, never a mixture.
+//! is left out and named. A seed the set already holds with the same files is
+//! left as it is, so a sweep's seeds can be published as they finish. One that
+//! holds other files is refused, all of them named before anything is copied,
+//! unless `--force`; then each one is replaced only once its new copy is
+//! complete, so a crash leaves either the old run or the new one, never a
+//! mixture.
 
 use std::path::{Component, Path, PathBuf};
 
@@ -28,6 +30,8 @@ pub struct Published {
     pub runs: Vec<PathBuf>,
     /// The run folders left out because they have not finished.
     pub unfinished: Vec<PathBuf>,
+    /// The run folders the set already held with the same files.
+    pub unchanged: Vec<PathBuf>,
 }
 
 /// Refuses a set name that is empty, absolute, climbs out of the results folder
@@ -95,16 +99,16 @@ pub fn publish(from: &Path, results: &Path, set: &str, force: bool) -> Result<Pu
     let mut folders = Vec::new();
     run_folders(from, &mut folders)?;
     let mut done = Published::default();
-    let mut todo = Vec::new();
+    let mut ready = Vec::new();
     for run in folders {
         let rel = run.strip_prefix(from).expect("found under from").to_path_buf();
         if finished(&run)? {
-            todo.push(rel);
+            ready.push(rel);
         } else {
             done.unfinished.push(rel);
         }
     }
-    if todo.is_empty() {
+    if ready.is_empty() {
         bail!(
             "RUNS {}: no finished run (a `seed-<k>/` folder with a summary.json) to publish{}",
             from.display(),
@@ -112,16 +116,43 @@ pub fn publish(from: &Path, results: &Path, set: &str, force: bool) -> Result<Pu
         );
     }
     let dest = results.join(set);
-    let taken: Vec<String> =
-        todo.iter().filter(|rel| dest.join(rel).exists()).map(|rel| dest.join(rel).display().to_string()).collect();
+    let (mut todo, mut taken) = (Vec::new(), Vec::new());
+    for rel in ready {
+        if !dest.join(&rel).exists() {
+            todo.push(rel);
+        } else if same_files(&from.join(&rel), &dest.join(&rel))? {
+            done.unchanged.push(rel);
+        } else {
+            taken.push(dest.join(&rel).display().to_string());
+            todo.push(rel);
+        }
+    }
     if !taken.is_empty() && !force {
-        bail!("already published (pass --force to replace them): {}", taken.join(", "));
+        bail!("already published with other files (pass --force to replace them): {}", taken.join(", "));
     }
     for rel in todo {
         copy_run(&from.join(&rel), &dest.join(&rel))?;
         done.runs.push(rel);
     }
     Ok(done)
+}
+
+/// Whether the published folder `to` holds exactly the files of `from` that
+/// are published, with the same bytes.
+fn same_files(from: &Path, to: &Path) -> Result<bool> {
+    for file in PUBLISHED_FILES {
+        let read = |p: PathBuf| -> Result<Option<Vec<u8>>> {
+            match std::fs::read(&p) {
+                Ok(bytes) => Ok(Some(bytes)),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+                Err(e) => Err(e).with_context(|| format!("cannot read {}", p.display())),
+            }
+        };
+        if read(from.join(file))? != read(to.join(file))? {
+            return Ok(false);
+        }
+    }
+    Ok(true)
 }
 
 /// Copies one run's published files into a temporary folder beside `to`, then
@@ -165,6 +196,9 @@ pub fn main(from: &Path, set: &str, force: bool) -> Result<()> {
     let done = publish(from, &results, set, force)?;
     for rel in &done.unfinished {
         eprintln!("left out, not finished: {}", from.join(rel).display());
+    }
+    for rel in &done.unchanged {
+        println!("already published, unchanged: {}", results.join(set).join(rel).display());
     }
     for rel in &done.runs {
         println!("published {}", results.join(set).join(rel).display());
@@ -254,6 +288,7 @@ mod tests {
         std::fs::write(old.join("notes.txt"), "mine").unwrap();
         let e = publish(&from, &results, "s", false).unwrap_err().to_string();
         assert!(e.contains("--force") && e.contains("seed-1"), "{e}");
+        assert!(!e.contains("seed-0"), "{e}");
         // Nothing was copied: the refusal comes before any work.
         assert!(!results.join("s/pure-exploration/count/seed-0").exists());
         assert!(old.join("notes.txt").exists());
@@ -267,6 +302,23 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["seed-0", "seed-1"]);
+    }
+
+    #[test]
+    fn a_seed_published_with_the_same_files_is_left_as_it_is() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (from, results) = (tmp.path().join("runs"), tmp.path().join("results"));
+        run(&from, "goal-directed/smm/seed-100", r#"{"v": 1}"#);
+        assert_eq!(publish(&from, &results, "s", false).unwrap().runs.len(), 1);
+        // The sweep's next seeds finish: publishing again adds them, keeps the first.
+        run(&from, "goal-directed/smm/seed-101", r#"{"v": 2}"#);
+        let done = publish(&from, &results, "s", false).unwrap();
+        assert_eq!(done.runs, [PathBuf::from("goal-directed/smm/seed-101")]);
+        assert_eq!(done.unchanged, [PathBuf::from("goal-directed/smm/seed-100")]);
+        // A published file that differs is not "the same".
+        std::fs::write(from.join("goal-directed/smm/seed-100/train_metrics.csv"), "updates\n2\n").unwrap();
+        let e = publish(&from, &results, "s", false).unwrap_err().to_string();
+        assert!(e.contains("seed-100") && !e.contains("seed-101"), "{e}");
     }
 
     #[test]
