@@ -80,6 +80,24 @@ fn the_comparison_gives_each_design_its_iqm_and_gates_the_headline() {
     let labelled =
         compare::load(&[Source { label: "u_mid-0.3".into(), dir: runs.clone() }], Scenario::PureExploration).unwrap();
     assert_eq!(labelled[0].name, "u_mid-0.3/vector-field");
+    // Labelled runs (an ablation sweep's overlays) are compared with the default's.
+    let ablations = compare::load(
+        &[
+            Source { label: "default".into(), dir: runs.clone() },
+            Source { label: "u_mid-0.3".into(), dir: runs.clone() },
+        ],
+        Scenario::PureExploration,
+    )
+    .unwrap();
+    let table = compare::table(&ablations, Scenario::PureExploration);
+    assert!(table.contains("unsafe IQM ≤ 0.05): the default vector field 0.25 ["), "{table}");
+    assert!(table.contains("u_mid-0.3/vector-field 0.25 ["), "{table}");
+    assert!(table.contains("u_mid-0.3/count 0.04 [0.02, 0.06]: below it, intervals apart"), "{table}");
+    assert!(!table.contains("default/vector-field 0.25"), "the reference is not compared with itself: {table}");
+    let unlabelled_only =
+        compare::load(&[Source { label: "x".into(), dir: runs.clone() }], Scenario::PureExploration).unwrap();
+    let table = compare::table(&unlabelled_only, Scenario::PureExploration);
+    assert!(table.contains("No finished run of `vector-field` or `default/vector-field`"), "{table}");
 
     let out = tmp.path().join("out");
     std::fs::create_dir_all(&out).unwrap();

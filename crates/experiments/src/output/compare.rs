@@ -255,26 +255,35 @@ fn compact(seeds: &[String]) -> String {
 }
 
 /// Whether the vector field's headline interval lies above each gated
-/// baseline's.
+/// baseline's. The reference is the design `vector-field`, or, where the runs
+/// are labelled (an ablation sweep's overlays), `default/vector-field`.
 fn headline_sentence(designs: &[DesignRuns], scenario: Scenario) -> String {
     let metric = headline(scenario);
     let gate = match scenario {
         Scenario::PureExploration => format!("unsafe IQM ≤ {UNSAFE_GATE}"),
         Scenario::GoalDirected => format!("unsafe IQM ≤ {UNSAFE_GATE} and success IQM ≥ {SUCCESS_GATE}"),
     };
-    let ours = designs.iter().find(|d| d.name == metrics::VECTOR_FIELD);
-    let Some((ours, ci)) = ours.and_then(|d| d.interval(metric).map(|i| (d, i))) else {
-        return format!("No finished vector-field run: no headline comparison on {}.\n", metric.label);
+    let labelled_default = format!("default/{}", metrics::VECTOR_FIELD);
+    let (ours, ours_name) = match designs.iter().position(|d| d.name == metrics::VECTOR_FIELD) {
+        Some(i) => (Some(i), "the vector field"),
+        None => (designs.iter().position(|d| d.name == labelled_default), "the default vector field"),
+    };
+    let Some((ours, ci)) = ours.and_then(|i| designs[i].interval(metric).map(|c| (i, c))) else {
+        return format!(
+            "No finished run of `{}` or `{labelled_default}`: no headline comparison on {}.\n",
+            metrics::VECTOR_FIELD,
+            metric.label
+        );
     };
     let mut out = format!(
-        "Headline ({}, designs with {gate}): the vector field {} [{}, {}]{}.",
+        "Headline ({}, designs with {gate}): {ours_name} {} [{}, {}]{}.",
         metric.label,
         metric.format(Some(ci.estimate)),
         metric.format(Some(ci.lo)),
         metric.format(Some(ci.hi)),
-        if gated(ours, scenario) { "" } else { ", which itself misses the gate" }
+        if gated(&designs[ours], scenario) { "" } else { ", which itself misses the gate" }
     );
-    let others: Vec<&DesignRuns> = designs.iter().filter(|d| d.name != metrics::VECTOR_FIELD).collect();
+    let others: Vec<&DesignRuns> = designs.iter().enumerate().filter(|&(i, _)| i != ours).map(|(_, d)| d).collect();
     for d in others {
         let Some(theirs) = d.interval(metric) else { continue };
         let verdict = if !gated(d, scenario) {
