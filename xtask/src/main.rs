@@ -286,6 +286,18 @@ fn read_json(path: &Path) -> Result<serde_json::Value> {
     metrics::files::parse_json(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }
 
+/// The paths in `dir`, sorted (so that every walk of a folder visits it in one
+/// order), or an error naming the folder.
+fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<std::io::Result<_>>()
+        .with_context(|| format!("cannot read {}", dir.display()))?;
+    entries.sort();
+    Ok(entries)
+}
+
 mod aggregate;
 mod bench;
 mod compare;

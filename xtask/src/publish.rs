@@ -50,12 +50,7 @@ fn check_set(set: &str) -> Result<()> {
 
 /// Every run folder under `dir` (a folder named `seed-<k>`), sorted.
 fn run_folders(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read {}", dir.display()))?
-        .map(|e| e.map(|e| e.path()))
-        .collect::<std::io::Result<_>>()
-        .with_context(|| format!("cannot read {}", dir.display()))?;
-    entries.sort();
+    let entries = crate::sorted_entries(dir)?;
     for p in entries.into_iter().filter(|p| p.is_dir()) {
         let is_run = p
             .file_name()
