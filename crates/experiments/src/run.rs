@@ -92,7 +92,7 @@ pub struct Outcome {
     pub evaluations: Vec<(&'static str, Evaluation)>,
     /// Whether the run was stopped before the end of its schedule.
     pub stopped: bool,
-    /// Wall time of the run.
+    /// Wall time of the run: the work it keeps, over every process that worked on it.
     pub wall_time: Duration,
 }
 
@@ -129,6 +129,10 @@ struct DirObserver<'a> {
     history: RecordHistory,
     /// When this process started training.
     since: Instant,
+    /// The run's wall time before this process (from the checkpoint it continues),
+    /// and when this process started: a checkpoint records their sum.
+    before: Duration,
+    start: Instant,
     total: u64,
     total_updates: u64,
     /// When this process did its first update, and the update count then.
@@ -181,7 +185,7 @@ impl Observer for DirObserver<'_> {
     }
 
     fn checkpoint(&mut self, snapshot: &Snapshot<'_>) -> Result<(), RunError> {
-        checkpoint::save(&self.dir.checkpoint("latest"), snapshot, &self.history)
+        checkpoint::save(&self.dir.checkpoint("latest"), snapshot, &self.history, self.before + self.start.elapsed())
     }
 
     fn stop(&self) -> bool {
@@ -341,6 +345,9 @@ struct Prepared<'a> {
     finished: bool,
     opts: &'a RunOptions<'a>,
     start: Instant,
+    /// The wall time of the work the run continues from (zero for a new run):
+    /// the run's wall time is this and this process's.
+    before: Duration,
 }
 
 /// Runs of one configuration that differ only in their seeds, each into its own
@@ -382,6 +389,7 @@ pub fn run_batch(runs: Vec<BatchRun<'_>>) -> Result<Vec<Outcome>, RunError> {
         let mut resumes = Vec::new();
         for (&i, (resume, history)) in group.iter().zip(taken) {
             let p = &prepared[i];
+            let (before, start) = (p.before, p.start);
             let run = p.experiment.config();
             let curve = resume.as_ref().map(|r| r.state.curve.clone()).unwrap_or_default();
             if resume.is_some() {
@@ -396,6 +404,8 @@ pub fn run_batch(runs: Vec<BatchRun<'_>>) -> Result<Vec<Outcome>, RunError> {
                 curve,
                 history,
                 since: Instant::now(),
+                before,
+                start,
                 total: run.train.env_steps as u64,
                 total_updates: total_updates(&run.train),
                 learning_since: None,
@@ -441,13 +451,14 @@ fn prepare<'a>(
         None => (None, RecordHistory::default(), false),
     };
     recorder.replay(&history)?;
-    Ok(Prepared { experiment, dir, scene, recorder, resume, history, finished, opts, start })
+    let before = resume.as_ref().map_or(Duration::ZERO, |r| r.wall_time);
+    Ok(Prepared { experiment, dir, scene, recorder, resume, history, finished, opts, start, before })
 }
 
 /// After training (`trained`, or `None` for a run whose training had ended
 /// before): the final checkpoint, the final evaluations and every file.
 fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunError> {
-    let Prepared { experiment, dir, scene, recorder, resume, opts, start, .. } = p;
+    let Prepared { experiment, dir, scene, recorder, resume, opts, start, before, .. } = p;
     let (experiment, dir) = (&experiment, &dir);
     let scenario = experiment.config().scenario();
     let trained = match trained {
@@ -460,7 +471,16 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
         Some(trained) => {
             if trained.stopped {
                 let (updates, env_steps) = (trained.sac.updates(), trained.env_steps);
-                return interrupted(dir, recorder, opts, start, scene, trained.curve, updates, env_steps);
+                return interrupted(
+                    dir,
+                    recorder,
+                    opts,
+                    before + start.elapsed(),
+                    scene,
+                    trained.curve,
+                    updates,
+                    env_steps,
+                );
             }
             // The end-of-training checkpoint becomes the final one, in one rename.
             let (latest, final_) = (dir.checkpoint("latest"), dir.checkpoint("final"));
@@ -497,7 +517,16 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
                         // makes the final evaluations again.
                         None => {
                             let (updates, env_steps) = (sac.updates(), trained.env_steps);
-                            return interrupted(dir, recorder, opts, start, scene, curve, updates, env_steps);
+                            return interrupted(
+                                dir,
+                                recorder,
+                                opts,
+                                before + start.elapsed(),
+                                scene,
+                                curve,
+                                updates,
+                                env_steps,
+                            );
                         }
                     }
                 }
@@ -545,13 +574,13 @@ fn conclude(p: Prepared<'_>, trained: Option<Trained>) -> Result<Outcome, RunErr
         real: evaluations[1].1.summary,
         stochastic: OnBothDynamics { simulator: sampled[0], real: sampled[1] },
         updates: sac.updates(),
-        wall_time_s: start.elapsed().as_secs_f64(),
+        wall_time_s: (before + start.elapsed()).as_secs_f64(),
     };
     // The recording is in place before `summary.json`, the last word: a run with a
     // summary is complete, and one killed before it is finished by `--resume`.
     finish(recorder, opts.report)?;
     write_atomic(&dir.summary(), SummaryFile::Finished(Box::new(summary)).to_json())?;
-    Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: start.elapsed() })
+    Ok(Outcome { scene, curve, evaluations, stopped: false, wall_time: before + start.elapsed() })
 }
 
 /// A run stopped before its end: `summary.json` says so (with how far it got),
@@ -561,7 +590,7 @@ fn interrupted(
     dir: &RunDir,
     recorder: Recorder,
     opts: &RunOptions<'_>,
-    start: Instant,
+    wall_time: Duration,
     scene: Scene,
     curve: Vec<EvalPoint>,
     updates: u64,
@@ -571,11 +600,11 @@ fn interrupted(
         interrupted: true,
         updates,
         env_steps: env_steps as u64,
-        wall_time_s: start.elapsed().as_secs_f64(),
+        wall_time_s: wall_time.as_secs_f64(),
     });
     write_atomic(&dir.summary(), note.to_json())?;
     finish(recorder, opts.report)?;
-    Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time: start.elapsed() })
+    Ok(Outcome { scene, curve, evaluations: Vec::new(), stopped: true, wall_time })
 }
 
 /// Finishes the recording, showing a viewer's warning if there is one.

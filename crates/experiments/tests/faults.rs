@@ -65,8 +65,8 @@ fn every_damage_is_refused(run: &RunConfig, original: &Path, name: &str) {
         .collect();
     files.sort();
     // The networks, the optimisers, the learner's counters, the replay buffer, the
-    // driver's state and the manifest itself.
-    assert_eq!(files.len(), 12, "{files:?}");
+    // driver's state, the wall time and the manifest itself.
+    assert_eq!(files.len(), 13, "{files:?}");
     let tmp = tempfile::tempdir().unwrap();
     let (stop, quiet) = (AtomicBool::new(false), |_: &str| {});
     for file in &files {
@@ -109,14 +109,21 @@ fn a_checkpoint_file_deleted_cut_short_or_changed_is_refused_naming_it() {
     assert!(!run_to_dir(&run, &stopped, &options(&stop, &quiet, true)).unwrap().stopped);
 }
 
-/// The files of a run that must match, with the summary's wall time left out.
+/// The files of a run that must match, with the wall times left out: the
+/// summary's, and the checkpoint's `time.json` (with its line of the manifest).
 fn results(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut files = contents(dir);
+    files.retain(|(name, _)| name.file_name().is_none_or(|n| n != "time.json"));
     for (name, bytes) in &mut files {
         if name == Path::new("summary.json") {
             let mut summary: serde_json::Value = serde_json::from_slice(bytes).unwrap();
             summary.as_object_mut().unwrap().remove("wall_time_s");
             *bytes = serde_json::to_vec(&summary).unwrap();
+        }
+        if name.file_name().is_some_and(|n| n == "manifest.json") {
+            let mut manifest: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+            assert!(manifest["files"].as_object_mut().unwrap().remove("time.json").is_some(), "{name:?}");
+            *bytes = serde_json::to_vec(&manifest).unwrap();
         }
     }
     // The recording holds wall-clock times, and the figures are drawn from the same

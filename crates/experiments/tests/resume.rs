@@ -1,6 +1,7 @@
 //! Exact resume: a run killed with SIGKILL at any point, and continued with
 //! `--resume`, ends with the files of the uninterrupted run, byte for byte (the
-//! summary's wall time aside); and a resume with another config is refused.
+//! summary's wall time aside, which counts every process's kept work); and a
+//! resume with another config is refused.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -154,8 +155,22 @@ fn a_run_killed_anywhere_and_resumed_writes_the_uninterrupted_runs_files() {
     // Killed after training, during the final evaluation: before its summary.
     assert!(s.kill_when(|d| d.join("checkpoints/final").exists()), "the run ended before the kill");
     assert!(!s.dir().join("summary.json").exists(), "the kill fell after the run's last word");
+    // The wall time of the training the final checkpoint keeps, over the
+    // processes above; the summary adds the last process's own.
+    let seconds = |path: &Path, key: &str| -> f64 {
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        v[key].as_f64().unwrap_or_else(|| panic!("{} has no {key}", path.display()))
+    };
+    let trained_in = seconds(&s.dir().join("checkpoints/final/time.json"), "wall_time_s");
+    let last = Instant::now();
     let err = s.finish(true);
+    let last = last.elapsed().as_secs_f64();
     assert_eq!(results(&s.dir()), expected, "the resumed run differs from the uninterrupted one\n{err}");
+    let wall = seconds(&s.dir().join("summary.json"), "wall_time_s");
+    assert!(
+        trained_in > 0.0 && wall >= trained_in && wall <= trained_in + last,
+        "the summary's wall time {wall} s is not the training's {trained_in} s and at most the last process's {last} s"
+    );
     // Nothing is left under a temporary name, and the recording is whole: it
     // decodes to its end and logs to every entity the uninterrupted run's does.
     let leftovers: Vec<_> =

@@ -17,7 +17,7 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use boxworld::Rotation;
 
@@ -55,6 +55,10 @@ struct SurfaceObserver<'a> {
     total_updates: u64,
     next_line: u64,
     learning_since: Option<(Instant, u64)>,
+    /// The run's wall time before this process (from the checkpoint it
+    /// continues), and when this process started: a checkpoint records their sum.
+    before: Duration,
+    start: Instant,
 }
 
 /// Updates between two progress lines.
@@ -82,7 +86,8 @@ impl Observer for SurfaceObserver<'_> {
     }
 
     fn checkpoint(&mut self, snapshot: &Snapshot<'_>) -> Result<(), RunError> {
-        checkpoint::save(&self.dir.checkpoint("latest"), snapshot, &RecordHistory::default())
+        let wall_time = self.before + self.start.elapsed();
+        checkpoint::save(&self.dir.checkpoint("latest"), snapshot, &RecordHistory::default(), wall_time)
     }
 
     fn stop(&self) -> bool {
@@ -143,6 +148,8 @@ pub fn run_surface_batch(
         write_atomic(&dir.config(), serde_json::to_string_pretty(run)?)?;
         resumes.push(resume);
     }
+    // The wall time each run had before this process.
+    let before: Vec<Duration> = resumes.iter().map(|r| r.as_ref().map_or(Duration::ZERO, |r| r.wall_time)).collect();
     // Runs resumed from different points train apart, one batch per point.
     let key = |r: &Option<Resume>| r.as_ref().map(|r| (r.state.step, r.sac.updates()));
     let mut keys: Vec<_> = (0..runs.len()).filter(|&i| finished[i].is_none()).map(|i| key(&resumes[i])).collect();
@@ -160,6 +167,8 @@ pub fn run_surface_batch(
                 total_updates: total_updates(&runs[i].0.config().train),
                 next_line: 0,
                 learning_since: None,
+                before: before[i],
+                start,
             })
             .collect();
         let members: Vec<Member<'_>> = group
@@ -180,7 +189,8 @@ pub fn run_surface_batch(
                 .ok()
                 .and_then(|t| serde_json::from_str::<SurfaceRunSummary>(&t).ok())
                 .map(|s| s.wall_s);
-            let summary = deploy_and_judge(experiment, &mut kept.sac, dir, opts, kept.state.env_steps, start, made_in)?;
+            let wall = Wall { start, before: kept.wall_time, made_in };
+            let summary = deploy_and_judge(experiment, &mut kept.sac, dir, opts, kept.state.env_steps, wall)?;
             outcomes.push(SurfaceOutcome::Done(summary));
             continue;
         }
@@ -194,10 +204,20 @@ pub fn run_surface_batch(
             std::fs::remove_dir_all(&final_).map_err(|e| RunError::io(&final_, e))?;
         }
         std::fs::rename(&latest, &final_).map_err(|e| RunError::io(&final_, e))?;
-        let summary = deploy_and_judge(experiment, &mut result.sac, dir, opts, result.env_steps, start, None)?;
+        let wall = Wall { start, before: before[i], made_in: None };
+        let summary = deploy_and_judge(experiment, &mut result.sac, dir, opts, result.env_steps, wall)?;
         outcomes.push(SurfaceOutcome::Done(summary));
     }
     Ok(outcomes)
+}
+
+/// A run's wall time, as its summary gives it: the one it was made in where
+/// that is known (`made_in`), else the time before this process (`before`) and
+/// this process's (from `start`) until the summary is written.
+struct Wall {
+    start: Instant,
+    before: Duration,
+    made_in: Option<f64>,
 }
 
 /// Deploys the trained agent under each schedule its world allows, with its mean
@@ -210,8 +230,7 @@ fn deploy_and_judge(
     dir: &RunDir,
     opts: &SurfaceOptions<'_>,
     env_steps: usize,
-    start: Instant,
-    wall_s: Option<f64>,
+    wall: Wall,
 ) -> Result<SurfaceRunSummary, RunError> {
     let run = experiment.config();
     let d = run.env.dim;
@@ -255,7 +274,7 @@ fn deploy_and_judge(
         seed: run.train.seed,
         updates: sac.updates(),
         env_steps,
-        wall_s: wall_s.unwrap_or_else(|| start.elapsed().as_secs_f64()),
+        wall_s: wall.made_in.unwrap_or_else(|| (wall.before + wall.start.elapsed()).as_secs_f64()),
         radius,
         deployments,
     };

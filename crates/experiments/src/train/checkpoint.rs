@@ -9,6 +9,7 @@
 //! state.json                              the environments (positions, times, random streams, running
 //!                                         episode statistics), the driver (step, curve, warm-up stream,
 //!                                         statistics since the last report) and the recording's history
+//! time.json                               the wall time of the work kept, over every process so far
 //! manifest.json                           every other file's size and SHA-256, written last
 //! ```
 //!
@@ -22,6 +23,7 @@
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::Path;
+use std::time::Duration;
 
 use boxworld::BatchState;
 use sac_flow::{ReplayBuffer, Sac};
@@ -47,6 +49,16 @@ struct StateRef<'a> {
     envs: &'a BatchState,
     driver: &'a LoopState,
     recording: &'a RecordHistory,
+}
+
+/// The contents of `time.json`: how long the work this checkpoint keeps took,
+/// over every process that worked on the run. It is apart from `state.json`,
+/// which holds only what the run's numbers depend on, so that file is the same
+/// on every machine and at every speed.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Time {
+    wall_time_s: f64,
 }
 
 /// The manifest's name in a checkpoint folder.
@@ -151,15 +163,18 @@ pub fn verify(dir: &Path) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Replaces the checkpoint folder `dir` with `snapshot` and the recording's
-/// `history`, in one step.
-pub fn save(dir: &Path, snapshot: &Snapshot<'_>, history: &RecordHistory) -> Result<(), RunError> {
+/// Replaces the checkpoint folder `dir` with `snapshot`, the recording's
+/// `history` and the run's `wall_time` so far, in one step.
+pub fn save(dir: &Path, snapshot: &Snapshot<'_>, history: &RecordHistory, wall_time: Duration) -> Result<(), RunError> {
     replace_dir(dir, |tmp| {
         snapshot.sac.save_agent(snapshot.agent, tmp)?;
         snapshot.replay.save(tmp)?;
         let state = StateRef { envs: &snapshot.envs, driver: snapshot.state, recording: history };
         let path = tmp.join("state.json");
         std::fs::write(&path, serde_json::to_vec(&state)?).map_err(|e| RunError::io(&path, e))?;
+        let path = tmp.join("time.json");
+        let time = Time { wall_time_s: wall_time.as_secs_f64() };
+        std::fs::write(&path, serde_json::to_vec(&time)?).map_err(|e| RunError::io(&path, e))?;
         write_manifest(tmp)
     })
 }
@@ -178,5 +193,18 @@ pub fn load(dir: &Path, device: tch::Device) -> Result<(Resume, RecordHistory), 
             path.display()
         ))
     })?;
-    Ok((Resume { sac, replay, envs: state.envs, state: state.driver }, state.recording))
+    // A checkpoint written before `time.json` existed records no time.
+    let path = dir.join("time.json");
+    let wall_time = match std::fs::read(&path) {
+        Ok(text) => {
+            let time: Time = serde_json::from_slice(&text)
+                .map_err(|e| RunError::Record(format!("{} is not a checkpoint's time record ({e})", path.display())))?;
+            Duration::try_from_secs_f64(time.wall_time_s).map_err(|e| {
+                RunError::Record(format!("{} holds the wall time {} ({e})", path.display(), time.wall_time_s))
+            })?
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Duration::ZERO,
+        Err(e) => return Err(RunError::io(&path, e)),
+    };
+    Ok((Resume { sac, replay, envs: state.envs, state: state.driver, wall_time }, state.recording))
 }

@@ -133,6 +133,9 @@ pub struct Resume {
     pub envs: BatchState,
     /// The driver.
     pub state: LoopState,
+    /// The wall time of the work the checkpoint keeps, over every process that
+    /// worked on the run (zero for a checkpoint that does not record it).
+    pub wall_time: std::time::Duration,
 }
 
 /// An [`Observer`] that only sees the evaluations.
