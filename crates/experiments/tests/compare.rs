@@ -107,7 +107,15 @@ fn the_comparison_gives_each_design_its_iqm_and_gates_the_headline() {
     let (w, h) = png_size(&out.join("intervals.png"));
     assert_eq!(w, 4 * 380 + 170, "one panel per metric after the names");
     assert!(h > 100);
-    assert_eq!(png_size(&out.join("curves.png")), (4 * 440, 380));
+    // A long name widens the names' column instead of running under the first panel.
+    let mut long = designs.clone();
+    long[0].name = "u_mid-0.3/potential-difference/vector-field".into();
+    compare::intervals_figure(&out.join("long.png"), &long, Scenario::PureExploration).unwrap();
+    let (w, _) = png_size(&out.join("long.png"));
+    assert!(w > 4 * 380 + 170 + 100, "the names' column is {} px", w - 4 * 380);
+    assert_eq!(png_size(&out.join("curves.png")), (4 * 440, 380 + 12 + 22), "three designs: one legend row");
+    compare::curves_figure(&out.join("curves-6.png"), &ablations, Scenario::PureExploration).unwrap();
+    assert_eq!(png_size(&out.join("curves-6.png")), (4 * 440, 380 + 12 + 2 * 22), "six designs: two legend rows");
     assert_eq!(png_size(&out.join("visitation.png")), (3 * 420, 420), "three finished designs in a row");
     // A design whose first seed kept only its summary is left out, and named.
     std::fs::remove_file(runs.join("pure-exploration/count/seed-0/eval/trajectories.csv")).unwrap();

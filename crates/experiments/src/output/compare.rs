@@ -324,13 +324,21 @@ pub fn intervals_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario)
     let rows = designs.len().max(1);
     let (w, h) = (380_u32, 70 + 34 * rows as u32);
     figures::atomic_png(path, |path| {
-        let root = BitMapBackend::new(path, (w * metrics.len() as u32 + 170, h)).into_drawing_area();
+        // The names' column is as wide as the longest name (an ablation's
+        // label and design together run long), and never narrower than 170.
+        let font = ("sans-serif", 15).into_font();
+        let mut column = 170;
+        for d in &designs {
+            let (width, _) = font.box_size(&d.name).map_err(figures::err)?;
+            column = column.max(width + 16);
+        }
+        let root = BitMapBackend::new(path, (w * metrics.len() as u32 + column, h)).into_drawing_area();
         root.fill(&WHITE).map_err(figures::err)?;
-        let (names, panels) = root.split_horizontally(170);
+        let (names, panels) = root.split_horizontally(column);
         // The names, on the rows the panels use.
         for (k, d) in designs.iter().enumerate() {
             let y = 40 + 34 * k as i32 + 17;
-            names.draw(&Text::new(d.name.clone(), (8, y - 7), ("sans-serif", 15).into_font())).map_err(figures::err)?;
+            names.draw(&Text::new(d.name.clone(), (8, y - 7), font.clone())).map_err(figures::err)?;
         }
         for (area, metric) in panels.split_evenly((1, metrics.len())).iter().zip(metrics) {
             let top = designs.iter().flat_map(|d| d.values(metric)).fold(0.0_f64, f64::max);
@@ -342,6 +350,9 @@ pub fn intervals_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario)
             let mut chart = ChartBuilder::on(area)
                 .caption(format!("{}{better}", metric.title), ("sans-serif", 15))
                 .margin_top(6)
+                // Room on both sides for the end ticks' labels, which would
+                // otherwise run into the next panel's.
+                .margin_left(14)
                 .margin_right(14)
                 .x_label_area_size(26)
                 .build_cartesian_2d(axis(metric, top), (rows as f64 - 0.5)..-0.5)
@@ -381,15 +392,33 @@ pub fn intervals_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario)
     })
 }
 
+/// Height of one row of the curves' legend, and the space around the rows.
+const LEGEND_ROW: u32 = 22;
+const LEGEND_PAD: u32 = 12;
+
 /// Each design's IQM over its seeds at every evaluation, with its 95 %
 /// stratified bootstrap band ([`CURVE_REPS`] replicates), one panel per metric.
 pub fn curves_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario) -> Result<(), RunError> {
     let designs: Vec<&DesignRuns> = designs.iter().filter(|d| !d.seeds.is_empty()).collect();
     let metrics = scenario.metrics();
+    // The legend is a strip under the panels, as many names to a row as there
+    // are panels, so that it never hides a curve.
+    let legend_rows = designs.len().div_ceil(metrics.len()).max(1) as u32;
+    let width = 440 * metrics.len() as u32;
     figures::atomic_png(path, |path| {
-        let root = BitMapBackend::new(path, (440 * metrics.len() as u32, 380)).into_drawing_area();
+        let root = BitMapBackend::new(path, (width, 380 + LEGEND_PAD + LEGEND_ROW * legend_rows)).into_drawing_area();
         root.fill(&WHITE).map_err(figures::err)?;
-        for (m, (area, metric)) in root.split_evenly((1, metrics.len())).iter().zip(metrics).enumerate() {
+        let (panels, legend) = root.split_vertically(380);
+        for (k, d) in designs.iter().enumerate() {
+            let color = SERIES[k % SERIES.len()];
+            let x = 20 + 440 * (k % metrics.len()) as i32;
+            let y = (LEGEND_PAD / 2 + LEGEND_ROW * (k / metrics.len()) as u32 + LEGEND_ROW / 2) as i32;
+            legend.draw(&PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))).map_err(figures::err)?;
+            legend
+                .draw(&Text::new(d.name.clone(), (x + 32, y - 7), ("sans-serif", 14).into_font()))
+                .map_err(figures::err)?;
+        }
+        for (m, (area, metric)) in panels.split_evenly((1, metrics.len())).iter().zip(metrics).enumerate() {
             // Per design: (updates, interval) at every evaluation where some seed has a value.
             let bands: Vec<Vec<(f64, Interval)>> = designs.iter().map(|d| band(d, m)).collect();
             let x_max = bands.iter().flatten().map(|(x, _)| *x).fold(1.0_f64, f64::max);
@@ -409,7 +438,7 @@ pub fn curves_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario) ->
                 .light_line_style(RGBColor(235, 235, 235))
                 .draw()
                 .map_err(figures::err)?;
-            for (k, (d, band)) in designs.iter().zip(&bands).enumerate() {
+            for (k, band) in bands.iter().enumerate() {
                 let color = SERIES[k % SERIES.len()];
                 let mut outline: Vec<(f64, f64)> = band.iter().map(|(x, i)| (*x, i.hi)).collect();
                 outline.extend(band.iter().rev().map(|(x, i)| (*x, i.lo)));
@@ -418,18 +447,6 @@ pub fn curves_figure(path: &Path, designs: &[DesignRuns], scenario: Scenario) ->
                     .map_err(figures::err)?;
                 chart
                     .draw_series(LineSeries::new(band.iter().map(|(x, i)| (*x, i.estimate)), color.stroke_width(2)))
-                    .map_err(figures::err)?
-                    .label(d.name.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
-            }
-            if m == 0 {
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 12))
-                    .draw()
                     .map_err(figures::err)?;
             }
         }
