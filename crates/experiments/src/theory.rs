@@ -73,6 +73,9 @@ pub struct PolicyTerms {
     pub mean_beta_rotation: f64,
     /// `μ(N_ε)` for each `ε` of [`EPSILONS`].
     pub off_manifold: Vec<f64>,
+    /// The 25 %, 50 % and 75 % quantiles of `U(s)` over the transitions: the
+    /// level the policy runs at, to set against `U_mid`.
+    pub u_quartiles: [f64; 3],
 }
 
 /// The `ε` of claim 3.
@@ -83,6 +86,8 @@ pub const EPSILONS: [f64; 3] = [0.05, 0.1, 0.2];
 pub struct TheoryReport {
     /// `L_Ψ`, the oracle's bound on the curvature of `Ψ`.
     pub l_psi: f64,
+    /// The level set's `U_mid`.
+    pub u_mid: f64,
     /// The trained policy (deterministic actions).
     pub policy: PolicyTerms,
     /// The scripted controller `π_U`.
@@ -107,12 +112,14 @@ struct Terms<'a> {
     l_psi: f64,
     sums: [f64; 8],
     off: [usize; EPSILONS.len()],
+    /// `U(s)` of every transition, for its quantiles.
+    levels: Vec<f64>,
     n: usize,
 }
 
 impl<'a> Terms<'a> {
     fn new(oracle: &'a AnyOracle, w: &'a SkewMatrix, u_mid: f64, l_psi: f64) -> Self {
-        Self { oracle, w, u_mid, l_psi, sums: [0.0; 8], off: [0; EPSILONS.len()], n: 0 }
+        Self { oracle, w, u_mid, l_psi, sums: [0.0; 8], off: [0; EPSILONS.len()], levels: Vec::new(), n: 0 }
     }
 
     fn add(&mut self, s: Vec2, sn: Vec2) {
@@ -144,6 +151,7 @@ impl<'a> Terms<'a> {
         for (count, eps) in self.off.iter_mut().zip(EPSILONS) {
             *count += usize::from(phi.abs() >= eps);
         }
+        self.levels.push(f64::from(u));
         self.n += 1;
     }
 
@@ -160,8 +168,24 @@ impl<'a> Terms<'a> {
             mean_abs_rotation: m(6),
             mean_beta_rotation: m(7),
             off_manifold: self.off.iter().map(|&c| c as f64 / self.n.max(1) as f64).collect(),
+            u_quartiles: quartiles(&self.levels),
         }
     }
+}
+
+/// The 25 %, 50 % and 75 % quantiles of `xs`, each interpolated linearly
+/// between the two nearest order statistics (NaN for no values).
+fn quartiles(xs: &[f64]) -> [f64; 3] {
+    if xs.is_empty() {
+        return [f64::NAN; 3];
+    }
+    let mut sorted = xs.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    [0.25, 0.5, 0.75].map(|q| {
+        let at = q * (sorted.len() - 1) as f64;
+        let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
+        sorted[lo] + (at - lo as f64) * (sorted[hi] - sorted[lo])
+    })
 }
 
 /// The scripted controller `π_U` of Assumption 3: a full step along `W∇U`,
@@ -270,6 +294,7 @@ pub fn check(run: &RunConfig, sac: &mut Sac, rollout: RolloutConfig) -> Result<T
         .collect();
     Ok(TheoryReport {
         l_psi,
+        u_mid: f64::from(u_mid),
         claim2: (p.mean_remainder.abs(), l_psi / 2.0 * p.mean_step_sq),
         corollary1: (p.mean_beta_rotation, v0),
         claim3,
@@ -301,4 +326,19 @@ pub fn load_run(dir: &std::path::Path, device: tch::Device) -> Result<(RunConfig
     }
     let (resume, _) = crate::train::checkpoint::load(&final_, device)?;
     Ok((run, resume.sac))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quartiles;
+
+    #[test]
+    fn quartiles_interpolate_between_order_statistics() {
+        // Sorted 1, 2, 3, 4, 5: the quartiles sit on the 2nd, 3rd and 4th values.
+        assert_eq!(quartiles(&[5.0, 1.0, 4.0, 2.0, 3.0]), [2.0, 3.0, 4.0]);
+        // Sorted 0, 10, 20, 30: positions 0.75, 1.5 and 2.25.
+        assert_eq!(quartiles(&[30.0, 0.0, 20.0, 10.0]), [7.5, 15.0, 22.5]);
+        assert_eq!(quartiles(&[0.4]), [0.4; 3]);
+        assert!(quartiles(&[]).iter().all(|q| q.is_nan()));
+    }
 }

@@ -30,6 +30,11 @@ fn claim_1_holds_on_every_transition_and_the_scripted_controller_follows_the_lev
     let c = &r.manifold_controller;
     assert!(r.v0 > 0.1 && c.mean_rotation > 0.9 * c.mean_abs_rotation, "{c:?}");
     assert!(c.off_manifold[2] < 0.05, "π_U off the level set by 0.2 on {} of its steps", c.off_manifold[2]);
+    // Its median level is U_mid, and the quartiles are ordered.
+    assert!((c.u_quartiles[1] - r.u_mid).abs() < 0.02, "π_U runs at U = {:?}, not {}", c.u_quartiles, r.u_mid);
+    for q in [&c.u_quartiles, &r.policy.u_quartiles] {
+        assert!(q[0] <= q[1] && q[1] <= q[2], "{q:?}");
+    }
     assert_eq!(r.claim3.len(), 3);
     assert_eq!(r.corollary1.1, r.v0);
     // The same run and seed give the same report.

@@ -111,4 +111,14 @@ fn print_tables(reports: &[(String, TheoryReport)], rollout: RolloutConfig) {
         }
         println!("{line}");
     }
+    println!();
+    println!("| run | U_mid | U(s), policy: median [25 %, 75 %] | U(s), π_U: median [25 %, 75 %] |");
+    println!("|---|---|---|---|");
+    for (run, r) in reports {
+        let [p, c] = [&r.policy.u_quartiles, &r.manifold_controller.u_quartiles];
+        println!(
+            "| {run} | {:.2} | {:.3} [{:.3}, {:.3}] | {:.3} [{:.3}, {:.3}] |",
+            r.u_mid, p[1], p[0], p[2], c[1], c[0], c[2]
+        );
+    }
 }
